@@ -1,0 +1,58 @@
+"""The few array operations whose fastest form differs between NumPy and XLA:CPU.
+
+Everything else in the physics is plain array code that runs unchanged under ``numpy`` and
+``jax.numpy``. These helpers compute the same mathematics both ways:
+
+- XLA:CPU lowers small batched ``dot_general`` (4x4 products over thousands of envs) to a slow
+  per-matrix loop; a broadcast multiply and sum fuses into one vectorised loop (about 50x faster
+  measured on the 2-core CI machine). NumPy, in contrast, pays per call, so ``@`` is fastest there.
+- A batched ``linalg.solve`` is a LAPACK call per env under XLA:CPU; an unrolled Cholesky of the
+  small SPD system is elementwise and fuses. NumPy's ``linalg.solve`` is one call.
+
+``tests/test_arrays.py`` checks that both forms agree.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+
+def matmul(a, b, xp):
+    """Matrix product over the last two axes, broadcasting the leading ones."""
+    if xp is np:
+        return a @ b
+    return (a[..., :, :, None] * b[..., None, :, :]).sum(axis=-2)
+
+
+def matvec(a, v, xp):
+    """Matrix-vector product ``a @ v`` over the last axes, broadcasting the leading ones."""
+    if xp is np:
+        return (a @ v[..., None])[..., 0]
+    return (a * v[..., None, :]).sum(axis=-1)
+
+
+def solve_spd(a, b, xp):
+    """Solve ``a x = b`` for a symmetric positive-definite ``a`` (..., n, n) and b (..., n, k)."""
+    if xp is np:
+        return np.linalg.solve(a, b)
+    return _cholesky_solve_unrolled(a, b, xp)
+
+
+def _cholesky_solve_unrolled(a, b, xp):
+    """Cholesky factorisation and two triangular solves, unrolled into elementwise operations."""
+    n = a.shape[-1]
+    lower = [[None] * n for _ in range(n)]
+    for j in range(n):
+        diag = a[..., j, j] - sum(lower[j][k] * lower[j][k] for k in range(j))
+        lower[j][j] = xp.sqrt(diag)
+        for i in range(j + 1, n):
+            off = a[..., i, j] - sum(lower[i][k] * lower[j][k] for k in range(j))
+            lower[i][j] = off / lower[j][j]
+    y = []
+    for i in range(n):
+        y.append((b[..., i, :] - sum(lower[i][k][..., None] * y[k] for k in range(i))) / lower[i][i][..., None])
+    x = [None] * n
+    for i in reversed(range(n)):
+        rest = sum(lower[k][i][..., None] * x[k] for k in range(i + 1, n))
+        x[i] = (y[i] - rest) / lower[i][i][..., None]
+    return xp.stack(x, axis=-2)

@@ -1,0 +1,219 @@
+"""One 12 ms step of the motion platform model (the constraint model), for numpy and jax.numpy.
+
+Three entry points share the joint limiting, forward kinematics and Euler differentiation:
+
+- ``step_jerk``: the DRL action (jerk and angular acceleration in the cockpit frame C, in [-1, 1]);
+- ``step_pose``: a suggested head pose in W (the classical washout baseline);
+- ``step_joint_acc``: joint accelerations (the NMPC baseline).
+
+Safety: the emitted joint trajectory never leaves q, qdot, qddot limits (qdot, qddot as Euler
+differences of the emitted q). A non-finite input (NaN or inf anywhere in an action, pose or joint
+acceleration) is a safe input: every joint brakes towards zero velocity at its acceleration limit
+(the platform holds as soon as it has stopped), and the input is recorded in ``StepOutput.input_rejected``.
+
+Frames: W world (robot base, z up, gravity (0, 0, -9.81) m/s^2); C cockpit at the driver's head.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from jaxmca.arrays import matmul, matvec
+from jaxmca.kinematics import dls_pseudo_inverse, head_pose, head_pose_and_jacobian, inverse_kinematics, pose_error
+from jaxmca.robot import Robot
+from jaxmca.so3 import euler_zyx, exp_map, log_map
+
+GRAVITY_W_M_S2 = (0.0, 0.0, -9.81)
+
+
+@dataclasses.dataclass(frozen=True)
+class PlatformConfig:
+    """Settings of the platform model other than the robot."""
+
+    dt_s: float = 0.012
+    jerk_scale_m_s3: float = 50.0
+    """Suggested jerk in C per unit action (actions 0..2)."""
+    ang_acc_scale_rad_s2: float = 5.0
+    """Suggested angular acceleration in C per unit action (actions 3..5)."""
+    ik_damping: float = 0.01
+    """DLS damping lambda (mixed m / rad: the pose error is unweighted)."""
+    ik_iterations: int = dataclasses.field(default=2, metadata={"static": True})
+    """DLS steps per platform step (>= 1), each starting where the last ended (the first from q_{t-1})."""
+
+    def __post_init__(self):
+        if not isinstance(self.ik_iterations, int) or self.ik_iterations < 1:
+            raise ValueError(f"platform config 'ik_iterations': must be an int >= 1, got {self.ik_iterations!r}")
+
+    def replace(self, **changes) -> "PlatformConfig":
+        return dataclasses.replace(self, **changes)
+
+
+@dataclasses.dataclass(frozen=True)
+class PlatformState:
+    """The platform after a step: joints, and the head frame C in W with its Euler derivatives."""
+
+    q_rad: np.ndarray  # (..., 6)
+    qd_rad_s: np.ndarray  # (..., 6)
+    qdd_rad_s2: np.ndarray  # (..., 6)
+    head_pos_m: np.ndarray  # (..., 3) r^W
+    head_vel_m_s: np.ndarray  # (..., 3) v^W
+    head_acc_m_s2: np.ndarray  # (..., 3) a^W
+    head_rot: np.ndarray  # (..., 3, 3) T^W, C to W
+    head_omega_rad_s: np.ndarray  # (..., 3) omega^W
+    ik_pinv: np.ndarray  # (..., 6, 6) DLS pseudo-inverse at q or at the last IK iterate (next IK's first step)
+
+    def replace(self, **changes) -> "PlatformState":
+        return dataclasses.replace(self, **changes)
+
+
+@dataclasses.dataclass(frozen=True)
+class StepOutput:
+    """What the driver feels after a step, and what the limiter did."""
+
+    specific_force_m_s2: np.ndarray  # (..., 3) f^C = T^T (a^W - g^W)
+    omega_rad_s: np.ndarray  # (..., 3) omega^C
+    euler_rad: np.ndarray  # (..., 3) roll, pitch, yaw of T^W (Rz Ry Rx)
+    joint_limited: np.ndarray  # (..., 6) bool: the limiter changed this joint's velocity
+    input_rejected: np.ndarray  # (...) bool: the input was not finite; the platform brakes
+
+
+def initial_state(robot: Robot, config: PlatformConfig, q_rad=None, xp=np) -> PlatformState:
+    """The platform at rest at ``q_rad`` (default: the robot's neutral pose)."""
+    q = xp.asarray(robot.q_neutral_rad if q_rad is None else q_rad)
+    pos, rot, jac = head_pose_and_jacobian(robot, q, xp)
+    zeros6, zeros3 = xp.zeros_like(q), xp.zeros_like(pos)
+    return PlatformState(q, zeros6, zeros6, pos, zeros3, zeros3, rot, zeros3, dls_pseudo_inverse(jac, config.ik_damping, xp))
+
+
+def specific_force(head_rot, head_acc_m_s2, xp=np):
+    """f^C = T^T (a^W - g^W) in m/s^2: (0, 0, +9.81) at rest with C upright."""
+    return matvec(head_rot.mT, head_acc_m_s2 - xp.asarray(GRAVITY_W_M_S2), xp)
+
+
+def limit_joint_velocity(robot: Robot, dt_s, q_prev, qd_prev, qd_wanted, xp=np):
+    """The velocity for this step, closest to ``qd_wanted``, that keeps every joint limit.
+
+    Per joint, in the spec's order, with h = dt_s and A = qdd_max: acceleration
+    (|qd - qd_prev| <= A h), velocity (|qd| <= qd_max), position and braking distance: after
+    ``q = q_prev + qd h`` the joint must still stop before its limit at deceleration A, i.e.
+    ``qd h + qd^2 / (2 A) <= q_max - q_prev`` (the continuous bound, which covers the discrete one),
+    so ``qd <= -A h + sqrt((A h)^2 + 2 A (q_max - q_prev))``; likewise towards q_min. If the previous
+    step kept these rules the bounds never cross (so the clamp is always feasible). A non-finite
+    ``qd_wanted`` brakes the joint towards zero.
+    """
+    lim = robot.limits
+    acc_step = lim.qdd_max_rad_s2 * dt_s
+    # Room to the upper and to the lower limit, and the largest speed towards each that can still stop.
+    room = xp.maximum(xp.stack([lim.q_max_rad - q_prev, q_prev - lim.q_min_rad]), 0.0)
+    brake = xp.sqrt(acc_step * acc_step + (2.0 * lim.qdd_max_rad_s2) * room) - acc_step
+    upper = xp.minimum(xp.minimum(qd_prev + acc_step, lim.qd_max_rad_s), brake[0])
+    lower = xp.maximum(xp.maximum(qd_prev - acc_step, -lim.qd_max_rad_s), -brake[1])
+    wanted = xp.where(xp.isfinite(qd_wanted), qd_wanted, 0.0)
+    return xp.minimum(xp.maximum(wanted, lower), upper)
+
+
+def _advance(robot: Robot, config: PlatformConfig, state: PlatformState, qd_wanted, input_ok, ik_pinv, xp):
+    """Limit, integrate the joints, run FK and Euler-differentiate: the shared end of every step.
+
+    ``ik_pinv``: the DLS pseudo-inverse the IK's last step used (kept for the next step's first IK
+    step; it is within one IK iteration of the new q); None computes it at the new q.
+    """
+    dt = config.dt_s
+    input_ok = xp.logical_and(input_ok, _all_finite(qd_wanted, xp, -1))
+    qd_wanted = xp.where(input_ok[..., None], qd_wanted, 0.0)
+    qd = limit_joint_velocity(robot, dt, state.q_rad, state.qd_rad_s, qd_wanted, xp)
+    q = xp.minimum(xp.maximum(state.q_rad + qd * dt, robot.limits.q_min_rad), robot.limits.q_max_rad)
+    qd_emitted = (q - state.q_rad) / dt
+    if ik_pinv is None:
+        pos, rot, jac = head_pose_and_jacobian(robot, q, xp)
+        ik_pinv = dls_pseudo_inverse(jac, config.ik_damping, xp)
+    else:
+        pos, rot = head_pose(robot, q, xp)
+    vel = (pos - state.head_pos_m) / dt
+    acc = (vel - state.head_vel_m_s) / dt
+    omega_c = log_map(matmul(state.head_rot.mT, rot, xp), xp) / dt
+    new_state = PlatformState(
+        q_rad=q,
+        qd_rad_s=qd_emitted,
+        qdd_rad_s2=(qd_emitted - state.qd_rad_s) / dt,
+        head_pos_m=pos,
+        head_vel_m_s=vel,
+        head_acc_m_s2=acc,
+        head_rot=rot,
+        head_omega_rad_s=matvec(rot, omega_c, xp),
+        ik_pinv=ik_pinv,
+    )
+    output = StepOutput(
+        specific_force_m_s2=specific_force(rot, acc, xp),
+        omega_rad_s=omega_c,
+        euler_rad=euler_zyx(rot, xp),
+        joint_limited=xp.abs(qd - qd_wanted) > 1e-12,
+        input_rejected=xp.logical_not(input_ok),
+    )
+    return new_state, output
+
+
+def _all_finite(x, xp, axes):
+    return xp.isfinite(x).all(axis=axes)
+
+
+def _ik_velocity(robot: Robot, config: PlatformConfig, state: PlatformState, target_pos, target_rot, first_error, xp):
+    """Joint velocity that reaches the target in one step (DLS IK from q_{t-1}), and the last DLS
+    pseudo-inverse used. The first DLS step uses the state's pseudo-inverse and ``first_error``, the
+    pose error at q_{t-1}; the others evaluate FK and Jacobian afresh."""
+    q_ik, jac = inverse_kinematics(
+        robot,
+        state.q_rad,
+        target_pos,
+        target_rot,
+        config.ik_iterations,
+        config.ik_damping,
+        xp,
+        start=(state.ik_pinv, first_error),
+    )
+    return (q_ik - state.q_rad) / config.dt_s, jac
+
+
+def suggested_pose(config: PlatformConfig, state: PlatformState, action, xp=np):
+    """Integrate a (finite) action in [-1, 1]^6 once: the suggested head position (..., 3) and
+    rotation (..., 3, 3) in W, and the 6-vector from the current head pose to it (position change in
+    W, then rotation vector in W: the IK's pose error at q_{t-1})."""
+    dt = config.dt_s
+    scale = xp.asarray([config.jerk_scale_m_s3, config.ang_acc_scale_rad_s2])[:, None]
+    suggested_w = matmul(state.head_rot, (action.reshape(action.shape[:-1] + (2, 3)) * scale).mT, xp)
+    jerk_w, ang_acc_w = suggested_w[..., 0], suggested_w[..., 1]
+    acc = state.head_acc_m_s2 + jerk_w * dt
+    vel = state.head_vel_m_s + acc * dt
+    pos = state.head_pos_m + vel * dt
+    omega = state.head_omega_rad_s + ang_acc_w * dt
+    # T_{t-1} comes from FK every step, so no drift accumulates and no re-orthonormalisation is needed.
+    rot = matmul(exp_map(omega * dt, xp), state.head_rot, xp)
+    return pos, rot, xp.concatenate([vel * dt, omega * dt], axis=-1)
+
+
+def step_jerk(robot: Robot, config: PlatformConfig, state: PlatformState, action, xp=np):
+    """One step from a DRL action (..., 6) in [-1, 1]: jerk (0..2) and angular acceleration (3..5) in C."""
+    input_ok = _all_finite(action, xp, -1)
+    action = xp.minimum(xp.maximum(xp.where(input_ok[..., None], action, 0.0), -1.0), 1.0)
+    target_pos, target_rot, displacement = suggested_pose(config, state, action, xp)
+    qd_wanted, pinv = _ik_velocity(robot, config, state, target_pos, target_rot, displacement, xp)
+    return _advance(robot, config, state, qd_wanted, input_ok, pinv, xp)
+
+
+def step_pose(robot: Robot, config: PlatformConfig, state: PlatformState, head_pos_m, head_rot, xp=np):
+    """One step towards a suggested head pose in W: position (..., 3) m, rotation (..., 3, 3)."""
+    input_ok = xp.logical_and(_all_finite(head_pos_m, xp, -1), _all_finite(head_rot, xp, (-2, -1)))
+    target_pos = xp.where(input_ok[..., None], head_pos_m, state.head_pos_m)
+    target_rot = xp.where(input_ok[..., None, None], head_rot, state.head_rot)
+    first_error = pose_error(target_pos, target_rot, state.head_pos_m, state.head_rot, xp)
+    qd_wanted, pinv = _ik_velocity(robot, config, state, target_pos, target_rot, first_error, xp)
+    return _advance(robot, config, state, qd_wanted, input_ok, pinv, xp)
+
+
+def step_joint_acc(robot: Robot, config: PlatformConfig, state: PlatformState, qdd_rad_s2, xp=np):
+    """One step from suggested joint accelerations (..., 6) in rad/s^2."""
+    input_ok = _all_finite(qdd_rad_s2, xp, -1)
+    qd_wanted = state.qd_rad_s + xp.where(input_ok[..., None], qdd_rad_s2, 0.0) * config.dt_s
+    return _advance(robot, config, state, qd_wanted, input_ok, None, xp)

@@ -1,0 +1,63 @@
+"""Rotation helpers (array code for ``numpy`` and ``jax.numpy``): exp/log maps, Euler angles.
+
+Rotation matrices map frame-local coordinates to the parent frame (``v_parent = R v_local``).
+Rotation vectors are axis * angle in rad.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from jaxmca.arrays import matmul
+
+_EYE3 = np.eye(3)
+_TINY = 1e-12  # floors an angle (rad) before dividing by it: theta^2 stays a normal float32
+
+# The Levi-Civita symbol as small constant matrices, so that cross products, [w]x and vee() are
+# one matrix product each (a few NumPy calls; one GEMM under XLA).
+_LEVI_CIVITA = np.zeros((3, 3, 3))
+for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
+    _LEVI_CIVITA[_i, _j, _k], _LEVI_CIVITA[_j, _i, _k] = 1.0, -1.0
+_OUTER_TO_CROSS = _LEVI_CIVITA.transpose(1, 2, 0).reshape(9, 3)  # (a b^T).flat @ this = a x b
+_VEC_TO_SKEW = -_LEVI_CIVITA.transpose(2, 0, 1).reshape(3, 9)  # w @ this = [w]x.flat
+# rot.flat @ this = (vee(rot - rot^T), trace(rot)): 2 sin(theta) axis and 1 + 2 cos(theta).
+_FLAT_TO_VEE_TRACE = np.concatenate([-_OUTER_TO_CROSS, np.eye(3).reshape(9, 1)], axis=1)
+
+
+def skew(w, xp):
+    """The cross-product matrix [w]x of w (..., 3), shape (..., 3, 3)."""
+    return (w @ xp.asarray(_VEC_TO_SKEW)).reshape(w.shape[:-1] + (3, 3))
+
+
+def cross(a, b, xp):
+    """a x b over the last axis (..., 3)."""
+    outer = (a[..., :, None] * b[..., None, :]).reshape(a.shape[:-1] + (9,))
+    return outer @ xp.asarray(_OUTER_TO_CROSS)
+
+
+def exp_map(w, xp):
+    """Rodrigues' formula: the rotation matrix of rotation vector w (..., 3).
+
+    No small-angle branch is needed: the (1 - cos) term multiplies [w]x^2 = O(theta^2), so its
+    rounding for tiny theta is negligible, and theta = 0 gives exactly the identity.
+    """
+    theta = xp.maximum(xp.sqrt((w * w).sum(axis=-1)), _TINY)[..., None, None]
+    k = skew(w, xp)
+    return _EYE3 + (xp.sin(theta) / theta) * k + ((1.0 - xp.cos(theta)) / (theta * theta)) * matmul(k, k, xp)
+
+
+def log_map(rot, xp):
+    """The rotation vector (..., 3) of a rotation matrix, accurate for angles well below pi."""
+    vee_trace = rot.reshape(rot.shape[:-2] + (9,)) @ xp.asarray(_FLAT_TO_VEE_TRACE)
+    vee = 0.5 * vee_trace[..., :3]
+    sin_theta = xp.sqrt((vee * vee).sum(axis=-1))
+    cos_theta = 0.5 * (vee_trace[..., 3] - 1.0)
+    return (xp.arctan2(sin_theta, cos_theta) / xp.maximum(sin_theta, _TINY))[..., None] * vee
+
+
+def euler_zyx(rot, xp):
+    """Roll, pitch, yaw in rad (..., 3) with ``rot = Rz(yaw) Ry(pitch) Rx(roll)``."""
+    roll = xp.arctan2(rot[..., 2, 1], rot[..., 2, 2])
+    pitch = xp.arctan2(-rot[..., 2, 0], xp.sqrt(rot[..., 0, 0] ** 2 + rot[..., 1, 0] ** 2))
+    yaw = xp.arctan2(rot[..., 1, 0], rot[..., 0, 0])
+    return xp.stack([roll, pitch, yaw], axis=-1)

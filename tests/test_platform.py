@@ -1,0 +1,231 @@
+"""The platform step: analytic cases, limit safety (hypothesis), safe handling of NaN/inf, JAX/NumPy parity."""
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from hypothesis import HealthCheck, given, settings
+from hypothesis import strategies as st
+
+from conftest import random_joints
+from jaxmca import jax_backend as jb
+from jaxmca import platform as P
+from jaxmca import so3
+from jaxmca.robot import DEG
+from safety import limit_violations
+
+G = 9.81
+
+
+def run_numpy(robot, config, state, inputs, step):
+    """Apply step(robot, config, state, x) for each x; return the q trajectory (with the start) and outputs."""
+    qs, outs = [state.q_rad], []
+    for x in inputs:
+        state, out = step(robot, config, state, x)
+        qs.append(state.q_rad)
+        outs.append(out)
+    return np.array(qs), outs, state
+
+
+def test_rest_stays_at_rest(robot, config):
+    state = P.initial_state(robot, config)
+    qs, outs, _ = run_numpy(robot, config, state, np.zeros((100, 6)), P.step_jerk)
+    np.testing.assert_allclose(qs, np.broadcast_to(robot.q_neutral_rad, qs.shape), atol=1e-12)
+    np.testing.assert_allclose(outs[-1].specific_force_m_s2, [0.0, 0.0, G], atol=1e-9)
+    np.testing.assert_allclose(outs[-1].omega_rad_s, np.zeros(3), atol=1e-9)
+    np.testing.assert_allclose(outs[-1].euler_rad, np.zeros(3), atol=1e-9)
+
+
+def test_first_step_of_jerk_gives_expected_specific_force(robot, config):
+    """From rest, jerk j for one step: a = j dt, so f^C = (j dt, 0, g) (Euler integration and differentiation)."""
+    state = P.initial_state(robot, config)
+    action = np.array([0.1, -0.05, 0.02, 0.0, 0.0, 0.0])
+    state, out = P.step_jerk(robot, config, state, action)
+    expected = action[:3] * config.jerk_scale_m_s3 * config.dt_s + np.array([0.0, 0.0, G])
+    np.testing.assert_allclose(out.specific_force_m_s2, expected, atol=1e-6)
+    assert not out.joint_limited.any()
+
+
+def test_angular_acceleration_gives_expected_angular_velocity(robot, config):
+    state = P.initial_state(robot, config)
+    action = np.array([0.0, 0.0, 0.0, 0.02, -0.03, 0.01])
+    for k in range(1, 4):
+        state, out = P.step_jerk(robot, config, state, action)
+        expected = k * action[3:] * config.ang_acc_scale_rad_s2 * config.dt_s
+        np.testing.assert_allclose(out.omega_rad_s, expected, atol=1e-6)
+
+
+def smooth_pose_path(start_pos, start_rot, goal_pos, goal_rot, n_move, n_hold):
+    """Poses from start to goal along a smoothstep blend over n_move steps, then n_hold at the goal."""
+    rotvec = so3.log_map(goal_rot @ start_rot.T, np)
+    for k in range(n_move + n_hold):
+        s = min(k / n_move, 1.0)
+        s = s * s * (3 - 2 * s)
+        yield start_pos + s * (goal_pos - start_pos), so3.exp_map(s * rotvec, np) @ start_rot
+
+
+@pytest.mark.parametrize("pitch_deg", [-8.0, 5.0])
+def test_static_tilt_gives_gravity_component(robot, config, pitch_deg):
+    """Hold the cockpit pitched by theta about its y axis: f^C = Ry(theta)^T (0, 0, g)."""
+    state = P.initial_state(robot, config)
+    rot = so3.exp_map(np.array([0.0, pitch_deg * DEG, 0.0]), np)
+    target_pos = state.head_pos_m.copy()
+    for pose in smooth_pose_path(target_pos, state.head_rot, target_pos, rot, 300, 100):
+        state, out = P.step_pose(robot, config, state, *pose)
+    theta = pitch_deg * DEG
+    np.testing.assert_allclose(out.specific_force_m_s2, [-G * np.sin(theta), 0.0, G * np.cos(theta)], atol=1e-6)
+    np.testing.assert_allclose(out.euler_rad, [0.0, theta, 0.0], atol=1e-9)
+    np.testing.assert_allclose(state.head_pos_m, target_pos, atol=1e-9)
+
+
+def test_joint_acceleration_entry_brakes_before_the_limit(robot, config):
+    """Full acceleration towards the upper limits: every joint stops at (not past) its limit."""
+    state = P.initial_state(robot, config)
+    push = np.full((2500, 6), 1e3)
+    qs, outs, state = run_numpy(robot, config, state, push, P.step_joint_acc)
+    assert limit_violations(robot, config.dt_s, qs) == 0
+    assert np.all(robot.limits.q_max_rad - state.q_rad < 1.0 * DEG)
+    assert np.all(np.abs(state.qd_rad_s) < 0.05)
+    assert outs[-1].joint_limited.all()
+
+
+@pytest.mark.parametrize("bad", [np.nan, np.inf, -np.inf])
+def test_non_finite_action_brakes_then_holds(robot, config, bad):
+    state = P.initial_state(robot, config)
+    _, _, state = run_numpy(robot, config, state, np.tile([1.0, -1.0, 1.0, 1.0, -1.0, 1.0], (30, 1)), P.step_jerk)
+    moving = np.abs(state.qd_rad_s)
+    assert moving.max() > 0.01
+    action = np.zeros(6)
+    action[3] = bad
+    speeds = []
+    for _ in range(200):
+        state, out = P.step_jerk(robot, config, state, action)
+        assert out.input_rejected
+        speeds.append(np.abs(state.qd_rad_s))
+    speeds = np.array(speeds)
+    assert np.all(np.diff(speeds, axis=0) <= 1e-12)  # every joint slows down, never speeds up
+    assert np.all(speeds[-1] == 0.0)
+    assert np.all(np.isfinite(state.q_rad)) and np.all(np.isfinite(state.ik_pinv))
+
+
+def test_step_pose_reaches_a_reachable_target(robot, config, rng):
+    from jaxmca import kinematics as K
+
+    state = P.initial_state(robot, config)
+    q_goal = robot.q_neutral_rad + rng.uniform(-0.1, 0.1, 6)
+    target = K.head_pose(robot, q_goal)
+    for pose in smooth_pose_path(state.head_pos_m, state.head_rot, *target, 300, 100):
+        state, _ = P.step_pose(robot, config, state, *pose)
+    np.testing.assert_allclose(state.head_pos_m, target[0], atol=1e-7)
+    np.testing.assert_allclose(state.head_rot, target[1], atol=1e-7)
+
+
+finite_or_not = st.one_of(
+    st.floats(-2.0, 2.0),
+    st.floats(-1e300, 1e300),
+    st.sampled_from([-1.0, 1.0, 0.0, np.nan, np.inf, -np.inf]),
+)
+
+
+@st.composite
+def action_sequences(draw):
+    n = draw(st.integers(20, 250))
+    kind = draw(st.sampled_from(["random", "saturated", "alternating", "mixed"]))
+    seed = draw(st.integers(0, 2**32 - 1))
+    rng = np.random.default_rng(seed)
+    if kind == "random":
+        actions = rng.uniform(-1, 1, (n, 6))
+    elif kind == "saturated":
+        actions = np.where(rng.random((n, 6)) < 0.5, -1.0, 1.0)
+        actions = np.repeat(actions[:: max(1, n // 5)], max(1, n // 5), axis=0)[:n]
+    elif kind == "alternating":
+        actions = np.where(np.arange(n)[:, None] % 2 == 0, 1.0, -1.0) * np.ones((n, 6))
+    else:
+        actions = np.array([[draw(finite_or_not) for _ in range(6)] for _ in range(min(n, 40))])
+    return actions
+
+
+@settings(max_examples=60, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(actions=action_sequences(), start=st.integers(0, 2**31))
+def test_any_action_sequence_keeps_limits(robot, config, actions, start):
+    rng = np.random.default_rng(start)
+    q0 = random_joints(robot, rng, 1, margin_rad=0.0)[0] if start % 2 else robot.q_neutral_rad
+    state = P.initial_state(robot, config, q0)
+    qs, outs, _ = run_numpy(robot, config, state, actions, P.step_jerk)
+    assert limit_violations(robot, config.dt_s, qs) == 0
+    for out in outs:
+        assert np.all(np.isfinite(out.specific_force_m_s2)) and np.all(np.isfinite(out.omega_rad_s))
+
+
+@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@given(seed=st.integers(0, 2**31), scale=st.sampled_from([0.01, 0.5, 5.0, 1e6]), nan_rate=st.sampled_from([0.0, 0.1]))
+def test_any_pose_or_joint_acceleration_keeps_limits(robot, config, seed, scale, nan_rate):
+    rng = np.random.default_rng(seed)
+    n = 120
+    state = P.initial_state(robot, config)
+    pos = state.head_pos_m + scale * rng.normal(size=(n, 3))
+    rots = [so3.exp_map(w, np) for w in min(scale, 3.0) * rng.normal(size=(n, 3))]
+    poses = [(np.where(rng.random(3) < nan_rate, np.nan, p), r) for p, r in zip(pos, rots)]
+    qs, _, _ = run_numpy(robot, config, state, poses, lambda r, c, s, x: P.step_pose(r, c, s, *x))
+    assert limit_violations(robot, config.dt_s, qs) == 0
+    qdd = scale * rng.normal(size=(n, 6))
+    qdd[rng.random((n, 6)) < nan_rate] = np.nan
+    qs, _, _ = run_numpy(robot, config, P.initial_state(robot, config), qdd, P.step_joint_acc)
+    assert limit_violations(robot, config.dt_s, qs) == 0
+
+
+def smooth_noise(rng, n, amplitude):
+    """Band-limited random signal (n, 6): piecewise-linear between knots 0.3 s apart."""
+    knots = rng.uniform(-amplitude, amplitude, (n // 25 + 2, 6))
+    t = np.arange(n) / 25
+    return np.stack([np.interp(t, np.arange(len(knots)), knots[:, j]) for j in range(6)], axis=1)
+
+
+def washout_action(config, neutral_pos, state, noise, xp):
+    """A stand-in for a trained policy: noise plus linear washout to the neutral pose (poles at -2 rad/s),
+    as an action in C. Feedback from the state keeps the platform in its operating region."""
+    jerk_w = noise[:3] - (8.0 * (state.head_pos_m - neutral_pos) + 12.0 * state.head_vel_m_s + 6.0 * state.head_acc_m_s2)
+    tilt = so3.log_map(state.head_rot, xp)
+    ang_acc_w = noise[3:] - (4.0 * tilt + 4.0 * state.head_omega_rad_s)
+    rot_t = state.head_rot.T
+    return xp.concatenate([rot_t @ jerk_w / config.jerk_scale_m_s3, rot_t @ ang_acc_w / config.ang_acc_scale_rad_s2])
+
+
+def noise_for(rng, n):
+    """Jerk noise up to 1.5 m/s^3, angular acceleration noise up to 0.1 rad/s^2."""
+    return np.concatenate([smooth_noise(rng, n, 1.5)[:, :3], smooth_noise(rng, n, 0.1)[:, 3:]], axis=1)
+
+
+def closed_loop_actions(robot, config, noise):
+    """The actions (n, 6) the washout stand-in policy emits along its own NumPy run."""
+    state = P.initial_state(robot, config)
+    neutral, actions = state.head_pos_m, []
+    for x in noise:
+        actions.append(washout_action(config, neutral, state, x, np))
+        state, _ = P.step_jerk(robot, config, state, actions[-1])
+    return np.array(actions)
+
+
+def test_jax_and_numpy_agree_over_1000_steps_float64(robot, config, rng):
+    """One 1000-step action sequence, replayed open loop through both backends."""
+    actions = closed_loop_actions(robot, config, noise_for(rng, 1000))
+    q_np, outs_np, _ = run_numpy(robot, config, P.initial_state(robot, config), actions, P.step_jerk)
+    state = jb.initial_state(robot, config)
+    _, (states, outs_jax) = jax.jit(jb.rollout_jerk)(robot, config, state, jnp.asarray(actions))
+    assert np.ptp(q_np, axis=0).max() > 0.05  # the platform really moved
+    assert np.abs(np.asarray(states.q_rad) - q_np[1:]).max() < 1e-8
+    f_np = np.array([o.specific_force_m_s2 for o in outs_np])
+    np.testing.assert_allclose(np.asarray(outs_jax.specific_force_m_s2), f_np, atol=1e-5)
+    assert limit_violations(robot, config.dt_s, q_np) == 0
+
+
+def test_vmapped_batch_matches_single_steps(robot, config, rng):
+    n = 16
+    q0 = random_joints(robot, rng, n, margin_rad=0.2)
+    states = jax.vmap(lambda q: jb.initial_state(robot, config, q))(jnp.asarray(q0))
+    actions = rng.uniform(-1, 1, (n, 6))
+    new_states, outs = jax.jit(jax.vmap(lambda s, a: jb.step_jerk(robot, config, s, a)))(states, jnp.asarray(actions))
+    for i in range(n):
+        single, out = P.step_jerk(robot, config, P.initial_state(robot, config, q0[i]), actions[i])
+        np.testing.assert_allclose(np.asarray(new_states.q_rad[i]), single.q_rad, atol=1e-12)
+        np.testing.assert_allclose(np.asarray(outs.specific_force_m_s2[i]), out.specific_force_m_s2, atol=1e-6)
