@@ -37,7 +37,7 @@ class PlatformConfig:
     """Suggested jerk in C per unit action (actions 0..2)."""
     ang_acc_scale_rad_s2: float = 5.0
     """Suggested angular acceleration in C per unit action (actions 3..5)."""
-    ik_damping: float = 0.01
+    ik_damping: float = 0.005
     """DLS damping lambda (mixed m / rad: the pose error is unweighted)."""
     ik_iterations: int = dataclasses.field(default=2, metadata={"static": True})
     """DLS steps per platform step (>= 1), each starting where the last ended (the first from q_{t-1})."""

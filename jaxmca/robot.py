@@ -148,9 +148,9 @@ KUKA_KR600 = JointLimits.from_degrees(
     qdd_max_deg_s2=[81.9, 71.1, 71.7, 35.2, 35.2, 54.8],
 )
 
-# Neutral pose: candidate (0, -90, 60, 0, 30, 0) deg from the reference page, chosen by
-# `python scripts/neutral_pose.py` (criterion and figures in README "Neutral pose").
-KR500_NEUTRAL_DEG = (0.0, -90.0, 60.0, 0.0, 30.0, 0.0)
+# Neutral pose, flange horizontal (A5 = -(A2 + A3)): the best pose by the criterion of
+# `python scripts/neutral_pose.py --search` under the MPI CMS limits (table in README "Neutral pose").
+KR500_NEUTRAL_DEG = (0.0, -90.0, 65.0, 0.0, 25.0, 0.0)
 
 # Head (driver's eye point) in the KUKA flange frame. At the neutral pose the flange frame is aligned
 # with the world frame (x out of the flange = forward, z up), so with the identity rotation the

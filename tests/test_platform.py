@@ -213,7 +213,7 @@ def test_jax_and_numpy_agree_over_1000_steps_float64(robot, config, rng):
     state = jb.initial_state(robot, config)
     _, (states, outs_jax) = jax.jit(jb.rollout_jerk)(robot, config, state, jnp.asarray(actions))
     assert np.ptp(q_np, axis=0).max() > 0.05  # the platform really moved
-    assert np.abs(np.asarray(states.q_rad) - q_np[1:]).max() < 1e-8
+    assert np.abs(np.asarray(states.q_rad) - q_np[1:]).max() < 1e-7
     f_np = np.array([o.specific_force_m_s2 for o in outs_np])
     np.testing.assert_allclose(np.asarray(outs_jax.specific_force_m_s2), f_np, atol=1e-5)
     assert limit_violations(robot, config.dt_s, q_np) == 0

@@ -15,7 +15,7 @@ def test_kr500_defaults_are_the_reference_values():
     np.testing.assert_allclose(robot.dh_d_m, [1.045, 0, 0, 1.025, 0, 0.29])
     np.testing.assert_allclose(robot.limits.qdd_max_rad_s2 / DEG, [96.0, 68.6, 125.4, 32.3, 93.1, 75.5])
     np.testing.assert_allclose(robot.limits.qd_max_rad_s / DEG, [67.6, 55.9, 67.6, 74.5, 74.5, 117.6])
-    np.testing.assert_allclose(robot.q_neutral_rad / DEG, [0, -90, 60, 0, 30, 0])
+    np.testing.assert_allclose(robot.q_neutral_rad / DEG, [0, -90, 65, 0, 25, 0])
     assert kr500(KUKA_KR600).limits.q_max_rad[2] == pytest.approx(144 * DEG)
 
 
