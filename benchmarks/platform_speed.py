@@ -1,0 +1,207 @@
+"""Platform-model benchmark: JAX throughput, NumPy step time, and a safety fuzz run.
+
+    python benchmarks/platform_speed.py             # everything (about a minute on 2 cores)
+    python benchmarks/platform_speed.py --fuzz-steps 1000000 --skip-speed
+
+Prints Markdown rows for BENCHMARKS.md and writes the figures as JSON (--json).
+
+- JAX: ``jit(vmap(scan(step_jerk)))`` over 1, 256 and 4096 envs in float32 (as training runs it);
+  steps/s = envs * steps / wall time, after a warm-up call.
+- NumPy: one ``platform.step_jerk`` call at a time in float64 (as deployment runs it), median and p99.
+- Fuzz: float64 JAX (a subprocess with JAX_ENABLE_X64=1), 4096 envs per batch, for each input kind;
+  every emitted joint trajectory is checked from finite differences of q alone (tolerance 1e-9).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import json
+import os
+import platform as pyplatform
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+FUZZ_KINDS = ("uniform", "saturated", "alternating", "nan_inf", "huge", "pose", "joint_acc")
+
+
+def jax_throughput(n_envs: int, n_steps: int = 100, repeats: int = 5) -> float:
+    import jax
+    import jax.numpy as jnp
+
+    from jaxmca import jax_backend as jb
+    from jaxmca.platform import PlatformConfig
+    from jaxmca.robot import kr500
+
+    robot, config = kr500(), PlatformConfig()
+    state = jax.vmap(lambda _: jb.initial_state(robot, config))(jnp.arange(n_envs))
+    actions = jax.random.uniform(jax.random.PRNGKey(0), (n_envs, n_steps, 6), minval=-0.2, maxval=0.2)
+    run = jax.jit(jax.vmap(lambda s, a: jb.rollout_jerk(robot, config, s, a)[0]))
+    jax.block_until_ready(run(state, actions))
+    best = np.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        jax.block_until_ready(run(state, actions))
+        best = min(best, time.perf_counter() - t0)
+    return n_envs * n_steps / best
+
+
+def numpy_step_times_us(n_steps: int = 20000) -> np.ndarray:
+    from jaxmca import platform as P
+    from jaxmca.robot import kr500
+
+    robot, config = kr500(), P.PlatformConfig()
+    rng = np.random.default_rng(0)
+    state = P.initial_state(robot, config)
+    actions = rng.uniform(-0.2, 0.2, (n_steps, 6))
+    times = np.empty(n_steps)
+    for i, action in enumerate(actions):
+        t0 = time.perf_counter()
+        state, _ = P.step_jerk(robot, config, state, action)
+        times[i] = time.perf_counter() - t0
+        if i % 250 == 249:  # washout by hand: restart near neutral so the run stays in the operating region
+            state = P.initial_state(robot, config)
+    return times[100:] * 1e6
+
+
+def fuzz_inputs(kind: str, rng: np.random.Generator, n_steps: int, n_envs: int):
+    """A batch of inputs (n_envs, n_steps, ...) of one kind, float64."""
+    shape = (n_envs, n_steps, 6)
+    if kind == "uniform":
+        return rng.uniform(-1, 1, shape)
+    if kind == "saturated":
+        signs = np.where(rng.random((n_envs, n_steps // 25 + 1, 6)) < 0.5, -1.0, 1.0)
+        return np.repeat(signs, 25, axis=1)[:, :n_steps]
+    if kind == "alternating":
+        return np.where(np.arange(n_steps)[None, :, None] % 2 == 0, 1.0, -1.0) * np.ones(shape)
+    if kind == "nan_inf":
+        x = rng.uniform(-1, 1, shape)
+        special = rng.choice(np.array([np.nan, np.inf, -np.inf]), size=shape)
+        return np.where(rng.random(shape) < 0.05, special, x)
+    if kind == "huge":
+        return rng.normal(size=shape) * 10.0 ** rng.uniform(0, 300, shape)
+    if kind == "joint_acc":
+        x = rng.normal(size=shape) * 10.0 ** rng.uniform(-1, 4, (n_envs, 1, 1))
+        return np.where(rng.random(shape) < 0.01, np.nan, x)
+    raise ValueError(kind)
+
+
+def fuzz(total_steps_per_kind: int, n_envs: int = 4096, n_steps: int = 250) -> dict:
+    """Run every input kind through the float64 JAX platform; count limit violations and NaN."""
+    import jax
+    import jax.numpy as jnp
+    from tqdm import tqdm
+
+    from jaxmca import jax_backend as jb
+    from jaxmca import so3
+    from jaxmca.platform import PlatformConfig
+    from jaxmca.robot import kr500
+
+    sys.path.insert(0, os.path.join(os.path.dirname(__file__), "..", "tests"))
+    from safety import limit_violations
+
+    assert jax.config.jax_enable_x64, "run the fuzz with JAX_ENABLE_X64=1"
+    robot, config = kr500(), PlatformConfig()
+    lim = robot.limits
+
+    def start_states(rng):
+        q0 = rng.uniform(lim.q_min_rad, lim.q_max_rad, (n_envs, 6))
+        q0[: n_envs // 2] = robot.q_neutral_rad
+        return jax.vmap(lambda q: jb.initial_state(robot, config, q))(jnp.asarray(q0)), q0
+
+    def scan_with(step):
+        def rollout(state, inputs):
+            def body(s, x):
+                new, _ = step(s, x)
+                return new, new.q_rad
+
+            return jax.lax.scan(body, state, inputs)[1]
+
+        return jax.jit(jax.vmap(rollout))
+
+    runners = {
+        "jerk": scan_with(lambda s, a: jb.step_jerk(robot, config, s, a)),
+        "joint_acc": scan_with(lambda s, a: jb.step_joint_acc(robot, config, s, a)),
+        "pose": scan_with(lambda s, x: jb.step_pose(robot, config, s, x[..., :3], so3.exp_map(x[..., 3:], jnp))),
+    }
+    batches = max(1, int(np.ceil(total_steps_per_kind / (n_envs * n_steps))))
+    results = {}
+    rng = np.random.default_rng(2026)
+    for kind in FUZZ_KINDS:
+        steps = violations = 0
+        for _ in tqdm(range(batches), desc=f"fuzz {kind}", leave=False):
+            state, q0 = start_states(rng)
+            if kind == "pose":
+                pos = np.asarray(state.head_pos_m)[:, None, :] + rng.normal(size=(n_envs, n_steps, 3)) * 10.0 ** rng.uniform(
+                    -3, 1, (n_envs, 1, 1)
+                )
+                rotvec = rng.normal(size=(n_envs, n_steps, 3)) * rng.uniform(0, 1, (n_envs, 1, 1))
+                inputs = np.concatenate([pos, rotvec], axis=-1)
+                inputs[rng.random(inputs.shape) < 0.01] = np.nan
+                q = runners["pose"](state, jnp.asarray(inputs))
+            elif kind == "joint_acc":
+                q = runners["joint_acc"](state, jnp.asarray(fuzz_inputs(kind, rng, n_steps, n_envs)))
+            else:
+                q = runners["jerk"](state, jnp.asarray(fuzz_inputs(kind, rng, n_steps, n_envs)))
+            q_traj = np.concatenate([q0[:, None, :], np.asarray(q)], axis=1).transpose(1, 0, 2)
+            violations += limit_violations(robot, config.dt_s, q_traj)
+            steps += n_envs * n_steps
+        results[kind] = {"steps": steps, "violations": violations}
+    return results
+
+
+def machine() -> str:
+    return f"{pyplatform.processor() or pyplatform.machine()}, {os.cpu_count()} cores, Python {pyplatform.python_version()}"
+
+
+def main(argv=None):
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--fuzz-steps", type=int, default=1_024_000, help="fuzz steps per input kind")
+    parser.add_argument("--skip-speed", action="store_true")
+    parser.add_argument("--skip-fuzz", action="store_true")
+    parser.add_argument("--fuzz-worker", action="store_true", help=argparse.SUPPRESS)
+    parser.add_argument("--json", default=None, help="write the figures here")
+    args = parser.parse_args(argv)
+
+    if args.fuzz_worker:
+        print(json.dumps(fuzz(args.fuzz_steps)))
+        return 0
+
+    import jax
+
+    report = {"date": datetime.date.today().isoformat(), "machine": machine(), "jax": jax.__version__}
+    if not args.skip_speed:
+        report["jax_steps_per_s"] = {n: jax_throughput(n) for n in (1, 256, 4096)}
+        times = numpy_step_times_us()
+        report["numpy_step_us"] = {"median": float(np.median(times)), "p99": float(np.percentile(times, 99))}
+    if not args.skip_fuzz:
+        env = dict(os.environ, JAX_ENABLE_X64="1")
+        cmd = [sys.executable, __file__, "--fuzz-worker", "--fuzz-steps", str(args.fuzz_steps)]
+        out = subprocess.run(cmd, env=env, check=True, stdout=subprocess.PIPE, text=True)
+        report["fuzz"] = json.loads(out.stdout.strip().splitlines()[-1])
+
+    print(f"date {report['date']}, {report['machine']}, jax {report['jax']}")
+    if "jax_steps_per_s" in report:
+        print("| envs | JAX platform steps/s (float32) |\n|---|---|")
+        for n, sps in report["jax_steps_per_s"].items():
+            print(f"| {n} | {sps:,.0f} |")
+        t = report["numpy_step_us"]
+        print(f"\nNumPy single step (float64): median {t['median']:.1f} us, p99 {t['p99']:.1f} us")
+    if "fuzz" in report:
+        print("\n| fuzz input kind | steps | violations (q, qdot, qddot, NaN) |\n|---|---|---|")
+        for kind, r in report["fuzz"].items():
+            print(f"| {kind} | {r['steps']:,} | {r['violations']} |")
+        total = sum(r["steps"] for r in report["fuzz"].values())
+        bad = sum(r["violations"] for r in report["fuzz"].values())
+        print(f"| total | {total:,} | {bad} |")
+    if args.json:
+        with open(args.json, "w") as f:
+            json.dump(report, f, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
