@@ -8,6 +8,8 @@ Everything else in the physics is plain array code that runs unchanged under ``n
   measured on the 2-core CI machine). NumPy, in contrast, pays per call, so ``@`` is fastest there.
 - A batched ``linalg.solve`` is a LAPACK call per env under XLA:CPU; an unrolled Cholesky of the
   small SPD system is elementwise and fuses. NumPy's ``linalg.solve`` is one call.
+- ``np.stack`` costs about 3 us for a few tiny arrays or scalars; ``np.array`` of the list does the same
+  in about 1 us.
 
 ``tests/test_arrays.py`` checks that both forms agree.
 """
@@ -15,6 +17,15 @@ Everything else in the physics is plain array code that runs unchanged under ``n
 from __future__ import annotations
 
 import numpy as np
+
+
+def stack(items, axis, xp):
+    """``xp.stack(items, axis)``; for NumPy through ``np.array``, about 3x faster on tiny arrays."""
+    if xp is not np:
+        return xp.stack(items, axis=axis)
+    out = np.array(items)
+    target = axis % out.ndim
+    return out if target == 0 else np.moveaxis(out, 0, target)
 
 
 def matmul(a, b, xp):

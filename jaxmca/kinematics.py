@@ -9,7 +9,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxmca.arrays import matmul, matvec, solve_spd
+from jaxmca.arrays import matmul, matvec, solve_spd, stack
 from jaxmca.robot import FLANGE_IN_DH6_ROT, Robot
 from jaxmca.so3 import cross, log_map
 
@@ -86,7 +86,7 @@ def head_pose_and_jacobian(robot: Robot, q, xp=np):
     """
     frames, head = joint_frames(robot, q, xp)
     base = xp.zeros_like(head) + _EYE4
-    parents = xp.stack([base] + frames[:5], axis=-3)  # frames 0..5, (..., 6, 4, 4)
+    parents = stack([base] + frames[:5], -3, xp)  # frames 0..5, (..., 6, 4, 4)
     z_axes = parents[..., :3, 2]
     origins = parents[..., :3, 3]
     head_pos = head[..., :3, 3]

@@ -105,11 +105,12 @@ def limit_joint_velocity(robot: Robot, dt_s, q_prev, qd_prev, qd_wanted, xp=np):
     """
     lim = robot.limits
     acc_step = lim.qdd_max_rad_s2 * dt_s
-    # Room to the upper and to the lower limit, and the largest speed towards each that can still stop.
-    room = xp.maximum(xp.stack([lim.q_max_rad - q_prev, q_prev - lim.q_min_rad]), 0.0)
-    brake = xp.sqrt(acc_step * acc_step + (2.0 * lim.qdd_max_rad_s2) * room) - acc_step
-    upper = xp.minimum(xp.minimum(qd_prev + acc_step, lim.qd_max_rad_s), brake[0])
-    lower = xp.maximum(xp.maximum(qd_prev - acc_step, -lim.qd_max_rad_s), -brake[1])
+    acc_step_sq, two_acc = acc_step * acc_step, 2.0 * lim.qdd_max_rad_s2
+    # The largest speed towards each limit from which the joint can still stop before it.
+    brake_up = xp.sqrt(acc_step_sq + two_acc * xp.maximum(lim.q_max_rad - q_prev, 0.0)) - acc_step
+    brake_down = xp.sqrt(acc_step_sq + two_acc * xp.maximum(q_prev - lim.q_min_rad, 0.0)) - acc_step
+    upper = xp.minimum(xp.minimum(qd_prev + acc_step, lim.qd_max_rad_s), brake_up)
+    lower = xp.maximum(xp.maximum(qd_prev - acc_step, -lim.qd_max_rad_s), -brake_down)
     wanted = xp.where(xp.isfinite(qd_wanted), qd_wanted, 0.0)
     return xp.minimum(xp.maximum(wanted, lower), upper)
 
@@ -181,9 +182,8 @@ def suggested_pose(config: PlatformConfig, state: PlatformState, action, xp=np):
     rotation (..., 3, 3) in W, and the 6-vector from the current head pose to it (position change in
     W, then rotation vector in W: the IK's pose error at q_{t-1})."""
     dt = config.dt_s
-    scale = xp.asarray([config.jerk_scale_m_s3, config.ang_acc_scale_rad_s2])[:, None]
-    suggested_w = matmul(state.head_rot, (action.reshape(action.shape[:-1] + (2, 3)) * scale).mT, xp)
-    jerk_w, ang_acc_w = suggested_w[..., 0], suggested_w[..., 1]
+    jerk_w = matvec(state.head_rot, action[..., :3] * config.jerk_scale_m_s3, xp)
+    ang_acc_w = matvec(state.head_rot, action[..., 3:] * config.ang_acc_scale_rad_s2, xp)
     acc = state.head_acc_m_s2 + jerk_w * dt
     vel = state.head_vel_m_s + acc * dt
     pos = state.head_pos_m + vel * dt

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxmca.arrays import matmul
+from jaxmca.arrays import matmul, stack
 
 _EYE3 = np.eye(3)
 _TINY = 1e-12  # floors an angle (rad) before dividing by it: theta^2 stays a normal float32
@@ -58,6 +58,6 @@ def log_map(rot, xp):
 def euler_zyx(rot, xp):
     """Roll, pitch, yaw in rad (..., 3) with ``rot = Rz(yaw) Ry(pitch) Rx(roll)``."""
     roll = xp.arctan2(rot[..., 2, 1], rot[..., 2, 2])
-    pitch = xp.arctan2(-rot[..., 2, 0], xp.sqrt(rot[..., 0, 0] ** 2 + rot[..., 1, 0] ** 2))
+    pitch = xp.arctan2(-rot[..., 2, 0], xp.sqrt(rot[..., 2, 1] ** 2 + rot[..., 2, 2] ** 2))
     yaw = xp.arctan2(rot[..., 1, 0], rot[..., 0, 0])
-    return xp.stack([roll, pitch, yaw], axis=-1)
+    return stack([roll, pitch, yaw], -1, xp)
