@@ -229,3 +229,20 @@ def test_vmapped_batch_matches_single_steps(robot, config, rng):
         single, out = P.step_jerk(robot, config, P.initial_state(robot, config, q0[i]), actions[i])
         np.testing.assert_allclose(np.asarray(new_states.q_rad[i]), single.q_rad, atol=1e-12)
         np.testing.assert_allclose(np.asarray(outs.specific_force_m_s2[i]), out.specific_force_m_s2, atol=1e-6)
+
+
+def test_unlimited_steps_reach_the_suggested_pose(robot, config, rng):
+    """Wherever the limiter did not intervene, FK of the emitted q is the suggested pose (the IK converged)."""
+    from jaxmca import kinematics as K
+
+    state = P.initial_state(robot, config)
+    neutral, checked = state.head_pos_m, 0
+    for x in noise_for(rng, 1500):
+        action = washout_action(config, neutral, state, x, np)
+        target_pos, target_rot, _ = P.suggested_pose(config, state, action)
+        state, out = P.step_jerk(robot, config, state, action)
+        if not out.joint_limited.any():
+            err = K.pose_error(target_pos, target_rot, state.head_pos_m, state.head_rot)
+            assert np.linalg.norm(err[:3]) < 1e-8 and np.linalg.norm(err[3:]) < 1e-8
+            checked += 1
+    assert checked > 1000
