@@ -1,9 +1,9 @@
 """Driving scenarios as driver targets (NumPy, seeded): what the driver model of ``jaxmca.vehicle`` follows.
 
 Each scenario kind is a function ``(rng, start_speed, dt) -> Segment`` with its parameters drawn from
-documented ranges; ``mixed_drive`` strings segments together. Joins are continuous: every segment
-ramps its speed target from where the last one ended (at most ``RAMP_ACC_M_S2``) and blends the
-curvature in over ``CURVATURE_BLEND_S``; the car itself is simulated continuously.
+documented ranges; ``drive`` strings segments together. The targets are continuous: the speed target
+changes at most ``RAMP_ACC_M_S2`` outside pedal overrides and the curvature at most
+``CURVATURE_RATE_1_M_S``; the car itself is simulated continuously across segments.
 """
 
 from __future__ import annotations
@@ -14,7 +14,7 @@ import numpy as np
 
 DT_S = 0.012
 RAMP_ACC_M_S2 = 2.5
-CURVATURE_BLEND_S = 1.5
+CURVATURE_RATE_1_M_S = 0.3  # fast enough for the tightest slalom
 HOLD_BRAKE = 0.3  # brake pedal that holds a stopped car
 
 
@@ -161,30 +161,29 @@ KINDS = {
 }
 
 
+def _rate_limited(values, max_step, free):
+    """``values`` with every step where ``free`` changed by at most ``max_step`` (others pass through)."""
+    out, last = [], float(values[0])
+    for value, is_free in zip(values.tolist(), free.tolist()):
+        last = last + min(max(value - last, -max_step), max_step) if is_free else value
+        out.append(last)
+    return np.asarray(out)
+
+
 def _join(segments, n_steps, dt):
-    """Concatenate segments, ramping speed targets and blending curvature at every join; pad or cut to n_steps."""
-    speed, curvature = [], []
-    last_speed, last_curvature = 0.0, 0.0
-    for seg in segments:
-        s = seg.speed_m_s.copy()
-        ramp = min(len(s), int(np.ceil(abs(s[0] - last_speed) / (RAMP_ACC_M_S2 * dt))))
-        overridden = (seg.throttle_override[:ramp] >= 0) | (seg.brake_override[:ramp] >= 0)
-        s[:ramp] = np.where(overridden, s[:ramp], np.linspace(last_speed, s[0], ramp, endpoint=False))
-        k = seg.curvature_1_m.copy()
-        blend = min(len(k), _steps(CURVATURE_BLEND_S, dt))
-        w = np.linspace(0.0, 1.0, blend, endpoint=False)
-        k[:blend] = (1 - w) * last_curvature + w * k[:blend]
-        speed.append(s)
-        curvature.append(k)
-        last_speed, last_curvature = s[-1], k[-1]
-    fields = dict(
-        speed_m_s=np.concatenate(speed),
-        curvature_1_m=np.concatenate(curvature),
-        throttle_override=np.concatenate([s.throttle_override for s in segments]),
-        brake_override=np.concatenate([s.brake_override for s in segments]),
-    )
-    kinds = np.concatenate([np.full(len(s), s.kind, dtype=object) for s in segments])
-    return {k: v[:n_steps] for k, v in fields.items()}, kinds[:n_steps]
+    """Concatenate segments and cut to n_steps; speed targets change at most ``RAMP_ACC_M_S2`` outside
+    the pedal overrides, curvature at most ``CURVATURE_RATE_1_M_S``, so every join is continuous."""
+    fields = {
+        f: np.concatenate([getattr(seg, f) for seg in segments])[:n_steps]
+        for f in ("speed_m_s", "curvature_1_m", "throttle_override", "brake_override")
+    }
+    free = (fields["throttle_override"] < 0) & (fields["brake_override"] < 0)
+    fields["speed_m_s"] = _rate_limited(np.r_[0.0, fields["speed_m_s"]], RAMP_ACC_M_S2 * dt, np.r_[True, free])[1:]
+    fields["curvature_1_m"] = _rate_limited(
+        np.r_[0.0, fields["curvature_1_m"]], CURVATURE_RATE_1_M_S * dt, np.ones(n_steps + 1, dtype=bool)
+    )[1:]
+    kinds = np.concatenate([np.full(len(s), s.kind, dtype=object) for s in segments])[:n_steps]
+    return fields, kinds
 
 
 def drive(seed: int, duration_s: float, kinds=None, dt=DT_S):
