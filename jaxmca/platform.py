@@ -33,9 +33,9 @@ class PlatformConfig:
     """Settings of the platform model other than the robot."""
 
     dt_s: float = 0.012
-    jerk_scale_m_s3: float = 50.0
+    jerk_scale_m_s3: float = 20.0
     """Suggested jerk in C per unit action (actions 0..2)."""
-    ang_acc_scale_rad_s2: float = 5.0
+    ang_acc_scale_rad_s2: float = 1.0
     """Suggested angular acceleration in C per unit action (actions 3..5)."""
     ik_damping: float = 0.005
     """DLS damping lambda (mixed m / rad: the pose error is unweighted)."""

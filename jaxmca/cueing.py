@@ -1,0 +1,113 @@
+"""What the MCA sees and is rewarded for: observation layout, reward terms, objective J.
+
+Array code for ``numpy`` (deployment) and ``jax.numpy`` (training), like the platform model.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from jaxmca.platform import PlatformState, StepOutput
+from jaxmca.robot import Robot
+
+OBSERVATION_LAYOUT_VERSION = 1
+"""Bump when ``observation`` changes; a policy file of another version is refused."""
+
+OBSERVATION_SIZE = 42
+OBSERVATION_FIELDS = (
+    ("f_ref", 3),  # m/s^2, minus (0, 0, g)
+    ("omega_ref", 3),  # rad/s
+    ("q", 6),  # rad, minus the neutral pose
+    ("qd", 6),  # rad/s
+    ("qdd", 6),  # rad/s^2
+    ("head_offset", 3),  # m, r^W - r_0
+    ("head_vel", 3),  # m/s, W
+    ("head_acc", 3),  # m/s^2, W
+    ("euler", 3),  # rad, roll pitch yaw of T^W
+    ("f_felt", 3),  # m/s^2, minus (0, 0, g)
+    ("omega_felt", 3),  # rad/s
+)
+GRAVITY_C = (0.0, 0.0, 9.81)
+
+
+@dataclasses.dataclass(frozen=True)
+class RewardWeights:
+    """The paper's reward ``-sum lambda_f |df| - sum lambda_omega |domega| - sum lambda_r |r - r_0|``.
+
+    Units: lambda_f per m/s^2, lambda_omega per rad/s, lambda_r per m. The defaults weigh omega
+    against f as the objective J does (0.1 per deg/s = 5.7 per rad/s, here 5).
+    """
+
+    f: float = 1.0
+    omega: float = 5.0
+    r: float = 1.0
+
+    def replace(self, **changes) -> "RewardWeights":
+        return dataclasses.replace(self, **changes)
+
+
+def fixed_scale(robot: Robot, xp=np):
+    """Per-entry divisors (42,) that bring each observation to order 1 before the running normaliser."""
+    lim = robot.limits
+    parts = [
+        xp.full(3, 5.0),
+        xp.full(3, 0.5),
+        xp.full(6, 1.0),
+        xp.asarray(lim.qd_max_rad_s),
+        xp.asarray(lim.qdd_max_rad_s2),
+        xp.full(3, 0.3),
+        xp.full(3, 0.5),
+        xp.full(3, 5.0),
+        xp.full(3, 0.3),
+        xp.full(3, 5.0),
+        xp.full(3, 0.5),
+    ]
+    return xp.concatenate(parts)
+
+
+def observation(robot: Robot, head_origin_m, state: PlatformState, felt: StepOutput, f_ref, omega_ref, xp=np):
+    """The observation (..., 42): the references to produce now and the platform after the last step."""
+    g = xp.asarray(GRAVITY_C)
+    raw = xp.concatenate(
+        [
+            f_ref - g,
+            omega_ref,
+            state.q_rad - robot.q_neutral_rad,
+            state.qd_rad_s,
+            state.qdd_rad_s2,
+            state.head_pos_m - head_origin_m,
+            state.head_vel_m_s,
+            state.head_acc_m_s2,
+            felt.euler_rad,
+            felt.specific_force_m_s2 - g,
+            felt.omega_rad_s,
+        ],
+        axis=-1,
+    )
+    return raw / fixed_scale(robot, xp)
+
+
+def reward_terms(weights: RewardWeights, head_origin_m, state: PlatformState, felt: StepOutput, f_ref, omega_ref, xp=np):
+    """The three (negative) reward terms, by name; the reward is their sum."""
+    return {
+        "f": -weights.f * xp.abs(f_ref - felt.specific_force_m_s2).sum(axis=-1),
+        "omega": -weights.omega * xp.abs(omega_ref - felt.omega_rad_s).sum(axis=-1),
+        "r": -weights.r * xp.abs(state.head_pos_m - head_origin_m).sum(axis=-1),
+    }
+
+
+def rest_output(robot: Robot, state: PlatformState, xp=np) -> StepOutput:
+    """What is felt on the platform at rest (before the first step)."""
+    from jaxmca.platform import specific_force
+    from jaxmca.so3 import euler_zyx
+
+    zeros3 = xp.zeros_like(state.head_pos_m)
+    return StepOutput(
+        specific_force_m_s2=specific_force(state.head_rot, state.head_acc_m_s2, xp),
+        omega_rad_s=zeros3,
+        euler_rad=euler_zyx(state.head_rot, xp),
+        joint_limited=xp.zeros_like(state.q_rad) > 1.0,
+        input_rejected=xp.zeros_like(state.q_rad[..., 0]) > 1.0,
+    )

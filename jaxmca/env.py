@@ -1,0 +1,174 @@
+"""The training environment: a Brax ``Env`` over the platform model and a bank of reference drives.
+
+Each environment follows its own window of one reference drive (random drive, random start,
+``window_steps`` long). When a window ends, ``step`` itself draws the next window (drive and start
+from the RNG kept in the state) and puts the platform back at the neutral pose, and reports
+``done = 1`` with ``truncation = 1`` (a time limit: PPO bootstraps). So consecutive episodes of one
+env see different windows; Brax's AutoResetWrapper (which would restore the cached first state)
+is not used: ``wrap_for_training`` vmaps the env and keeps the episode metrics PPO logs.
+
+Observation and reward: ``jaxmca.cueing`` (shared with the NumPy MCA); the reward terms are logged
+separately as ``reward/f``, ``reward/omega``, ``reward/r``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+from brax.envs.base import Env, State, Wrapper
+from brax.envs.wrappers.training import VmapWrapper
+
+from jaxmca import cueing
+from jaxmca import jax_backend as jb
+from jaxmca.cueing import RewardWeights
+from jaxmca.platform import PlatformConfig, PlatformState
+from jaxmca.robot import Robot, kr500
+
+
+@jax.tree_util.register_dataclass
+@dataclasses.dataclass(frozen=True)
+class EnvState:
+    """The platform, the felt cues of the last step, and where in the reference bank this env is."""
+
+    platform: PlatformState
+    felt: object  # platform.StepOutput of the last step
+    drive: jax.Array  # int32 index into the bank
+    t: jax.Array  # int32 index of the reference to produce next
+    window_step: jax.Array  # int32 steps taken in this window
+    rng: jax.Array
+
+
+class MotionCueingEnv(Env):
+    """Brax environment: action = DRL action of ``platform.step_jerk``; obs = ``cueing.observation``."""
+
+    def __init__(
+        self,
+        references: np.ndarray,
+        robot: Robot | None = None,
+        platform_config: PlatformConfig | None = None,
+        reward_weights: RewardWeights | None = None,
+        window_steps: int = 1000,
+    ):
+        """``references``: (drives, T, 6) cues on the 12 ms grid (f in m/s^2, then omega in rad/s)."""
+        references = np.asarray(references, dtype=np.float32)
+        if references.ndim != 3 or references.shape[2] != 6:
+            raise ValueError(f"references: expected shape (drives, T, 6), got {references.shape}")
+        if references.shape[1] < window_steps + 1:
+            raise ValueError(f"references: drives of {references.shape[1]} steps are shorter than a window of {window_steps} + 1")
+        if not np.all(np.isfinite(references)):
+            raise ValueError("references: contain NaN or inf")
+        self.references = jnp.asarray(references)
+        self.robot = kr500() if robot is None else robot
+        self.platform_config = PlatformConfig() if platform_config is None else platform_config
+        self.reward_weights = RewardWeights() if reward_weights is None else reward_weights
+        self.window_steps = int(window_steps)
+        self._rest = jb.initial_state(self.robot, self.platform_config)
+        self._rest_felt = cueing.rest_output(self.robot, self._rest, jnp)
+        self.head_origin_m = self._rest.head_pos_m
+
+    @property
+    def observation_size(self) -> int:
+        return cueing.OBSERVATION_SIZE
+
+    @property
+    def action_size(self) -> int:
+        return 6
+
+    @property
+    def backend(self) -> str:
+        return "jax"
+
+    def _draw_window(self, rng):
+        rng, k_drive, k_start = jax.random.split(rng, 3)
+        n_drives, length, _ = self.references.shape
+        drive = jax.random.randint(k_drive, (), 0, n_drives)
+        start = jax.random.randint(k_start, (), 0, length - self.window_steps)
+        return rng, drive, start
+
+    def _observe(self, env_state: EnvState):
+        ref = self.references[env_state.drive, env_state.t]
+        return cueing.observation(self.robot, self.head_origin_m, env_state.platform, env_state.felt, ref[:3], ref[3:], jnp)
+
+    def _fresh(self, rng) -> EnvState:
+        rng, drive, start = self._draw_window(rng)
+        return EnvState(self._rest, self._rest_felt, drive, start, jnp.zeros((), jnp.int32), rng)
+
+    def reset(self, rng: jax.Array) -> State:
+        env_state = self._fresh(rng)
+        zero = jnp.zeros(())
+        metrics = {"reward/f": zero, "reward/omega": zero, "reward/r": zero, "limited": zero}
+        return State(env_state, self._observe(env_state), zero, zero, metrics, {"truncation": zero})
+
+    def step(self, state: State, action: jax.Array) -> State:
+        es: EnvState = state.pipeline_state
+        ref = self.references[es.drive, es.t]
+        platform, felt = jb.step_jerk(self.robot, self.platform_config, es.platform, action)
+        terms = cueing.reward_terms(self.reward_weights, self.head_origin_m, platform, felt, ref[:3], ref[3:], jnp)
+        stepped = EnvState(platform, felt, es.drive, es.t + 1, es.window_step + 1, es.rng)
+        done = stepped.window_step >= self.window_steps
+        nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), self._fresh(es.rng), stepped)
+        metrics = {f"reward/{k}": v for k, v in terms.items()} | {"limited": felt.joint_limited.any().astype(jnp.float32)}
+        reward = terms["f"] + terms["omega"] + terms["r"]
+        done_f = done.astype(jnp.float32)
+        return state.replace(
+            pipeline_state=nxt, obs=self._observe(nxt), reward=reward, done=done_f, metrics=metrics, info={"truncation": done_f}
+        )
+
+
+class EpisodeMetricsWrapper(Wrapper):
+    """Keeps what Brax PPO reads from ``state.info``: truncation, episode_done and episode_metrics."""
+
+    def reset(self, rng: jax.Array) -> State:
+        state = self.env.reset(rng)
+        zeros = jnp.zeros(rng.shape[:-1])
+        state.info["episode_done"] = zeros
+        state.info["episode_metrics"] = {"sum_reward": zeros, "length": zeros} | {k: zeros for k in state.metrics}
+        return state
+
+    def step(self, state: State, action: jax.Array) -> State:
+        prev_done = state.info["episode_done"]
+        episode = state.info["episode_metrics"]
+        nstate = self.env.step(state, action)
+        keep = 1.0 - prev_done
+        metrics = {"sum_reward": episode["sum_reward"] * keep + nstate.reward, "length": episode["length"] * keep + 1.0}
+        metrics |= {k: episode[k] * keep + v for k, v in nstate.metrics.items()}
+        nstate.info["episode_metrics"] = metrics
+        nstate.info["episode_done"] = nstate.done
+        return nstate
+
+
+def wrap_for_training(env: Env, episode_length=None, action_repeat=1, randomization_fn=None) -> Env:
+    """The ``wrap_env_fn`` for ``brax.training.agents.ppo.train``: vmap plus episode metrics."""
+    if action_repeat != 1 or randomization_fn is not None:
+        raise ValueError("MotionCueingEnv supports action_repeat=1 and no randomization_fn")
+    return EpisodeMetricsWrapper(VmapWrapper(env))
+
+
+def rollout_drives(env: MotionCueingEnv, policy, references):
+    """Run a deterministic policy through whole drives (N, T, 6), all at once (vmap) and step by step (scan).
+
+    ``policy(obs (N, 42)) -> actions (N, 6)``. Returns felt cues (N, T, 6), joints (N, T, 6) and rewards (N, T).
+    """
+    references = jnp.asarray(references)
+    n = references.shape[0]
+    broadcast = lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x))  # noqa: E731
+    start = jax.tree_util.tree_map(broadcast, (env._rest, env._rest_felt))
+
+    def observe(platform, felt, ref):
+        return cueing.observation(env.robot, env.head_origin_m, platform, felt, ref[..., :3], ref[..., 3:], jnp)
+
+    def body(carry, ref):
+        platform, felt = carry
+        action = policy(jax.vmap(observe)(platform, felt, ref))
+        platform, felt = jax.vmap(lambda s, a: jb.step_jerk(env.robot, env.platform_config, s, a))(platform, action)
+        terms = jax.vmap(
+            lambda s, o, r: cueing.reward_terms(env.reward_weights, env.head_origin_m, s, o, r[:3], r[3:], jnp)
+        )(platform, felt, ref)
+        cues = jnp.concatenate([felt.specific_force_m_s2, felt.omega_rad_s], axis=-1)
+        return (platform, felt), (cues, platform.q_rad, terms["f"] + terms["omega"] + terms["r"])
+
+    _, (cues, q, reward) = jax.lax.scan(body, start, jnp.swapaxes(references, 0, 1))
+    return jnp.swapaxes(cues, 0, 1), jnp.swapaxes(q, 0, 1), jnp.swapaxes(reward, 0, 1)

@@ -1,0 +1,186 @@
+"""PPO settings as data, with presets, and the call into ``brax.training.agents.ppo.train``.
+
+Brax's ``batch_size`` counts unroll segments: transitions per update = batch_size * unroll_length *
+num_minibatches; a minibatch holds batch_size * unroll_length transitions.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import functools
+
+PRESETS: dict[str, dict] = {}
+
+
+@dataclasses.dataclass(frozen=True)
+class PPOConfig:
+    """Brax PPO hyperparameters plus the network and the environment window."""
+
+    num_timesteps: int = 5_000_000
+    num_envs: int = 1024
+    unroll_length: int = 32
+    batch_size: int = 256
+    num_minibatches: int = 8
+    num_updates_per_batch: int = 4
+    learning_rate: float = 3e-4
+    discounting: float = 0.995
+    gae_lambda: float = 0.95
+    clipping_epsilon: float = 0.2
+    entropy_cost: float = 0.0
+    vf_loss_coefficient: float = 1.0  # brax halves the value loss again: this is SB3's vf_coef 0.5
+    max_grad_norm: float | None = 0.5
+    reward_scaling: float = 0.1
+    policy_hidden: tuple = (64, 64)
+    value_hidden: tuple = (256, 256)
+    activation: str = "tanh"
+    distribution: str = "normal"
+    """'normal': Gaussian with a learnt state-independent log-std (as SB3), the platform clips actions
+    to [-1, 1]; 'tanh_normal': Brax's tanh-squashed Gaussian."""
+    init_noise_std: float = 0.1
+    """Initial action noise of the 'normal' policy (jerk and angular acceleration are integrated, so
+    large exploration noise drives the platform into its limits at once)."""
+    num_evals: int = 10
+    window_steps: int = 500
+    """Steps of one reference window (an episode), 6 s at the default."""
+
+    def __post_init__(self):
+        per_update = self.batch_size * self.num_minibatches
+        if per_update % self.num_envs:
+            raise ValueError(f"PPO config: num_envs ({self.num_envs}) must divide batch_size * num_minibatches ({per_update})")
+        if self.distribution not in ("normal", "tanh_normal"):
+            raise ValueError(f"PPO config 'distribution': {self.distribution!r} is neither 'normal' nor 'tanh_normal'")
+        if self.activation not in ACTIVATIONS:
+            raise ValueError(f"PPO config 'activation': {self.activation!r} is not one of {sorted(ACTIVATIONS)}")
+
+    @property
+    def transitions_per_update(self) -> int:
+        return self.batch_size * self.unroll_length * self.num_minibatches
+
+    def replace(self, **changes) -> "PPOConfig":
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return dataclasses.asdict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "PPOConfig":
+        names = {f.name for f in dataclasses.fields(cls)}
+        unknown = sorted(set(values) - names)
+        if unknown:
+            raise ValueError(f"PPO config: unknown field(s) {', '.join(unknown)}")
+        values = dict(values)
+        for key in ("policy_hidden", "value_hidden"):
+            if key in values:
+                values[key] = tuple(values[key])
+        return cls(**values)
+
+
+ACTIVATIONS = {"tanh", "relu", "swish"}
+
+# The paper (Stable-Baselines3 names in brackets): n_steps 2^17 transitions per update
+# = 32 x 32 x 128, minibatch 2^10 = 32 x 32, lr 0.000528, gamma 0.996273, 5 epochs, 2 x 1024 tanh
+# policy and value nets, 100 M steps; SB3 defaults for the rest (clip 0.2, ent 0, gae 0.95, vf 0.5,
+# max_grad_norm 0.5).
+PRESETS["paper"] = dict(
+    num_timesteps=100_000_000,
+    num_envs=256,
+    unroll_length=32,
+    batch_size=32,
+    num_minibatches=128,
+    num_updates_per_batch=5,
+    learning_rate=0.000528,
+    discounting=0.996273,
+    gae_lambda=0.95,
+    clipping_epsilon=0.2,
+    entropy_cost=0.0,
+    vf_loss_coefficient=1.0,
+    max_grad_norm=0.5,
+    reward_scaling=1.0,
+    policy_hidden=(1024, 1024),
+    value_hidden=(1024, 1024),
+    activation="tanh",
+    num_evals=50,
+)
+# What reached the best test J soonest on the 2-core CPU (comparison in BENCHMARKS.md).
+PRESETS["default"] = dict()
+# Seconds, for CI: a few updates of tiny nets.
+PRESETS["smoke"] = dict(
+    num_timesteps=6144,
+    num_envs=32,
+    unroll_length=8,
+    batch_size=32,
+    num_minibatches=4,
+    num_updates_per_batch=2,
+    policy_hidden=(32, 32),
+    value_hidden=(32, 32),
+    num_evals=3,
+    window_steps=200,
+)
+
+
+def preset(name: str, **overrides) -> PPOConfig:
+    if name not in PRESETS:
+        raise ValueError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
+    return PPOConfig(**(PRESETS[name] | overrides))
+
+
+def activation_fn(name: str):
+    from flax import linen
+
+    return {"tanh": linen.tanh, "relu": linen.relu, "swish": linen.swish}[name]
+
+
+def network_factory(config: PPOConfig):
+    import jax
+    from brax.training.agents.ppo import networks as ppo_networks
+
+    return functools.partial(
+        ppo_networks.make_ppo_networks,
+        policy_hidden_layer_sizes=tuple(config.policy_hidden),
+        value_hidden_layer_sizes=tuple(config.value_hidden),
+        activation=activation_fn(config.activation),
+        distribution_type=config.distribution,
+        noise_std_type="log",
+        init_noise_std=config.init_noise_std,
+        # Near-zero initial action means (as SB3's gain-0.01 output layer): an untrained policy then holds
+        # the platform still instead of integrating random biases into the joint limits.
+        mean_kernel_init_fn=jax.nn.initializers.variance_scaling,
+        mean_kernel_init_kwargs=dict(scale=1e-4, mode="fan_in", distribution="uniform"),
+    )
+
+
+def train(env, config: PPOConfig, num_timesteps: int, seed: int, progress_fn, policy_params_fn, restore_checkpoint_path=None):
+    """Run ``brax.training.agents.ppo.train`` on ``env`` with this config; returns (make_policy, params, metrics)."""
+    from brax.training.acme import running_statistics  # noqa: F401  (brax normalises observations)
+    from brax.training.agents.ppo import train as brax_ppo
+
+    from jaxmca.env import wrap_for_training
+
+    return brax_ppo.train(
+        environment=env,
+        num_timesteps=num_timesteps,
+        wrap_env_fn=wrap_for_training,
+        episode_length=config.window_steps,
+        num_envs=config.num_envs,
+        unroll_length=config.unroll_length,
+        batch_size=config.batch_size,
+        num_minibatches=config.num_minibatches,
+        num_updates_per_batch=config.num_updates_per_batch,
+        learning_rate=config.learning_rate,
+        discounting=config.discounting,
+        gae_lambda=config.gae_lambda,
+        clipping_epsilon=config.clipping_epsilon,
+        entropy_cost=config.entropy_cost,
+        vf_loss_coefficient=config.vf_loss_coefficient,
+        max_grad_norm=config.max_grad_norm,
+        reward_scaling=config.reward_scaling,
+        normalize_observations=True,
+        network_factory=network_factory(config),
+        num_evals=config.num_evals,
+        run_evals=False,
+        log_training_metrics=True,
+        seed=seed,
+        progress_fn=progress_fn,
+        policy_params_fn=policy_params_fn,
+        restore_checkpoint_path=restore_checkpoint_path,
+    )

@@ -1,0 +1,139 @@
+"""The training pipeline: the env's windows, smoke training, kill and resume, export, the NumPy MCA."""
+
+import json
+import os
+import signal
+import subprocess
+import sys
+import time
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxmca import cueing, data
+from jaxmca.deploy import NumpyMCA, PolicyFileError
+from jaxmca.env import MotionCueingEnv, rollout_drives, wrap_for_training
+from safety import limit_violations
+
+ROOT = os.path.join(os.path.dirname(__file__), "..")
+
+
+@pytest.fixture(scope="module")
+def validation_refs():
+    return np.stack([log.cues for log in data.simulate_split("validation")])
+
+
+def test_consecutive_episodes_see_different_windows(validation_refs):
+    env = wrap_for_training(MotionCueingEnv(validation_refs, window_steps=50))
+    state = jax.jit(env.reset)(jax.random.split(jax.random.PRNGKey(3), 4))
+    step = jax.jit(env.step)
+    windows = [(np.asarray(state.pipeline_state.drive), np.asarray(state.pipeline_state.t))]
+    for k in range(1, 151):
+        state = step(state, jnp.zeros((4, 6)))
+        assert bool(np.all(np.asarray(state.done) == (k % 50 == 0)))
+        if k % 50 == 0:
+            windows.append((np.asarray(state.pipeline_state.drive), np.asarray(state.pipeline_state.t)))
+            np.testing.assert_allclose(np.asarray(state.pipeline_state.platform.qd_rad_s), 0.0)  # back at rest
+    starts = {(int(d), int(t)) for drives, times in windows for d, t in zip(drives, times)}
+    assert len(starts) == 4 * len(windows)  # every env, every episode: a new window
+    assert np.all(np.isfinite(np.asarray(state.obs)))
+    total = sum(np.asarray(state.metrics[f"reward/{k}"]) for k in ("f", "omega", "r"))
+    np.testing.assert_allclose(np.asarray(state.reward), total, rtol=1e-6)
+
+
+def test_zero_policy_holds_still_and_scores_the_zero_motion_j(validation_refs):
+    env = MotionCueingEnv(validation_refs, window_steps=50)
+    felt, q, _ = rollout_drives(env, lambda obs: jnp.zeros((obs.shape[0], 6)), validation_refs[:2, :500])
+    np.testing.assert_allclose(np.asarray(q), np.broadcast_to(env.robot.q_neutral_rad, q.shape), atol=1e-12)
+    np.testing.assert_allclose(np.asarray(felt)[..., :3], np.broadcast_to([0, 0, 9.81], felt[..., :3].shape), atol=1e-9)
+
+
+def train_cmd(out, *extra):
+    return [sys.executable, "-m", "jaxmca.train", "--preset", "smoke", "--out", str(out), "--no-progress", *extra]
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    out = tmp_path_factory.mktemp("smoke")
+    subprocess.run(train_cmd(out), check=True, cwd=ROOT, timeout=600, capture_output=True)
+    return out
+
+
+def test_smoke_training_writes_run_folder_and_policy(smoke_run):
+    summary = json.loads((smoke_run / "summary.json").read_text())
+    assert summary["total_steps"] >= 6144
+    records = [json.loads(line) for line in (smoke_run / "metrics.jsonl").read_text().splitlines()]
+    assert [r["step"] for r in records] == sorted({r["step"] for r in records}) and len(records) >= 3
+    assert all(np.isfinite(r["test_J"]) for r in records)
+    assert summary["test_J"] == min(r["test_J"] for r in records)
+    mca = NumpyMCA.load(smoke_run / "policy.npz")
+    assert mca.metadata["step"] == summary["step"]
+
+
+def test_numpy_mca_matches_the_jax_policy_rollout(smoke_run, validation_refs):
+    """Same policy, same drive, JAX rollout vs NumPy MCA. The untrained smoke policy drives the platform
+    into a chaotic regime where float64 rounding (1e-16) grows about 1e5-fold per 100 steps, so the
+    horizon here is 350 steps; a trained, stable policy is compared over 1000 (the shipped-policy test)."""
+    from brax.training.agents.ppo import checkpoint as brax_checkpoint
+
+    from jaxmca import ppo
+
+    config = json.loads((smoke_run / "config.json").read_text())
+    step = json.loads((smoke_run / "best.json").read_text())["step"]
+    ppo_config = ppo.PPOConfig.from_dict(config["ppo"])
+    policy = brax_checkpoint.load_policy(smoke_run / "checkpoints" / f"{step:012d}", ppo.network_factory(ppo_config))
+    refs = validation_refs[:1, :350]
+    env = MotionCueingEnv(validation_refs, window_steps=50)
+    _, q_jax, _ = rollout_drives(env, lambda obs: policy(obs, jax.random.PRNGKey(0))[0], refs)
+    mca = NumpyMCA.load(smoke_run / "policy.npz")
+    q_np, _ = mca.run_drive(refs[0, :, :3], refs[0, :, 3:])
+    assert np.abs(np.asarray(q_jax[0]) - q_np).max() <= 1e-4
+    assert np.ptp(q_np, axis=0).max() > 1e-3  # the policy really moves the platform
+
+
+def test_numpy_mca_is_safe_for_any_reference(smoke_run, rng):
+    mca = NumpyMCA.load(smoke_run / "policy.npz")
+    q = [mca.state.q_rad]
+    for k in range(600):
+        f = rng.normal(size=3) * 10.0 ** rng.uniform(0, 30)
+        w = rng.normal(size=3)
+        if k % 7 == 0:
+            f[k % 3] = [np.nan, np.inf, -np.inf][k % 3]
+        q.append(mca.step(f, w).q_rad)
+    assert limit_violations(mca.robot, mca.config.dt_s, np.array(q)) == 0
+
+
+def test_bad_policy_files_are_refused_clearly(smoke_run, tmp_path):
+    good = (smoke_run / "policy.npz").read_bytes()
+    truncated = tmp_path / "truncated.npz"
+    truncated.write_bytes(good[: len(good) // 2])
+    with pytest.raises(PolicyFileError, match="truncated.npz: not a readable policy file"):
+        NumpyMCA.load(truncated)
+    with np.load(smoke_run / "policy.npz") as z:
+        files = dict(z)
+    np.savez(tmp_path / "old.npz", **(files | {"layout_version": np.array(cueing.OBSERVATION_LAYOUT_VERSION + 1)}))
+    with pytest.raises(PolicyFileError, match="old.npz: observation layout version"):
+        NumpyMCA.load(tmp_path / "old.npz")
+    np.savez(tmp_path / "partial.npz", **{k: v for k, v in files.items() if k != "obs_std"})
+    with pytest.raises(PolicyFileError, match="missing entry 'obs_std'"):
+        NumpyMCA.load(tmp_path / "partial.npz")
+
+
+def test_killed_run_resumes_to_the_full_step_count(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen(train_cmd(out, "--steps", "12288"), cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    deadline = time.time() + 300
+    while time.time() < deadline and len([n for n in os.listdir(out / "checkpoints")] if (out / "checkpoints").exists() else []) < 2:
+        time.sleep(0.2)
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    steps_before = sorted(int(n) for n in os.listdir(out / "checkpoints") if n.isdigit())
+    assert len(steps_before) >= 2 and steps_before[-1] < 12288
+    subprocess.run(train_cmd(out, "--resume"), check=True, cwd=ROOT, timeout=600, capture_output=True)
+    summary = json.loads((out / "summary.json").read_text())
+    assert summary["total_steps"] >= 12288
+    steps = [json.loads(line)["step"] for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert steps == sorted(set(steps))  # nothing evaluated twice
+    assert (out / "policy.npz").exists()
