@@ -36,12 +36,15 @@ class PPOConfig:
     distribution: str = "normal"
     """'normal': Gaussian with a learnt state-independent log-std (as SB3), the platform clips actions
     to [-1, 1]; 'tanh_normal': Brax's tanh-squashed Gaussian."""
-    init_noise_std: float = 0.1
+    init_noise_std: float = 0.02
     """Initial action noise of the 'normal' policy (jerk and angular acceleration are integrated, so
     large exploration noise drives the platform into its limits at once)."""
+    obs_std_eps: float = 0.01
+    """Added to the running observation variance (the observations are pre-scaled to order 1): keeps
+    entries that barely vary early on (the platform at rest) from being blown up when they do."""
     num_evals: int = 10
-    window_steps: int = 500
-    """Steps of one reference window (an episode), 6 s at the default."""
+    window_steps: int = 300
+    """Steps of one reference window (an episode), 3.6 s at the default."""
 
     def __post_init__(self):
         per_update = self.batch_size * self.num_minibatches
@@ -175,6 +178,7 @@ def train(env, config: PPOConfig, num_timesteps: int, seed: int, progress_fn, po
         max_grad_norm=config.max_grad_norm,
         reward_scaling=config.reward_scaling,
         normalize_observations=True,
+        normalize_observations_std_eps=config.obs_std_eps,
         network_factory=network_factory(config),
         num_evals=config.num_evals,
         run_evals=False,

@@ -137,3 +137,16 @@ def test_killed_run_resumes_to_the_full_step_count(tmp_path):
     steps = [json.loads(line)["step"] for line in (out / "metrics.jsonl").read_text().splitlines()]
     assert steps == sorted(set(steps))  # nothing evaluated twice
     assert (out / "policy.npz").exists()
+
+
+def test_evaluate_reports_j_per_drive_against_zero_motion(smoke_run, tmp_path):
+    from jaxmca import evaluate, metrics
+
+    logs = data.simulate_split("validation")[:2]
+    rows = evaluate.evaluate(NumpyMCA.load(smoke_run / "policy.npz"), logs, str(tmp_path))
+    assert [r["drive"] for r in rows] == [log.name for log in logs]
+    for row, log in zip(rows, logs):
+        assert np.isfinite(row["J"])
+        assert row["J_zero_motion"] == pytest.approx(float(metrics.objective(log.cues, evaluate.zero_motion(log.cues))))
+        assert (tmp_path / log.name.replace(".csv", ".png")).exists()
+    assert evaluate.table(rows).count("\n") == len(rows) + 1
