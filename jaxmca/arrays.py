@@ -38,7 +38,7 @@ def matmul(a, b, xp):
 def matvec(a, v, xp):
     """Matrix-vector product ``a @ v`` over the last axes, broadcasting the leading ones."""
     if xp is np:
-        return (a @ v[..., None])[..., 0]
+        return a @ v if a.ndim == 2 and v.ndim == 1 else (a @ v[..., None])[..., 0]
     return (a * v[..., None, :]).sum(axis=-1)
 
 

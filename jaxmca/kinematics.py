@@ -85,7 +85,7 @@ def head_pose_and_jacobian(robot: Robot, q, xp=np):
     from the frames, with s_i the joint sign.
     """
     frames, head = joint_frames(robot, q, xp)
-    base = xp.zeros_like(head) + _EYE4
+    base = _EYE4 if head.ndim == 2 else xp.zeros_like(head) + _EYE4  # frame 0: the base
     parents = stack([base] + frames[:5], -3, xp)  # frames 0..5, (..., 6, 4, 4)
     z_axes = parents[..., :3, 2]
     origins = parents[..., :3, 3]

@@ -23,6 +23,9 @@ class PPOConfig:
     num_minibatches: int = 8
     num_updates_per_batch: int = 4
     learning_rate: float = 3e-4
+    adaptive_kl: float | None = 0.01
+    """Target KL per update for Brax's adaptive learning rate (None: fixed rate). With the small
+    exploration noise a fixed rate moves the policy far (KL near 1) in one update."""
     discounting: float = 0.995
     gae_lambda: float = 0.95
     clipping_epsilon: float = 0.2
@@ -86,6 +89,7 @@ ACTIVATIONS = {"tanh", "relu", "swish"}
 # max_grad_norm 0.5).
 PRESETS["paper"] = dict(
     num_timesteps=100_000_000,
+    adaptive_kl=None,
     num_envs=256,
     unroll_length=32,
     batch_size=32,
@@ -124,7 +128,7 @@ PRESETS["smoke"] = dict(
 def preset(name: str, **overrides) -> PPOConfig:
     if name not in PRESETS:
         raise ValueError(f"unknown preset {name!r}; choose one of {', '.join(PRESETS)}")
-    return PPOConfig(**(PRESETS[name] | overrides))
+    return PPOConfig.from_dict(PRESETS[name] | overrides)
 
 
 def activation_fn(name: str):
@@ -170,6 +174,8 @@ def train(env, config: PPOConfig, num_timesteps: int, seed: int, progress_fn, po
         num_minibatches=config.num_minibatches,
         num_updates_per_batch=config.num_updates_per_batch,
         learning_rate=config.learning_rate,
+        learning_rate_schedule=None if config.adaptive_kl is None else "ADAPTIVE_KL",
+        desired_kl=0.01 if config.adaptive_kl is None else config.adaptive_kl,
         discounting=config.discounting,
         gae_lambda=config.gae_lambda,
         clipping_epsilon=config.clipping_epsilon,

@@ -173,11 +173,20 @@ def main(argv=None) -> int:
     parser.add_argument("--data", default=None, help="a folder written by `python -m jaxmca.data generate` (default: generate in memory)")
     parser.add_argument("--out", default="runs/default", help="run folder")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
+    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="override a PPOConfig field, e.g. --set gae_lambda=0.99")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     weights = read_reward_weights(args.reward_weights) if args.reward_weights else RewardWeights()
     overrides = {} if args.steps is None else {"num_timesteps": args.steps}
-    config = preset(args.preset, **overrides)
+    for item in args.set:
+        name, sep, value = item.partition("=")
+        if not sep:
+            parser.error(f"--set {item!r}: expected FIELD=VALUE")
+        overrides[name] = json.loads(value)
+    try:
+        config = preset(args.preset, **overrides)
+    except (TypeError, ValueError) as e:
+        parser.error(str(e))
     summary = run(args.out, config, weights, args.seed, args.data, args.resume, progress=not args.no_progress)
     print(json.dumps(summary, indent=2))
     return 0

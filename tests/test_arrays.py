@@ -36,3 +36,10 @@ def test_rotation_helpers_against_scipy(rng):
         a, b = rng.normal(size=(10, 3)), rng.normal(size=(10, 3))
         np.testing.assert_allclose(so3.cross(xp.asarray(a), xp.asarray(b), xp), np.cross(a, b), atol=1e-12)
         np.testing.assert_allclose(so3.skew(xp.asarray(a), xp) @ b[..., None], np.cross(a, b)[..., None], atol=1e-12)
+
+
+def test_matvec_broadcasts_a_single_matrix_over_vectors(rng):
+    a, v = rng.normal(size=(3, 3)), rng.normal(size=(3, 3))  # three vectors, not a matrix
+    expected = v @ a.T
+    np.testing.assert_allclose(arrays.matvec(a, v, np), expected, atol=1e-12)
+    np.testing.assert_allclose(arrays.matvec(a, v, jnp), expected, atol=1e-12)
