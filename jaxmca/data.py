@@ -20,9 +20,10 @@ import json
 import math
 import os
 import sys
-import tempfile
 
 import numpy as np
+
+from jaxmca.files import atomic_path
 
 DT_S = 0.012
 CUE_COLUMNS = ("f_x", "f_y", "f_z", "omega_x", "omega_y", "omega_z")
@@ -161,17 +162,9 @@ def write_csv(path, log: CueLog) -> None:
     path = os.fspath(path)
     names = list(HEADER) + list(log.extras)
     table = np.column_stack([log.time_s, log.f_m_s2, log.omega_rad_s] + [log.extras[k] for k in log.extras])
-    directory = os.path.dirname(os.path.abspath(path))
-    os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=directory, prefix=".tmp-", suffix=".csv")
-    try:
-        with os.fdopen(fd, "w", newline="") as f:
-            f.write(",".join(names) + "\n")
-            np.savetxt(f, table, fmt="%.6f", delimiter=",")
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
+    with atomic_path(path, ".csv") as tmp, open(tmp, "w", newline="") as f:
+        f.write(",".join(names) + "\n")
+        np.savetxt(f, table, fmt="%.6f", delimiter=",")
 
 
 # ------------------------------------------------------------------------------------- resampling

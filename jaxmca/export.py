@@ -7,16 +7,15 @@
 from __future__ import annotations
 
 import argparse
-import dataclasses
 import json
 import os
 import sys
-import tempfile
 
 import numpy as np
 
 from jaxmca import cueing
 from jaxmca.deploy import FORMAT, LIMIT_FIELDS, PLATFORM_FIELDS, ROBOT_FIELDS
+from jaxmca.files import atomic_path
 from jaxmca.platform import PlatformConfig
 from jaxmca.robot import kr500
 
@@ -60,16 +59,8 @@ def policy_arrays(params, activation: str, distribution: str, robot=None, config
 
 def write_npz(path, arrays: dict) -> None:
     """Atomic write: the file appears whole or not at all."""
-    directory = os.path.dirname(os.path.abspath(os.fspath(path)))
-    os.makedirs(directory, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(dir=directory, suffix=".npz")
-    os.close(fd)
-    try:
+    with atomic_path(path, ".npz") as tmp:
         np.savez(tmp, **arrays)
-        os.replace(tmp, path)
-    except BaseException:
-        os.unlink(tmp)
-        raise
 
 
 def export_run(run_dir, step=None, out=None) -> str:

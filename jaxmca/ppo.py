@@ -16,10 +16,10 @@ PRESETS: dict[str, dict] = {}
 class PPOConfig:
     """Brax PPO hyperparameters plus the network and the environment window."""
 
-    num_timesteps: int = 5_000_000
-    num_envs: int = 1024
-    unroll_length: int = 32
-    batch_size: int = 256
+    num_timesteps: int = 20_000_000
+    num_envs: int = 256
+    unroll_length: int = 16
+    batch_size: int = 64
     num_minibatches: int = 8
     num_updates_per_batch: int = 4
     learning_rate: float = 3e-4
@@ -39,13 +39,13 @@ class PPOConfig:
     distribution: str = "normal"
     """'normal': Gaussian with a learnt state-independent log-std (as SB3), the platform clips actions
     to [-1, 1]; 'tanh_normal': Brax's tanh-squashed Gaussian."""
-    init_noise_std: float = 0.02
+    init_noise_std: float = 0.1
     """Initial action noise of the 'normal' policy (jerk and angular acceleration are integrated, so
     large exploration noise drives the platform into its limits at once)."""
     obs_std_eps: float = 0.01
     """Added to the running observation variance (the observations are pre-scaled to order 1): keeps
     entries that barely vary early on (the platform at rest) from being blown up when they do."""
-    num_evals: int = 10
+    num_evals: int = 20
     window_steps: int = 300
     """Steps of one reference window (an episode), 3.6 s at the default."""
 
@@ -108,7 +108,8 @@ PRESETS["paper"] = dict(
     activation="tanh",
     num_evals=50,
 )
-# What reached the best test J soonest on the 2-core CPU (comparison in BENCHMARKS.md).
+# What reached the best test J soonest on the 2-core CPU (comparison in BENCHMARKS.md): small updates
+# (8,192 transitions) on 256 envs learn far more per sample than 65,536-transition updates.
 PRESETS["default"] = dict()
 # Seconds, for CI: a few updates of tiny nets.
 PRESETS["smoke"] = dict(
@@ -158,7 +159,6 @@ def network_factory(config: PPOConfig):
 
 def train(env, config: PPOConfig, num_timesteps: int, seed: int, progress_fn, policy_params_fn, restore_checkpoint_path=None):
     """Run ``brax.training.agents.ppo.train`` on ``env`` with this config; returns (make_policy, params, metrics)."""
-    from brax.training.acme import running_statistics  # noqa: F401  (brax normalises observations)
     from brax.training.agents.ppo import train as brax_ppo
 
     from jaxmca.env import wrap_for_training

@@ -16,6 +16,8 @@ DT_S = 0.012
 RAMP_ACC_M_S2 = 2.5
 CURVATURE_RATE_1_M_S = 0.3  # fast enough for the tightest slalom
 HOLD_BRAKE = 0.3  # brake pedal that holds a stopped car
+STEER_NOISE_1_M = 4e-4  # amplitude of the driver's small steering corrections (curvature)
+SPEED_NOISE_M_S = 0.3  # amplitude of the driver's speed-keeping wander
 
 
 @dataclasses.dataclass
@@ -170,14 +172,26 @@ def _rate_limited(values, max_step, free):
     return np.asarray(out)
 
 
-def _join(segments, n_steps, dt):
+def _wander(rng, n, dt, amplitude, periods_s=(1.5, 3.0, 7.0)):
+    """A smooth random signal (n,): a sum of sines with random phases, peak about ``amplitude``."""
+    t = np.arange(n) * dt
+    waves = [np.sin(2 * np.pi * t / (p * rng.uniform(0.8, 1.25)) + rng.uniform(0, 2 * np.pi)) for p in periods_s]
+    return amplitude * np.sum(waves, axis=0) / len(periods_s)
+
+
+def _join(segments, n_steps, dt, rng):
     """Concatenate segments and cut to n_steps; speed targets change at most ``RAMP_ACC_M_S2`` outside
-    the pedal overrides, curvature at most ``CURVATURE_RATE_1_M_S``, so every join is continuous."""
+    the pedal overrides, curvature at most ``CURVATURE_RATE_1_M_S``, so every join is continuous. The
+    driver is human: small steering corrections and speed wander (``STEER_NOISE_1_M``,
+    ``SPEED_NOISE_M_S``) ride on the targets, so no cue channel of a drive is exactly flat."""
     fields = {
         f: np.concatenate([getattr(seg, f) for seg in segments])[:n_steps]
         for f in ("speed_m_s", "curvature_1_m", "throttle_override", "brake_override")
     }
     free = (fields["throttle_override"] < 0) & (fields["brake_override"] < 0)
+    moving = fields["speed_m_s"] > 0.5
+    fields["speed_m_s"] = fields["speed_m_s"] + np.where(free & moving, _wander(rng, n_steps, dt, SPEED_NOISE_M_S), 0.0)
+    fields["curvature_1_m"] = fields["curvature_1_m"] + _wander(rng, n_steps, dt, STEER_NOISE_1_M)
     fields["speed_m_s"] = _rate_limited(np.r_[0.0, fields["speed_m_s"]], RAMP_ACC_M_S2 * dt, np.r_[True, free])[1:]
     fields["curvature_1_m"] = _rate_limited(
         np.r_[0.0, fields["curvature_1_m"]], CURVATURE_RATE_1_M_S * dt, np.ones(n_steps + 1, dtype=bool)
@@ -202,4 +216,4 @@ def drive(seed: int, duration_s: float, kinds=None, dt=DT_S):
         segments.append(seg)
         total += len(seg)
         speed = seg.speed_m_s[-1]
-    return _join(segments, n_steps, dt)
+    return _join(segments, n_steps, dt, rng)

@@ -1,0 +1,52 @@
+"""The shipped policy: better than holding still on every validation drive and on real data; NumPy and
+JAX agree on it over 1000 steps."""
+
+import os
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxmca import evaluate
+from jaxmca.deploy import NumpyMCA
+from jaxmca.env import MotionCueingEnv, rollout_drives
+from safety import limit_violations
+
+SHIPPED = os.path.join(os.path.dirname(__file__), "..", "policies", "kr500.npz")
+
+
+@pytest.fixture(scope="module")
+def mca():
+    return NumpyMCA.load(SHIPPED)
+
+
+@pytest.fixture(scope="module")
+def drives():
+    return evaluate.drives(None)
+
+
+def test_shipped_policy_beats_zero_motion_everywhere(mca, drives):
+    rows = evaluate.evaluate(mca, drives)
+    assert len(rows) == 16  # 15 validation drives and comma2k19
+    worse = [r for r in rows if not r["J"] < r["J_zero_motion"]]
+    assert not worse, evaluate.table(worse)
+
+
+def test_numpy_mca_and_jax_env_agree_on_the_shipped_policy(mca, drives):
+    """The same network evaluated in JAX inside the env's rollout, against the NumPy MCA: 1000 steps."""
+
+    def jax_policy(obs):
+        x = (obs - mca.obs_mean) / mca.obs_std
+        for i, (w, b) in enumerate(mca.layers):
+            x = x @ w + b
+            x = jnp.tanh(x) if i < len(mca.layers) - 1 else x
+        return x
+
+    refs = drives[0].cues[None, :1000]
+    env = MotionCueingEnv(np.concatenate([refs] * 2, axis=1), window_steps=50)
+    _, q_jax, _ = jax.jit(lambda r: rollout_drives(env, jax_policy, r))(jnp.asarray(refs))
+    q_np, _ = mca.run_drive(refs[0, :, :3], refs[0, :, 3:])
+    assert np.abs(np.asarray(q_jax[0]) - q_np).max() <= 1e-4
+    assert np.ptp(q_np, axis=0).max() > 0.01
+    assert limit_violations(mca.robot, mca.config.dt_s, np.vstack([mca.robot.q_neutral_rad, q_np])) == 0
