@@ -6,7 +6,7 @@ import sys
 SCRIPT = """
 import sys
 import numpy as np
-from jaxmca import platform
+from jaxmca import platform, deploy, cueing, metrics, evaluate, data
 from jaxmca.robot import kr500
 robot, config = kr500(), platform.PlatformConfig()
 state, out = platform.step_jerk(robot, config, platform.initial_state(robot, config), np.zeros(6))
@@ -15,6 +15,6 @@ print(",".join(loaded) or "none")
 """
 
 
-def test_platform_and_kinematics_import_without_jax():
+def test_deployment_modules_import_without_jax():
     out = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True, timeout=120, check=True)
     assert out.stdout.strip().splitlines()[-1] == "none"
