@@ -7,7 +7,8 @@ Prints Markdown rows for BENCHMARKS.md and writes the figures as JSON (--json).
 
 - JAX: ``jit(vmap(scan(step_jerk)))`` over 1, 256 and 4096 envs in float32 (as training runs it);
   steps/s = envs * steps / wall time, after a warm-up call.
-- NumPy: one ``platform.step_jerk`` call at a time in float64 (as deployment runs it), median and p99.
+- NumPy: one ``platform.step_jerk`` call at a time in float64 (as deployment runs it), median and p99,
+  for the default 2 DLS iterations and for 1.
 - Fuzz: float64 JAX (a subprocess with JAX_ENABLE_X64=1), 4096 envs per batch, for each input kind;
   every emitted joint trajectory is checked from finite differences of q alone (tolerance 1e-9).
 """
@@ -49,11 +50,11 @@ def jax_throughput(n_envs: int, n_steps: int = 100, repeats: int = 5) -> float:
     return n_envs * n_steps / best
 
 
-def numpy_step_times_us(n_steps: int = 20000) -> np.ndarray:
+def numpy_step_times_us(n_steps: int = 20000, ik_iterations: int = 2) -> np.ndarray:
     from jaxmca import platform as P
     from jaxmca.robot import kr500
 
-    robot, config = kr500(), P.PlatformConfig()
+    robot, config = kr500(), P.PlatformConfig(ik_iterations=ik_iterations)
     rng = np.random.default_rng(0)
     state = P.initial_state(robot, config)
     actions = rng.uniform(-0.2, 0.2, (n_steps, 6))
@@ -175,8 +176,10 @@ def main(argv=None):
     report = {"date": datetime.date.today().isoformat(), "machine": machine(), "jax": jax.__version__}
     if not args.skip_speed:
         report["jax_steps_per_s"] = {n: jax_throughput(n) for n in (1, 256, 4096)}
-        times = numpy_step_times_us()
-        report["numpy_step_us"] = {"median": float(np.median(times)), "p99": float(np.percentile(times, 99))}
+        report["numpy_step_us"] = {}
+        for iterations in (2, 1):
+            times = numpy_step_times_us(ik_iterations=iterations)
+            report["numpy_step_us"][iterations] = {"median": float(np.median(times)), "p99": float(np.percentile(times, 99))}
     if not args.skip_fuzz:
         env = dict(os.environ, JAX_ENABLE_X64="1")
         cmd = [sys.executable, __file__, "--fuzz-worker", "--fuzz-steps", str(args.fuzz_steps)]
@@ -188,8 +191,8 @@ def main(argv=None):
         print("| envs | JAX platform steps/s (float32) |\n|---|---|")
         for n, sps in report["jax_steps_per_s"].items():
             print(f"| {n} | {sps:,.0f} |")
-        t = report["numpy_step_us"]
-        print(f"\nNumPy single step (float64): median {t['median']:.1f} us, p99 {t['p99']:.1f} us")
+        for iterations, t in report["numpy_step_us"].items():
+            print(f"\nNumPy single step (float64, ik_iterations={iterations}): median {t['median']:.1f} us, p99 {t['p99']:.1f} us")
     if "fuzz" in report:
         print("\n| fuzz input kind | steps | violations (q, qdot, qddot, NaN) |\n|---|---|---|")
         for kind, r in report["fuzz"].items():
