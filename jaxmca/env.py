@@ -172,3 +172,12 @@ def rollout_drives(env: MotionCueingEnv, policy, references):
 
     _, (cues, q, reward) = jax.lax.scan(body, start, jnp.swapaxes(references, 0, 1))
     return jnp.swapaxes(cues, 0, 1), jnp.swapaxes(q, 0, 1), jnp.swapaxes(reward, 0, 1)
+
+
+def objective_per_drive(env: MotionCueingEnv, policy, references):
+    """J of a deterministic policy on each of the drives (N, T, 6), all at once: (N,) and the returns (N,)."""
+    from jaxmca import metrics
+
+    references = jnp.asarray(references)
+    felt, _, reward = rollout_drives(env, policy, references)
+    return metrics.objective(references, felt, jnp), jnp.sum(reward, axis=1)

@@ -71,8 +71,8 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
     from brax.training.agents.ppo import checkpoint as brax_checkpoint
     from tqdm import tqdm
 
-    from jaxmca import export, metrics
-    from jaxmca.env import MotionCueingEnv, rollout_drives
+    from jaxmca import export
+    from jaxmca.env import MotionCueingEnv, objective_per_drive
 
     run_dir = os.path.abspath(run_dir)  # orbax wants absolute paths
     os.makedirs(run_dir, exist_ok=True)
@@ -113,8 +113,8 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
 
             def test_rollout(p, refs):
                 policy = make_policy(p, deterministic=True)
-                felt, _, reward = rollout_drives(env, lambda obs: policy(obs, jax.random.PRNGKey(0))[0], refs)
-                return jnp.mean(metrics.objective(refs, felt, jnp)), jnp.mean(jnp.sum(reward, axis=1))
+                j, returns = objective_per_drive(env, lambda obs: policy(obs, jax.random.PRNGKey(0))[0], refs)
+                return jnp.mean(j), jnp.mean(returns)
 
             compiled["rollout"] = jax.jit(test_rollout)
         test_j, test_reward = compiled["rollout"](params, jnp.asarray(test_refs))

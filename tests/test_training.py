@@ -44,10 +44,17 @@ def test_consecutive_episodes_see_different_windows(validation_refs):
 
 
 def test_zero_policy_holds_still_and_scores_the_zero_motion_j(validation_refs):
+    from jaxmca import evaluate, metrics
+    from jaxmca.env import objective_per_drive
+
     env = MotionCueingEnv(validation_refs, window_steps=50)
-    felt, q, _ = rollout_drives(env, lambda obs: jnp.zeros((obs.shape[0], 6)), validation_refs[:2, :500])
+    zero = lambda obs: jnp.zeros((obs.shape[0], 6))  # noqa: E731
+    felt, q, _ = rollout_drives(env, zero, validation_refs[:2, :500])
     np.testing.assert_allclose(np.asarray(q), np.broadcast_to(env.robot.q_neutral_rad, q.shape), atol=1e-12)
     np.testing.assert_allclose(np.asarray(felt)[..., :3], np.broadcast_to([0, 0, 9.81], felt[..., :3].shape), atol=1e-9)
+    j, _ = objective_per_drive(env, zero, validation_refs)  # all 15 validation drives at once
+    expected = [float(metrics.objective(r, evaluate.zero_motion(r))) for r in validation_refs]
+    np.testing.assert_allclose(np.asarray(j), expected, atol=1e-6)
 
 
 def train_cmd(out, *extra):
