@@ -15,7 +15,6 @@ from jaxmca.robot import Robot
 OBSERVATION_LAYOUT_VERSION = 1
 """Bump when ``observation`` changes; a policy file of another version is refused."""
 
-OBSERVATION_SIZE = 42
 OBSERVATION_FIELDS = (
     ("f_ref", 3),  # m/s^2, minus (0, 0, g)
     ("omega_ref", 3),  # rad/s
@@ -29,6 +28,8 @@ OBSERVATION_FIELDS = (
     ("f_felt", 3),  # m/s^2, minus (0, 0, g)
     ("omega_felt", 3),  # rad/s
 )
+"""The observation's parts, in order, with their sizes (what ``observation`` concatenates)."""
+OBSERVATION_SIZE = sum(size for _, size in OBSERVATION_FIELDS)
 GRAVITY_C = (0.0, 0.0, 9.81)
 
 

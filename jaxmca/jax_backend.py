@@ -23,7 +23,6 @@ step_jerk = functools.partial(platform.step_jerk, xp=jnp)
 step_pose = functools.partial(platform.step_pose, xp=jnp)
 step_joint_acc = functools.partial(platform.step_joint_acc, xp=jnp)
 head_pose = functools.partial(kinematics.head_pose, xp=jnp)
-head_pose_and_jacobian = functools.partial(kinematics.head_pose_and_jacobian, xp=jnp)
 
 
 def rollout_jerk(robot: Robot, config: platform.PlatformConfig, state: platform.PlatformState, actions):

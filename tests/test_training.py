@@ -157,3 +157,10 @@ def test_evaluate_reports_j_per_drive_against_zero_motion(smoke_run, tmp_path):
         assert row["J_zero_motion"] == pytest.approx(float(metrics.objective(log.cues, evaluate.zero_motion(log.cues))))
         assert (tmp_path / log.name.replace(".csv", ".png")).exists()
     assert evaluate.table(rows).count("\n") == len(rows) + 1
+
+
+def test_observation_matches_its_declared_layout(validation_refs):
+    env = MotionCueingEnv(validation_refs, window_steps=50)
+    obs = cueing.observation(env.robot, env.head_origin_m, env._rest, env._rest_felt, validation_refs[0, 0, :3], validation_refs[0, 0, 3:], jnp)
+    assert obs.shape == (cueing.OBSERVATION_SIZE,) == (42,)
+    assert cueing.fixed_scale(env.robot).shape == (cueing.OBSERVATION_SIZE,)
