@@ -21,6 +21,7 @@ import time
 
 import numpy as np
 
+from jaxmca import ppo
 from jaxmca.cueing import RewardWeights
 from jaxmca.ppo import PRESETS, PPOConfig, preset
 
@@ -65,7 +66,7 @@ def checkpoint_steps(run_dir: str) -> list[int]:
 
 def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, data_dir: str | None = None,
         resume: bool = False, progress: bool = True) -> dict:
-    """Train (or resume) into run_dir; returns the summary written to best.json."""
+    """Train (or resume) into run_dir; returns the summary also written to summary.json."""
     import jax
     import jax.numpy as jnp
     from brax.training.agents.ppo import checkpoint as brax_checkpoint
@@ -103,8 +104,7 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
     if resume and os.path.exists(best_path):
         with open(best_path) as f:
             best = json.load(f)
-    ckpt_config = None
-
+    ckpt_config = brax_checkpoint.network_config(env.observation_size, env.action_size, True, ppo.network_factory(config))
     compiled = {}
 
     def evaluate(make_policy, params):
@@ -121,15 +121,10 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
         return float(test_j), float(test_reward)
 
     def policy_params_fn(step, make_policy, params):
-        nonlocal ckpt_config
         global_step = done_steps + int(step)
         if resume and step == 0 and restore is not None:
             return  # the restored checkpoint was evaluated and saved by the run that wrote it
         test_j, test_reward = evaluate(make_policy, params)
-        if ckpt_config is None:
-            from jaxmca import ppo
-
-            ckpt_config = brax_checkpoint.network_config(env.observation_size, env.action_size, True, ppo.network_factory(config))
         brax_checkpoint.save(os.path.join(run_dir, CHECKPOINTS), global_step, params, ckpt_config)
         now = time.perf_counter()
         sps = (global_step - clock["last_step"]) / max(now - clock["last_time"], 1e-9)
@@ -145,8 +140,6 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
                 json.dump(best, f, indent=2)
         bar.update(global_step - bar.n)
         bar.set_postfix(sps=f"{sps:,.0f}", test_J=f"{test_j:.3f}", test_reward=f"{test_reward:.0f}", best_J=f"{best['test_J']:.3f}")
-
-    from jaxmca import ppo
 
     def progress_fn(step, training_metrics):
         """Brax's training metrics (episode returns and reward terms), one line per evaluation."""
