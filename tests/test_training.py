@@ -164,3 +164,21 @@ def test_observation_matches_its_declared_layout(validation_refs):
     obs = cueing.observation(env.robot, env.head_origin_m, env._rest, env._rest_felt, validation_refs[0, 0, :3], validation_refs[0, 0, 3:], jnp)
     assert obs.shape == (cueing.OBSERVATION_SIZE,) == (42,)
     assert cueing.fixed_scale(env.robot).shape == (cueing.OBSERVATION_SIZE,)
+
+
+def test_numpy_mca_closed_loop_measured_joints(smoke_run, validation_refs):
+    """measured_q replaces the model's joints when it is usable, and is ignored otherwise."""
+    ref = validation_refs[0, :60]
+    open_loop, closed = NumpyMCA.load(smoke_run / "policy.npz"), NumpyMCA.load(smoke_run / "policy.npz")
+    for f, w in zip(ref[:, :3], ref[:, 3:]):
+        a = open_loop.step(f, w)
+        b = closed.step(f, w, measured_q=closed.state.q_rad.copy())  # the platform reached the command
+    np.testing.assert_allclose(b.q_rad, a.q_rad, atol=1e-9)
+    for bad in (np.full(6, np.nan), closed.robot.limits.q_max_rad + 0.1, np.zeros(3)):
+        before = closed.state.q_rad.copy()
+        closed._resync(np.asarray(bad))
+        np.testing.assert_array_equal(closed.state.q_rad, before)
+    lagging = closed.state.q_rad - 1e-3
+    closed.step(ref[0, :3], ref[0, 3:], measured_q=lagging)
+    moved = closed.state.q_rad - lagging
+    assert np.all(np.abs(moved) <= closed.robot.limits.qd_max_rad_s * closed.config.dt_s + 1e-12)  # continues from the measurement
