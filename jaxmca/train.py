@@ -3,6 +3,7 @@
     python -m jaxmca.train --out runs/default                  # default preset, generated references
     python -m jaxmca.train --preset smoke --out runs/smoke      # seconds
     python -m jaxmca.train --out runs/default --resume          # continue a killed run
+    python -m jaxmca.train --sweep --out sweeps/default         # the reward-weight sweep (see jaxmca.sweep)
 
 A run folder holds ``config.json`` (everything needed to rebuild the run), ``metrics.jsonl`` (one line
 per evaluation: step, test J, test reward, wall time, steps/s), ``checkpoints/<step>`` (orbax, one per
@@ -65,8 +66,12 @@ def checkpoint_steps(run_dir: str) -> list[int]:
 
 
 def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, data_dir: str | None = None,
-        resume: bool = False, progress: bool = True) -> dict:
-    """Train (or resume) into run_dir; returns the summary also written to summary.json."""
+        resume: bool = False, progress: bool = True, on_evaluation=None) -> dict:
+    """Train (or resume) into run_dir; returns the summary also written to summary.json.
+
+    ``on_evaluation(step, test_J)`` is called after every evaluation (the sweep reports to Optuna there;
+    an exception it raises, such as ``optuna.TrialPruned``, ends the run).
+    """
     import jax
     import jax.numpy as jnp
     from brax.training.agents.ppo import checkpoint as brax_checkpoint
@@ -140,6 +145,8 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
                 json.dump(best, f, indent=2)
         bar.update(global_step - bar.n)
         bar.set_postfix(sps=f"{sps:,.0f}", test_J=f"{test_j:.3f}", test_reward=f"{test_reward:.0f}", best_J=f"{best['test_J']:.3f}")
+        if on_evaluation is not None:
+            on_evaluation(global_step, test_j)
 
     def progress_fn(step, training_metrics):
         """Brax's training metrics (episode returns and reward terms), one line per evaluation."""
@@ -158,6 +165,11 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
 
 
 def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if "--sweep" in argv:  # the reward-weight sweep: its own options (python -m jaxmca.sweep --help)
+        from jaxmca import sweep
+
+        return sweep.main([a for a in argv if a != "--sweep"])
     parser = argparse.ArgumentParser(prog="python -m jaxmca.train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--preset", default="default", choices=sorted(PRESETS))
     parser.add_argument("--steps", type=int, default=None, help="environment steps (default: the preset's)")
