@@ -8,7 +8,9 @@ reports the test J at every evaluation (a MedianPruner stops bad trials early) a
 test J. A diverging trial (NaN) is recorded as failed with the reason; the study goes on. Storage:
 an SQLite file in the sweep folder by default, or any Optuna RDB URL (``--storage``); rerunning with the
 same study name resumes it. ``--workers K`` runs K processes on this machine sharing the study, each
-with XLA limited to one CPU thread.
+with XLA limited to one CPU thread. A worker that dies mid-trial leaves the finished trials intact;
+its trial stops sending heartbeats, is marked failed after ``2 * heartbeat_s`` and is retried once,
+and a rerun of the study finishes the requested number of trials.
 
 Results in the sweep folder: ``best_reward_weights.json`` (for ``python -m jaxmca.train
 --reward-weights``), ``trials.md`` (a table of all trials), and Optuna's plots (optimisation history,
@@ -41,6 +43,7 @@ class SweepConfig:
     seed: int = 0
     storage: str | None = None  # default: sqlite:///<out>/study.db
     prune: bool = True  # MedianPruner on the test J reported at every evaluation
+    heartbeat_s: int = 30  # a RUNNING trial without a heartbeat for 2x this is failed and retried once
 
     @classmethod
     def from_file(cls, path: str) -> "SweepConfig":
@@ -67,9 +70,15 @@ def open_study(config: SweepConfig, out_dir: str, worker: int = 0):
 
     pruner = optuna.pruners.MedianPruner(n_startup_trials=2, n_warmup_steps=1) if config.prune else optuna.pruners.NopPruner()
     try:
+        storage = optuna.storages.RDBStorage(
+            storage_url(config, out_dir),
+            heartbeat_interval=config.heartbeat_s,
+            grace_period=2 * config.heartbeat_s,
+            failed_trial_callback=optuna.storages.RetryFailedTrialCallback(max_retry=1),
+        )
         return optuna.create_study(
             study_name=config.study_name,
-            storage=storage_url(config, out_dir),
+            storage=storage,
             direction="minimize",
             sampler=optuna.samplers.TPESampler(seed=config.seed + worker),
             pruner=pruner,

@@ -36,3 +36,38 @@ def test_bad_sweep_input_fails_before_training(tmp_path):
     with pytest.raises(SystemExit, match="cannot be used"):
         sweep.main(["--storage", "sqlite:////nonexistent-dir/x/study.db", "--out", str(tmp_path / "c"), "--preset", "smoke"])
     assert not (tmp_path / "c" / "trials").exists()
+
+
+def test_killed_worker_leaves_completed_trials_and_a_rerun_finishes(tmp_path):
+    import signal
+    import subprocess
+    import sys
+    import time
+
+    import optuna
+
+    config = tmp_path / "ft.json"
+    config.write_text(json.dumps({"study_name": "ft", "trials": 3, "workers": 1, "preset": "smoke", "prune": False, "heartbeat_s": 2}))
+    out = tmp_path / "ft"
+    cmd = [sys.executable, "-m", "jaxmca.sweep", "--config", str(config), "--out", str(out)]
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    url = f"sqlite:///{out / 'study.db'}"
+    deadline = time.time() + 300
+    states = []
+    while time.time() < deadline:
+        time.sleep(0.5)
+        try:
+            states = [t.state for t in optuna.load_study(study_name="ft", storage=url).trials]
+        except Exception:  # noqa: BLE001  (the study is not created yet)
+            continue
+        if states.count(optuna.trial.TrialState.COMPLETE) >= 1 and states[-1] == optuna.trial.TrialState.RUNNING:
+            break
+    proc.send_signal(signal.SIGKILL)
+    proc.wait()
+    assert optuna.trial.TrialState.COMPLETE in states
+    time.sleep(5)  # past the grace period of the dead worker's heartbeat
+    subprocess.run(cmd, cwd=ROOT, check=True, timeout=600, capture_output=True)
+    trials = optuna.load_study(study_name="ft", storage=url).trials
+    complete = [t for t in trials if t.state == optuna.trial.TrialState.COMPLETE]
+    assert len(complete) == 3  # the requested count, the killed trial not counted twice
+    assert any(t.state == optuna.trial.TrialState.FAIL for t in trials)  # the killed trial, marked failed
