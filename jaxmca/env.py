@@ -110,9 +110,10 @@ class MotionCueingEnv(Env):
         stepped = EnvState(platform, felt, es.drive, es.t + 1, es.window_step + 1, es.rng)
         done = stepped.window_step >= self.window_steps
         nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), self._fresh(es.rng), stepped)
-        metrics = {f"reward/{k}": v for k, v in terms.items()} | {"limited": felt.joint_limited.any().astype(jnp.float32)}
-        reward = terms["f"] + terms["omega"] + terms["r"]
-        done_f = done.astype(jnp.float32)
+        dtype = state.done.dtype  # float32 in training, float64 under jax_enable_x64
+        metrics = {f"reward/{k}": v.astype(dtype) for k, v in terms.items()} | {"limited": felt.joint_limited.any().astype(dtype)}
+        reward = (terms["f"] + terms["omega"] + terms["r"]).astype(dtype)
+        done_f = done.astype(dtype)
         return state.replace(
             pipeline_state=nxt, obs=self._observe(nxt), reward=reward, done=done_f, metrics=metrics, info={"truncation": done_f}
         )

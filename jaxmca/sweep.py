@@ -6,8 +6,8 @@
 Each trial trains an agent with its weights (``jaxmca.train.run``, the same code path as training),
 reports the test J at every evaluation (a MedianPruner stops bad trials early) and returns its best
 test J. A diverging trial (NaN) is recorded as failed with the reason; the study goes on. Storage:
-an SQLite file in the sweep folder by default, or any Optuna RDB URL (``--storage``); rerunning with the
-same study name resumes it. ``--workers K`` runs K processes on this machine sharing the study, each
+an SQLite file in the sweep folder by default, any Optuna RDB URL (``--storage``), or a journal file
+(``--storage journal:PATH``, no heartbeats); rerunning with the same study name resumes it. ``--workers K`` runs K processes on this machine sharing the study, each
 with XLA limited to one CPU thread. A worker that dies mid-trial leaves the finished trials intact;
 its trial stops sending heartbeats, is marked failed after ``2 * heartbeat_s`` and is retried once,
 and a rerun of the study finishes the requested number of trials.
@@ -69,13 +69,19 @@ def open_study(config: SweepConfig, out_dir: str, worker: int = 0):
     import optuna
 
     pruner = optuna.pruners.MedianPruner(n_startup_trials=2, n_warmup_steps=1) if config.prune else optuna.pruners.NopPruner()
+    url = storage_url(config, out_dir)
     try:
-        storage = optuna.storages.RDBStorage(
-            storage_url(config, out_dir),
-            heartbeat_interval=config.heartbeat_s,
-            grace_period=2 * config.heartbeat_s,
-            failed_trial_callback=optuna.storages.RetryFailedTrialCallback(max_retry=1),
-        )
+        if url.startswith("journal:"):  # a journal file: many processes, no database server
+            from optuna.storages.journal import JournalFileBackend
+
+            storage = optuna.storages.JournalStorage(JournalFileBackend(url[len("journal:"):]))
+        else:
+            storage = optuna.storages.RDBStorage(
+                url,
+                heartbeat_interval=config.heartbeat_s,
+                grace_period=2 * config.heartbeat_s,
+                failed_trial_callback=optuna.storages.RetryFailedTrialCallback(max_retry=1),
+            )
         return optuna.create_study(
             study_name=config.study_name,
             storage=storage,
@@ -85,7 +91,7 @@ def open_study(config: SweepConfig, out_dir: str, worker: int = 0):
             load_if_exists=True,
         )
     except Exception as e:  # noqa: BLE001  (any storage backend's connection error)
-        raise SystemExit(f"error: storage {storage_url(config, out_dir)!r} cannot be used: {type(e).__name__}: {e}") from None
+        raise SystemExit(f"error: storage {url!r} cannot be used: {type(e).__name__}: {e}") from None
 
 
 def objective(trial, config: SweepConfig, out_dir: str) -> float:

@@ -71,3 +71,15 @@ def test_killed_worker_leaves_completed_trials_and_a_rerun_finishes(tmp_path):
     complete = [t for t in trials if t.state == optuna.trial.TrialState.COMPLETE]
     assert len(complete) == 3  # the requested count, the killed trial not counted twice
     assert any(t.state == optuna.trial.TrialState.FAIL for t in trials)  # the killed trial, marked failed
+
+
+def test_sweep_on_a_journal_file(tmp_path):
+    """In a subprocess: training runs in float32 (this test session runs JAX in float64)."""
+    import subprocess
+    import sys
+
+    journal = tmp_path / "study.log"
+    args = ["--storage", f"journal:{journal}", "--preset", "smoke", "--trials", "1", "--out", str(tmp_path / "j")]
+    subprocess.run([sys.executable, "-m", "jaxmca.sweep", *args], cwd=ROOT, check=True, timeout=600, capture_output=True)
+    assert journal.stat().st_size > 0
+    assert "| COMPLETE |" in (tmp_path / "j" / "trials.md").read_text()
