@@ -50,21 +50,18 @@ def test_killed_worker_leaves_completed_trials_and_a_rerun_finishes(tmp_path):
     config.write_text(json.dumps({"study_name": "ft", "trials": 3, "workers": 1, "preset": "smoke", "prune": False, "heartbeat_s": 2}))
     out = tmp_path / "ft"
     cmd = [sys.executable, "-m", "jaxmca.sweep", "--config", str(config), "--out", str(out)]
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    url = f"sqlite:///{out / 'study.db'}"
+    log = open(tmp_path / "worker.log", "w")
+    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
+    second_trial = out / "trials" / "0001"  # made when trial 1 starts, after trial 0 finished (one worker)
     deadline = time.time() + 300
-    states = []
-    while time.time() < deadline:
-        time.sleep(0.5)
-        try:
-            states = [t.state for t in optuna.load_study(study_name="ft", storage=url).trials]
-        except Exception:  # noqa: BLE001  (the study is not created yet)
-            continue
-        if states.count(optuna.trial.TrialState.COMPLETE) >= 1 and states[-1] == optuna.trial.TrialState.RUNNING:
-            break
+    while time.time() < deadline and not second_trial.exists() and proc.poll() is None:
+        time.sleep(0.2)
+    time.sleep(1.0)
+    assert proc.poll() is None, (tmp_path / "worker.log").read_text()[-2000:]
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    assert optuna.trial.TrialState.COMPLETE in states
+    log.close()
+    url = f"sqlite:///{out / 'study.db'}"
     time.sleep(5)  # past the grace period of the dead worker's heartbeat
     subprocess.run(cmd, cwd=ROOT, check=True, timeout=600, capture_output=True)
     trials = optuna.load_study(study_name="ft", storage=url).trials
