@@ -17,25 +17,16 @@ import numpy as np
 
 
 def measure(preset_name: str, updates: int) -> float:
-    from brax.training.agents.ppo import train as brax_ppo
-
     from jaxmca import ppo
-    from jaxmca.env import MotionCueingEnv, wrap_for_training
+    from jaxmca.env import MotionCueingEnv
     from jaxmca.train import load_references
 
-    config = ppo.preset(preset_name)
+    config = ppo.preset(preset_name, num_evals=updates + 1)
     train_refs, _ = load_references(None, 0)
     env = MotionCueingEnv(train_refs, window_steps=config.window_steps)
     sps = []
     steps = config.transitions_per_update * (updates + 1)
-    brax_ppo.train(
-        environment=env, num_timesteps=steps, wrap_env_fn=wrap_for_training, episode_length=config.window_steps,
-        num_envs=config.num_envs, unroll_length=config.unroll_length, batch_size=config.batch_size,
-        num_minibatches=config.num_minibatches, num_updates_per_batch=config.num_updates_per_batch,
-        learning_rate=config.learning_rate, discounting=config.discounting, normalize_observations=True,
-        network_factory=ppo.network_factory(config), num_evals=updates + 1, run_evals=False,
-        progress_fn=lambda step, m: sps.append(float(m.get("training/sps", np.nan))),
-    )
+    ppo.train(env, config, steps, 0, lambda step, m: sps.append(float(m.get("training/sps", np.nan))), lambda *a: None)
     return float(np.nanmedian(sps[1:])) if len(sps) > 1 else float("nan")
 
 
