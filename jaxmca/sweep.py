@@ -1,20 +1,26 @@
 """The reward-weight sweep: Optuna TPE over lambda_f, lambda_omega, lambda_r, each trial a training run.
 
-    python -m jaxmca.sweep --out sweeps/default --trials 20 --workers 2 [--preset default] [--steps N]
-    python -m jaxmca.sweep --config sweeps/smoke.json --out sweeps/smoke
+    python -m jaxmca.train --sweep --config sweeps/reward_weights.toml --workers 2
+    python -m jaxmca.train --sweep --config sweeps/smoke.toml --out runs/sweeps/smoke
+    python -m jaxmca.train --sweep --config sweeps/reward_weights.toml --storage postgresql://host/db  # more machines
 
+The TOML config holds the search space (log-uniform ranges), the per-trial preset and budget, the
+sampler seed and the pruner; the command line overrides trials, workers, study, storage, preset, steps.
 Each trial trains an agent with its weights (``jaxmca.train.run``, the same code path as training),
-reports the test J at every evaluation (a MedianPruner stops bad trials early) and returns its best
-test J. A diverging trial (NaN) is recorded as failed with the reason; the study goes on. Storage:
-an SQLite file in the sweep folder by default, any Optuna RDB URL (``--storage``), or a journal file
-(``--storage journal:PATH``, no heartbeats); rerunning with the same study name resumes it. ``--workers K`` runs K processes on this machine sharing the study, each
-with XLA limited to one CPU thread. A worker that dies mid-trial leaves the finished trials intact;
-its trial stops sending heartbeats, is marked failed after ``2 * heartbeat_s`` and is retried once,
-and a rerun of the study finishes the requested number of trials.
+reports the test J at every evaluation (so the pruner can stop bad trials early) and returns its best
+test J. A diverging trial (NaN) is recorded as failed with the reason; the study goes on.
+
+Storage: an SQLite file in the sweep folder by default, any Optuna RDB URL (``--storage``: PostgreSQL,
+MySQL), or a journal file (``--storage journal:PATH``, no heartbeats); rerunning with the same study
+name resumes it and runs only the missing trials. ``--workers K`` runs K processes on this machine
+sharing the study, each with XLA limited to one CPU thread; the same command on another machine with
+the same URL adds workers there. A worker that dies mid-trial leaves the finished trials intact; its
+trial stops sending heartbeats, is marked failed after ``2 * heartbeat_s`` and is retried once, and a
+rerun of the study finishes the requested number of trials.
 
 Results in the sweep folder: ``best_reward_weights.json`` (for ``python -m jaxmca.train
 --reward-weights``), ``trials.md`` (a table of all trials), and Optuna's plots (optimisation history,
-parameter importances, slice) as PNG. ``optuna-dashboard sqlite:///<folder>/study.db`` browses it live.
+parameter importances, slice) as PNG. ``optuna-dashboard <storage URL>`` browses the study live.
 """
 
 from __future__ import annotations
@@ -26,37 +32,88 @@ import math
 import multiprocessing
 import os
 import sys
+import tomllib
 
-SEARCH_SPACE = {"f": (0.1, 10.0), "omega": (0.1, 50.0), "r": (0.05, 20.0)}
-"""Log-uniform ranges of the reward weights (per m/s^2, per rad/s, per m)."""
+DEFAULT_SEARCH_SPACE = {"f": (0.1, 10.0), "omega": (0.1, 50.0), "r": (0.05, 20.0)}
+"""Log-uniform ranges of the reward weights (lambda_f per m/s^2, lambda_omega per rad/s, lambda_r per m)."""
+
+PRUNERS = {"median": {"n_startup_trials", "n_warmup_steps"}, "hyperband": {"min_resource", "reduction_factor"}, "none": set()}
+"""Pruner kinds and the options each takes (Optuna's MedianPruner, HyperbandPruner, NopPruner)."""
 
 
 @dataclasses.dataclass(frozen=True)
 class SweepConfig:
-    """A sweep: what to train per trial and how many trials."""
+    """A sweep: the search space, what to train per trial, the sampler seed, the pruner, the storage.
+
+    ``search_space`` maps a reward weight (``f``, ``omega``, ``r``) or a numeric PPOConfig field to a
+    log-uniform ``(low, high)`` range; ``training`` holds PPOConfig overrides of ``preset`` (the per-trial
+    budget, e.g. ``num_timesteps``). ``seed`` seeds worker i's TPE sampler with ``seed + i`` and every
+    trial's training. ``pruner`` is ``{"kind": "median" | "hyperband" | "none", ...its options}``.
+    """
 
     study_name: str = "reward_weights"
     trials: int = 20
     workers: int = 1
     preset: str = "default"
-    steps: int | None = None
+    training: dict = dataclasses.field(default_factory=dict)
+    search_space: dict = dataclasses.field(default_factory=lambda: dict(DEFAULT_SEARCH_SPACE))
     seed: int = 0
+    pruner: dict = dataclasses.field(default_factory=lambda: {"kind": "median", "n_startup_trials": 2, "n_warmup_steps": 1})
     storage: str | None = None  # default: sqlite:///<out>/study.db
-    prune: bool = True  # MedianPruner on the test J reported at every evaluation
     heartbeat_s: int = 30  # a RUNNING trial without a heartbeat for 2x this is failed and retried once
+
+    def checked(self, source: str = "sweep config") -> "SweepConfig":
+        """This config, or SystemExit naming ``source`` and the offending field."""
+        from jaxmca.cueing import RewardWeights
+        from jaxmca.ppo import PPOConfig, preset
+
+        def fail(message):
+            raise SystemExit(f"error: {source}: {message}")
+
+        if self.trials < 1 or self.workers < 1:
+            fail(f"'trials' ({self.trials}) and 'workers' ({self.workers}) must be >= 1")
+        try:
+            preset(self.preset, **self.training)
+        except (TypeError, ValueError) as e:
+            fail(f"[training] / preset: {e}")
+        ppo_numeric = {f.name for f in dataclasses.fields(PPOConfig) if f.type in ("int", "float", "float | None")}
+        searchable = {f.name for f in dataclasses.fields(RewardWeights)} | ppo_numeric
+        if not self.search_space:
+            fail("[search_space] is empty")
+        for name, bounds in self.search_space.items():
+            if name not in searchable:
+                fail(f"[search_space] unknown parameter {name!r}; known: {', '.join(sorted(searchable))}")
+            if not (isinstance(bounds, (list, tuple)) and len(bounds) == 2 and 0 < bounds[0] < bounds[1]):
+                fail(f"[search_space] {name} = {bounds!r}: expected [low, high] with 0 < low < high (log-uniform)")
+        kind = self.pruner.get("kind")
+        if kind not in PRUNERS:
+            fail(f"[pruner] kind = {kind!r}: choose one of {', '.join(PRUNERS)}")
+        unknown = sorted(set(self.pruner) - {"kind"} - PRUNERS[kind])
+        if unknown:
+            fail(f"[pruner] unknown option(s) {', '.join(unknown)} for kind {kind!r}")
+        return self
 
     @classmethod
     def from_file(cls, path: str) -> "SweepConfig":
+        """Read a TOML sweep config (``sweeps/*.toml``); any error names the file (and line, for syntax)."""
         try:
-            with open(path) as f:
-                values = json.load(f)
-        except (OSError, json.JSONDecodeError) as e:
+            with open(path, "rb") as f:
+                values = tomllib.load(f)
+        except (OSError, tomllib.TOMLDecodeError) as e:
             raise SystemExit(f"error: {path}: cannot read the sweep config: {e}") from None
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(values) - names)
         if unknown:
             raise SystemExit(f"error: {path}: unknown parameter(s) {', '.join(unknown)}; known: {', '.join(sorted(names))}")
-        return cls(**values)
+        return cls(**values).checked(path)
+
+
+def make_pruner(spec: dict):
+    import optuna
+
+    options = {k: v for k, v in spec.items() if k != "kind"}
+    return {"median": optuna.pruners.MedianPruner, "hyperband": optuna.pruners.HyperbandPruner,
+            "none": optuna.pruners.NopPruner}[spec["kind"]](**options)
 
 
 def storage_url(config: SweepConfig, out_dir: str) -> str:
@@ -68,7 +125,6 @@ def open_study(config: SweepConfig, out_dir: str, worker: int = 0):
     Each worker samples with its own seed (``seed + worker``), so workers do not repeat each other."""
     import optuna
 
-    pruner = optuna.pruners.MedianPruner(n_startup_trials=2, n_warmup_steps=1) if config.prune else optuna.pruners.NopPruner()
     url = storage_url(config, out_dir)
     try:
         if url.startswith("journal:"):  # a journal file: many processes, no database server
@@ -80,18 +136,25 @@ def open_study(config: SweepConfig, out_dir: str, worker: int = 0):
                 url,
                 heartbeat_interval=config.heartbeat_s,
                 grace_period=2 * config.heartbeat_s,
-                failed_trial_callback=optuna.storages.RetryFailedTrialCallback(max_retry=1),
+                heartbeat_stale_trial_callback=optuna.storages.RetryHeartbeatStaleTrialCallback(max_retry=1),
             )
         return optuna.create_study(
             study_name=config.study_name,
             storage=storage,
             direction="minimize",
             sampler=optuna.samplers.TPESampler(seed=config.seed + worker),
-            pruner=pruner,
+            pruner=make_pruner(config.pruner),
             load_if_exists=True,
         )
     except Exception as e:  # noqa: BLE001  (any storage backend's connection error)
         raise SystemExit(f"error: storage {url!r} cannot be used: {type(e).__name__}: {e}") from None
+
+
+def reward_weights(params: dict):
+    """The RewardWeights of a trial's parameters (weights not searched keep their defaults)."""
+    from jaxmca.cueing import RewardWeights
+
+    return RewardWeights(**{f.name: params[f.name] for f in dataclasses.fields(RewardWeights) if f.name in params})
 
 
 def objective(trial, config: SweepConfig, out_dir: str) -> float:
@@ -99,10 +162,14 @@ def objective(trial, config: SweepConfig, out_dir: str) -> float:
 
     from jaxmca import train
     from jaxmca.cueing import RewardWeights
-    from jaxmca.ppo import preset
+    from jaxmca.ppo import PPOConfig, preset
 
-    weights = RewardWeights(**{k: trial.suggest_float(k, lo, hi, log=True) for k, (lo, hi) in SEARCH_SPACE.items()})
-    overrides = {} if config.steps is None else {"num_timesteps": config.steps}
+    weight_names = {f.name for f in dataclasses.fields(RewardWeights)}
+    int_fields = {f.name for f in dataclasses.fields(PPOConfig) if f.type == "int"}
+    sampled = {name: trial.suggest_int(name, int(lo), int(hi), log=True) if name in int_fields
+               else trial.suggest_float(name, lo, hi, log=True) for name, (lo, hi) in config.search_space.items()}
+    weights = reward_weights(sampled)
+    overrides = config.training | {k: v for k, v in sampled.items() if k not in weight_names}
 
     def report(step, test_j):
         trial.report(test_j, step)
@@ -112,8 +179,8 @@ def objective(trial, config: SweepConfig, out_dir: str) -> float:
     run_dir = os.path.join(out_dir, "trials", f"{trial.number:04d}")
     try:
         summary = train.run(run_dir, preset(config.preset, **overrides), weights, config.seed, progress=False, on_evaluation=report)
-    except FloatingPointError as e:
-        trial.set_user_attr("fail_reason", str(e))
+    except (FloatingPointError, ValueError) as e:  # divergence, or a sampled PPO config that is invalid
+        trial.set_user_attr("fail_reason", f"{type(e).__name__}: {e}")
         raise
     trial.set_user_attr("run_dir", run_dir)
     return float(summary["test_J"])
@@ -128,7 +195,7 @@ def _finished(study) -> int:
 def _worker(config: SweepConfig, out_dir: str, worker: int, n_trials: int) -> None:
     """One worker process: run its share of the trials (failed trials are recorded and skipped)."""
     study = open_study(config, out_dir, worker)
-    study.optimize(lambda t: objective(t, config, out_dir), n_trials=n_trials, catch=(FloatingPointError,))
+    study.optimize(lambda t: objective(t, config, out_dir), n_trials=n_trials, catch=(FloatingPointError, ValueError))
 
 
 def _single_threaded_env() -> None:
@@ -169,15 +236,16 @@ def write_results(config: SweepConfig, out_dir: str) -> dict:
 
     study = open_study(config, out_dir)
     best = study.best_trial
-    result = {"trial": best.number, "test_J": best.value, "reward_weights": best.params}
+    result = {"trial": best.number, "test_J": best.value, "params": best.params,
+              "reward_weights": dataclasses.asdict(reward_weights(best.params))}
     with open(os.path.join(out_dir, "best_reward_weights.json"), "w") as f:
         json.dump(result, f, indent=2)
-    lines = ["| trial | state | test J | f | omega | r | note |", "|---|---|---|---|---|---|---|"]
+    names = list(config.search_space)
+    lines = ["| trial | state | test J | " + " | ".join(names) + " | note |", "|---" * (len(names) + 4) + "|"]
     for t in study.trials:
-        p = t.params
         value = "" if t.value is None or not math.isfinite(t.value) else f"{t.value:.3f}"
-        note = t.user_attrs.get("fail_reason", "")
-        lines.append(f"| {t.number} | {t.state.name} | {value} | {p.get('f', 0):.3g} | {p.get('omega', 0):.3g} | {p.get('r', 0):.3g} | {note} |")
+        params = " | ".join(f"{t.params[n]:.3g}" if n in t.params else "" for n in names)
+        lines.append(f"| {t.number} | {t.state.name} | {value} | {params} | {t.user_attrs.get('fail_reason', '')} |")
     with open(os.path.join(out_dir, "trials.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
     completed = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
@@ -194,24 +262,24 @@ def write_results(config: SweepConfig, out_dir: str) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m jaxmca.sweep", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--config", default=None, help="JSON file with SweepConfig fields")
-    parser.add_argument("--out", default="sweeps/default")
-    parser.add_argument("--trials", type=int, default=None)
-    parser.add_argument("--workers", type=int, default=None)
-    parser.add_argument("--preset", default=None)
-    parser.add_argument("--steps", type=int, default=None)
-    parser.add_argument("--storage", default=None, help="Optuna storage URL (default: SQLite in --out)")
-    parser.add_argument("--study-name", default=None)
+    parser = argparse.ArgumentParser(prog="python -m jaxmca.train --sweep", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--config", default=None, help="TOML sweep config (sweeps/reward_weights.toml, sweeps/smoke.toml)")
+    parser.add_argument("--out", default=None, help="sweep folder (default: runs/sweeps/<study>)")
+    parser.add_argument("--trials", type=int, default=None, help="trials the study should have finished")
+    parser.add_argument("--workers", type=int, default=None, help="worker processes on this machine")
+    parser.add_argument("--study", default=None, help="study name (rerun the same name to resume)")
+    parser.add_argument("--storage", default=None, help="Optuna RDB URL or journal:PATH (default: SQLite in --out)")
+    parser.add_argument("--preset", default=None, help="PPO preset per trial")
+    parser.add_argument("--steps", type=int, default=None, help="environment steps per trial")
     args = parser.parse_args(argv)
     config = SweepConfig.from_file(args.config) if args.config else SweepConfig()
-    cli = {"trials": args.trials, "workers": args.workers, "preset": args.preset, "steps": args.steps, "storage": args.storage, "study_name": args.study_name}
+    cli = {"trials": args.trials, "workers": args.workers, "preset": args.preset, "storage": args.storage, "study_name": args.study}
     config = dataclasses.replace(config, **{k: v for k, v in cli.items() if v is not None})
-    from jaxmca.ppo import PRESETS
-
-    if config.preset not in PRESETS:
-        raise SystemExit(f"error: unknown preset {config.preset!r}; choose one of {', '.join(PRESETS)}")
-    print(json.dumps(run_sweep(config, args.out), indent=2))
+    if args.steps is not None:
+        config = dataclasses.replace(config, training=config.training | {"num_timesteps": args.steps})
+    config = config.checked("command line" if args.config is None else f"{args.config} (with the command line)")
+    out = args.out or os.path.join("runs", "sweeps", config.study_name)
+    print(json.dumps(run_sweep(config, out), indent=2))
     return 0
 
 

@@ -1,5 +1,7 @@
-"""The reward-weight sweep: a smoke sweep with two workers on SQLite, and bad input failing at once."""
+"""The reward-weight sweep: smoke sweeps with two workers on SQLite and on a real PostgreSQL server,
+a killed worker, a journal file, and bad input failing at once."""
 
+import importlib.util
 import json
 import os
 
@@ -8,11 +10,12 @@ import pytest
 from jaxmca import sweep, train
 
 ROOT = os.path.join(os.path.dirname(__file__), "..")
+SMOKE = os.path.join(ROOT, "sweeps", "smoke.toml")
 
 
 def test_smoke_sweep_with_two_workers(tmp_path):
     out = tmp_path / "sweep"
-    assert train.main(["--sweep", "--config", os.path.join(ROOT, "sweeps", "smoke.json"), "--out", str(out)]) == 0
+    assert train.main(["--sweep", "--config", SMOKE, "--out", str(out)]) == 0
     rows = [line for line in (out / "trials.md").read_text().splitlines()[2:]]
     assert len(rows) == 4 and all("| COMPLETE |" in r for r in rows)
     weights = {tuple(r.split("|")[4:7]) for r in rows}
@@ -22,20 +25,53 @@ def test_smoke_sweep_with_two_workers(tmp_path):
     for plot in ("optimization_history", "slice", "param_importances"):
         assert (out / f"{plot}.png").stat().st_size > 5_000
     # Rerunning the same study with the same trial count resumes it: nothing more to do.
-    assert sweep.main(["--config", os.path.join(ROOT, "sweeps", "smoke.json"), "--out", str(out)]) == 0
+    assert sweep.main(["--config", SMOKE, "--out", str(out)]) == 0
     assert len((out / "trials.md").read_text().splitlines()) == 6
 
 
 def test_bad_sweep_input_fails_before_training(tmp_path):
-    with pytest.raises(SystemExit, match="cannot read the sweep config"):
-        sweep.main(["--config", str(tmp_path / "missing.json"), "--out", str(tmp_path / "a")])
-    bad = tmp_path / "bad.json"
-    bad.write_text(json.dumps({"trails": 3}))
-    with pytest.raises(SystemExit, match="unknown parameter\\(s\\) trails"):
-        sweep.main(["--config", str(bad), "--out", str(tmp_path / "b")])
-    with pytest.raises(SystemExit, match="cannot be used"):
-        sweep.main(["--storage", "sqlite:////nonexistent-dir/x/study.db", "--out", str(tmp_path / "c"), "--preset", "smoke"])
-    assert not (tmp_path / "c" / "trials").exists()
+    with pytest.raises(SystemExit, match="missing.toml: cannot read the sweep config"):
+        sweep.main(["--config", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "a")])
+    cases = {
+        'trials = 3\nworkers = = 2\n': r"syntax.toml: cannot read the sweep config: .*line 2",
+        'trails = 3\n': r"unknown parameter\(s\) trails",
+        '[search_space]\nlambda_f = [0.1, 10.0]\n': r"\[search_space\] unknown parameter 'lambda_f'",
+        '[search_space]\nf = [10.0, 0.1]\n': r"\[search_space\] f = \[10.0, 0.1\]: expected \[low, high\]",
+        '[pruner]\nkind = "asha"\n': r"\[pruner\] kind = 'asha'",
+        '[pruner]\nkind = "median"\nwarmup = 3\n': r"\[pruner\] unknown option\(s\) warmup",
+        '[training]\nnum_envz = 8\n': r"\[training\] / preset: .*num_envz",
+    }
+    for i, (text, message) in enumerate(cases.items()):
+        path = tmp_path / ("syntax.toml" if i == 0 else f"bad{i}.toml")
+        path.write_text(text)
+        with pytest.raises(SystemExit, match=message):
+            sweep.main(["--config", str(path), "--out", str(tmp_path / f"out{i}")])
+        assert not (tmp_path / f"out{i}").exists()
+    for url in ("sqlite:////nonexistent-dir/x/study.db", "postgresql+psycopg2://nobody@127.0.0.1:1/none"):
+        with pytest.raises(SystemExit, match="cannot be used"):
+            sweep.main(["--storage", url, "--out", str(tmp_path / "c"), "--preset", "smoke"])
+        assert not (tmp_path / "c" / "trials").exists()
+
+
+def test_search_space_may_hold_ppo_knobs(tmp_path, monkeypatch):
+    """A PPOConfig field in the search space reaches the trial's training config; weights not searched keep defaults."""
+    import optuna
+
+    seen = {}
+
+    def fake_run(run_dir, config, weights, seed, **kwargs):
+        seen.update(config=config, weights=weights, seed=seed)
+        return {"test_J": 1.0}
+
+    monkeypatch.setattr(train, "run", fake_run)
+    config = sweep.SweepConfig(preset="smoke", training={"num_timesteps": 1234}, seed=7,
+                               search_space={"omega": [1.0, 2.0], "learning_rate": [1e-4, 1e-3], "unroll_length": [4, 16]}).checked()
+    study = optuna.create_study()
+    study.optimize(lambda t: sweep.objective(t, config, str(tmp_path)), n_trials=1)
+    params = study.best_trial.params
+    assert seen["config"].learning_rate == params["learning_rate"] and seen["config"].unroll_length == params["unroll_length"]
+    assert isinstance(params["unroll_length"], int) and seen["config"].num_timesteps == 1234 and seen["seed"] == 7
+    assert seen["weights"] == train.RewardWeights(omega=params["omega"])
 
 
 def test_killed_worker_leaves_completed_trials_and_a_rerun_finishes(tmp_path):
@@ -46,8 +82,8 @@ def test_killed_worker_leaves_completed_trials_and_a_rerun_finishes(tmp_path):
 
     import optuna
 
-    config = tmp_path / "ft.json"
-    config.write_text(json.dumps({"study_name": "ft", "trials": 3, "workers": 1, "preset": "smoke", "prune": False, "heartbeat_s": 2}))
+    config = tmp_path / "ft.toml"
+    config.write_text('study_name = "ft"\ntrials = 3\nworkers = 1\npreset = "smoke"\nheartbeat_s = 2\n[pruner]\nkind = "none"\n')
     out = tmp_path / "ft"
     cmd = [sys.executable, "-m", "jaxmca.sweep", "--config", str(config), "--out", str(out)]
     log = open(tmp_path / "worker.log", "w")
@@ -80,3 +116,71 @@ def test_sweep_on_a_journal_file(tmp_path):
     subprocess.run([sys.executable, "-m", "jaxmca.sweep", *args], cwd=ROOT, check=True, timeout=600, capture_output=True)
     assert journal.stat().st_size > 0
     assert "| COMPLETE |" in (tmp_path / "j" / "trials.md").read_text()
+
+
+def _postgres_bindir() -> str | None:
+    """Debian keeps PostgreSQL's server programs in /usr/lib/postgresql/<version>/bin, off PATH."""
+    import glob
+    import shutil
+
+    for bindir in sorted(glob.glob("/usr/lib/postgresql/*/bin"), reverse=True):
+        if os.path.exists(os.path.join(bindir, "initdb")):
+            return bindir
+    initdb = shutil.which("initdb")
+    return os.path.dirname(initdb) if initdb else None
+
+
+@pytest.fixture
+def postgres_url():
+    """A throwaway PostgreSQL cluster on a free loopback port (initdb in a temp dir, pg_ctl), stopped after.
+
+    Skipped where PostgreSQL is not installed, unless JAXMCA_REQUIRE_POSTGRES is set (.ci/run sets it)."""
+    import pwd
+    import shutil
+    import socket
+    import subprocess
+    import tempfile
+
+    bindir = _postgres_bindir()
+    if bindir is None or importlib.util.find_spec("psycopg2") is None:
+        missing = "PostgreSQL's initdb" if bindir is None else "psycopg2 (pip install psycopg2-binary)"
+        if os.environ.get("JAXMCA_REQUIRE_POSTGRES"):
+            pytest.fail(f"{missing} not found; .ci/run installs Debian's postgresql and the dev extra")
+        pytest.skip(f"{missing} not installed")
+    root = tempfile.mkdtemp(prefix="jaxmca-pg-")
+    os.chmod(root, 0o755)
+    as_server_user = []
+    if os.geteuid() == 0:  # initdb refuses to run as root: the cluster belongs to Debian's postgres user
+        user = pwd.getpwnam("postgres")
+        os.chown(root, user.pw_uid, user.pw_gid)
+        as_server_user = ["runuser", "-u", "postgres", "--"]
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        port = s.getsockname()[1]
+    data = os.path.join(root, "data")
+    pg_ctl = [*as_server_user, os.path.join(bindir, "pg_ctl"), "-D", data]
+    subprocess.run([*as_server_user, os.path.join(bindir, "initdb"), "-D", data, "-U", "jaxmca", "--auth=trust", "-E", "UTF8"],
+                   check=True, capture_output=True)
+    subprocess.run([*pg_ctl, "-l", os.path.join(root, "server.log"), "-w", "-o", f"-p {port} -k {root} -c listen_addresses=127.0.0.1", "start"],
+                   check=True, capture_output=True)
+    try:
+        yield f"postgresql+psycopg2://jaxmca@127.0.0.1:{port}/postgres"
+    finally:
+        subprocess.run([*pg_ctl, "-m", "immediate", "-w", "stop"], capture_output=True)
+        shutil.rmtree(root, ignore_errors=True)
+
+
+def test_smoke_sweep_with_two_workers_on_postgresql(tmp_path, postgres_url):
+    """Two worker processes share a study on a real PostgreSQL server (in a subprocess: float32 training)."""
+    import subprocess
+    import sys
+
+    import optuna
+
+    args = ["--config", SMOKE, "--storage", postgres_url, "--study", "pg", "--out", str(tmp_path / "pg")]
+    subprocess.run([sys.executable, "-m", "jaxmca.train", "--sweep", *args], cwd=ROOT, check=True, timeout=900, capture_output=True)
+    trials = optuna.load_study(study_name="pg", storage=postgres_url).trials
+    assert [t.state for t in trials] == [optuna.trial.TrialState.COMPLETE] * 4
+    assert len({tuple(sorted(t.params.items())) for t in trials}) == 4
+    best = json.loads((tmp_path / "pg" / "best_reward_weights.json").read_text())
+    assert best["test_J"] == min(t.value for t in trials)
