@@ -31,8 +31,10 @@ import json
 import math
 import multiprocessing
 import os
+import socket
 import sys
 import tomllib
+import zlib
 
 DEFAULT_SEARCH_SPACE = {"f": (0.1, 10.0), "omega": (0.1, 50.0), "r": (0.05, 20.0)}
 """Log-uniform ranges of the reward weights (lambda_f per m/s^2, lambda_omega per rad/s, lambda_r per m)."""
@@ -47,8 +49,8 @@ class SweepConfig:
 
     ``search_space`` maps a reward weight (``f``, ``omega``, ``r``) or a numeric PPOConfig field to a
     log-uniform ``(low, high)`` range; ``training`` holds PPOConfig overrides of ``preset`` (the per-trial
-    budget, e.g. ``num_timesteps``). ``seed`` seeds worker i's TPE sampler with ``seed + i`` and every
-    trial's training. ``pruner`` is ``{"kind": "median" | "hyperband" | "none", ...its options}``.
+    budget, e.g. ``num_timesteps``). ``seed`` seeds the workers' TPE samplers (see ``sampler_seed``)
+    and every trial's training. ``pruner`` is ``{"kind": "median" | "hyperband" | "none", ...its options}``.
     """
 
     study_name: str = "reward_weights"
@@ -120,9 +122,15 @@ def storage_url(config: SweepConfig, out_dir: str) -> str:
     return config.storage or f"sqlite:///{os.path.abspath(os.path.join(out_dir, 'study.db'))}"
 
 
+def sampler_seed(seed: int, worker: int) -> int:
+    """The TPE seed of worker ``worker`` on this host: reproducible here, distinct across workers and hosts."""
+    return zlib.crc32(f"{seed}:{socket.gethostname()}:{worker}".encode())
+
+
 def open_study(config: SweepConfig, out_dir: str, worker: int = 0):
     """Create or load the study; fails at once with a clear message if the storage cannot be reached.
-    Each worker samples with its own seed (``seed + worker``), so workers do not repeat each other."""
+    Each worker samples with its own seed (from ``seed``, this host's name and ``worker``), so workers
+    here and on other machines do not repeat each other's samples."""
     import optuna
 
     url = storage_url(config, out_dir)
@@ -142,7 +150,7 @@ def open_study(config: SweepConfig, out_dir: str, worker: int = 0):
             study_name=config.study_name,
             storage=storage,
             direction="minimize",
-            sampler=optuna.samplers.TPESampler(seed=config.seed + worker),
+            sampler=optuna.samplers.TPESampler(seed=sampler_seed(config.seed, worker)),
             pruner=make_pruner(config.pruner),
             load_if_exists=True,
         )
@@ -194,8 +202,12 @@ def _finished(study) -> int:
 
 def _worker(config: SweepConfig, out_dir: str, worker: int, n_trials: int) -> None:
     """One worker process: run its share of the trials (failed trials are recorded and skipped)."""
+    import optuna
+
     study = open_study(config, out_dir, worker)
-    study.optimize(lambda t: objective(t, config, out_dir), n_trials=n_trials, catch=(FloatingPointError, ValueError))
+    # Workers on other machines share the study: stop once it holds the requested number of finished trials.
+    enough = optuna.study.MaxTrialsCallback(config.trials, states=(optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.PRUNED))
+    study.optimize(lambda t: objective(t, config, out_dir), n_trials=n_trials, catch=(FloatingPointError, ValueError), callbacks=[enough])
 
 
 def _single_threaded_env() -> None:
