@@ -27,6 +27,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
+import functools
 import json
 import math
 import multiprocessing
@@ -35,6 +36,8 @@ import socket
 import sys
 import tomllib
 import zlib
+
+import numpy as np
 
 DEFAULT_SEARCH_SPACE = {"f": (0.1, 10.0), "omega": (0.1, 50.0), "r": (0.05, 20.0)}
 """Log-uniform ranges of the reward weights (lambda_f per m/s^2, lambda_omega per rad/s, lambda_r per m)."""
@@ -49,8 +52,9 @@ class SweepConfig:
 
     ``search_space`` maps a reward weight (``f``, ``omega``, ``r``) or a numeric PPOConfig field to a
     log-uniform ``(low, high)`` range; ``training`` holds PPOConfig overrides of ``preset`` (the per-trial
-    budget, e.g. ``num_timesteps``). ``seed`` seeds the workers' TPE samplers (see ``sampler_seed``)
-    and every trial's training. ``pruner`` is ``{"kind": "median" | "hyperband" | "none", ...its options}``.
+    budget, e.g. ``num_timesteps``). ``seed`` seeds the workers' TPE samplers (see ``sampler_seed``).
+    Each trial trains once per entry of ``training_seeds`` and scores the mean of their best test J
+    (PPO on this task is seed-sensitive: one run may find washout where another drifts into the limits). ``pruner`` is ``{"kind": "median" | "hyperband" | "none", ...its options}``.
     """
 
     study_name: str = "reward_weights"
@@ -60,6 +64,7 @@ class SweepConfig:
     training: dict = dataclasses.field(default_factory=dict)
     search_space: dict = dataclasses.field(default_factory=lambda: dict(DEFAULT_SEARCH_SPACE))
     seed: int = 0
+    training_seeds: tuple = (0,)
     pruner: dict = dataclasses.field(default_factory=lambda: {"kind": "median", "n_startup_trials": 2, "n_warmup_steps": 1})
     storage: str | None = None  # default: sqlite:///<out>/study.db
     heartbeat_s: int = 30  # a RUNNING trial without a heartbeat for 2x this is failed and retried once
@@ -74,6 +79,8 @@ class SweepConfig:
 
         if self.trials < 1 or self.workers < 1:
             fail(f"'trials' ({self.trials}) and 'workers' ({self.workers}) must be >= 1")
+        if not self.training_seeds or not all(isinstance(s, int) for s in self.training_seeds):
+            fail(f"'training_seeds' = {self.training_seeds!r}: expected a non-empty list of integers")
         try:
             preset(self.preset, **self.training)
         except (TypeError, ValueError) as e:
@@ -179,19 +186,32 @@ def objective(trial, config: SweepConfig, out_dir: str) -> float:
     weights = reward_weights(sampled)
     overrides = config.training | {k: v for k, v in sampled.items() if k not in weight_names}
 
-    def report(step, test_j):
-        trial.report(test_j, step)
-        if trial.should_prune():
-            raise optuna.TrialPruned(f"test J {test_j:.3f} at step {step}")
+    def fail(error):  # recorded with the trial; the study catches it and goes on
+        trial.set_user_attr("fail_reason", f"{type(error).__name__}: {error}")
+        raise error
 
-    run_dir = os.path.join(out_dir, "trials", f"{trial.number:04d}")
     try:
-        summary = train.run(run_dir, preset(config.preset, **overrides), weights, config.seed, progress=False, on_evaluation=report)
-    except (FloatingPointError, ValueError) as e:  # divergence, or a sampled PPO config that is invalid
-        trial.set_user_attr("fail_reason", f"{type(e).__name__}: {e}")
-        raise
-    trial.set_user_attr("run_dir", run_dir)
-    return float(summary["test_J"])
+        ppo_config = preset(config.preset, **overrides)
+    except ValueError as e:  # a sampled PPO config that is invalid
+        fail(e)
+
+    def report(run_index, step, test_j):
+        trial.report(test_j, run_index * ppo_config.num_timesteps + step)  # the seeds' runs, one after another
+        if trial.should_prune():
+            raise optuna.TrialPruned(f"test J {test_j:.3f} at step {step} of training seed {config.training_seeds[run_index]}")
+
+    trial_dir = os.path.join(out_dir, "trials", f"{trial.number:04d}")
+    trial.set_user_attr("run_dir", trial_dir)
+    best_js = []
+    for run_index, seed in enumerate(config.training_seeds):
+        try:
+            summary = train.run(os.path.join(trial_dir, f"seed{seed}"), ppo_config, weights, seed, progress=False,
+                                on_evaluation=functools.partial(report, run_index))
+        except FloatingPointError as e:  # diverged
+            fail(e)
+        best_js.append(float(summary["test_J"]))
+        trial.set_user_attr("test_J_per_seed", best_js)
+    return float(np.mean(best_js))
 
 
 def _finished(study) -> int:
@@ -257,7 +277,9 @@ def write_results(config: SweepConfig, out_dir: str) -> dict:
     for t in study.trials:
         value = "" if t.value is None or not math.isfinite(t.value) else f"{t.value:.3f}"
         params = " | ".join(f"{t.params[n]:.3g}" if n in t.params else "" for n in names)
-        lines.append(f"| {t.number} | {t.state.name} | {value} | {params} | {t.user_attrs.get('fail_reason', '')} |")
+        per_seed = t.user_attrs.get("test_J_per_seed", [])
+        note = t.user_attrs.get("fail_reason", "") or (f"per seed: {', '.join(f'{j:.3f}' for j in per_seed)}" if len(per_seed) > 1 else "")
+        lines.append(f"| {t.number} | {t.state.name} | {value} | {params} | {note} |")
     with open(os.path.join(out_dir, "trials.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
     completed = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]

@@ -40,6 +40,7 @@ def test_bad_sweep_input_fails_before_training(tmp_path):
         '[pruner]\nkind = "asha"\n': r"\[pruner\] kind = 'asha'",
         '[pruner]\nkind = "median"\nwarmup = 3\n': r"\[pruner\] unknown option\(s\) warmup",
         '[training]\nnum_envz = 8\n': r"\[training\] / preset: .*num_envz",
+        'training_seeds = []\n': r"'training_seeds' = \[\]: expected a non-empty list",
     }
     for i, (text, message) in enumerate(cases.items()):
         path = tmp_path / ("syntax.toml" if i == 0 else f"bad{i}.toml")
@@ -54,24 +55,27 @@ def test_bad_sweep_input_fails_before_training(tmp_path):
 
 
 def test_search_space_may_hold_ppo_knobs(tmp_path, monkeypatch):
-    """A PPOConfig field in the search space reaches the trial's training config; weights not searched keep defaults."""
+    """A PPOConfig field in the search space reaches the trial's training config; weights not searched keep
+    defaults; a trial trains once per training seed and scores their mean."""
     import optuna
 
     seen = {}
 
     def fake_run(run_dir, config, weights, seed, **kwargs):
-        seen.update(config=config, weights=weights, seed=seed)
-        return {"test_J": 1.0}
+        seen.update(config=config, weights=weights)
+        seen.setdefault("seeds", []).append(seed)
+        return {"test_J": float(seed)}
 
     monkeypatch.setattr(train, "run", fake_run)
-    config = sweep.SweepConfig(preset="smoke", training={"num_timesteps": 1234}, seed=7,
+    config = sweep.SweepConfig(preset="smoke", training={"num_timesteps": 1234}, training_seeds=[3, 8],
                                search_space={"omega": [1.0, 2.0], "learning_rate": [1e-4, 1e-3], "unroll_length": [4, 16]}).checked()
     study = optuna.create_study()
     study.optimize(lambda t: sweep.objective(t, config, str(tmp_path)), n_trials=1)
     params = study.best_trial.params
     assert seen["config"].learning_rate == params["learning_rate"] and seen["config"].unroll_length == params["unroll_length"]
-    assert isinstance(params["unroll_length"], int) and seen["config"].num_timesteps == 1234 and seen["seed"] == 7
+    assert isinstance(params["unroll_length"], int) and seen["config"].num_timesteps == 1234
     assert seen["weights"] == train.RewardWeights(omega=params["omega"])
+    assert seen["seeds"] == [3, 8] and study.best_value == 5.5  # one run per training seed, scored by the mean
 
 
 def test_killed_worker_leaves_completed_trials_and_a_rerun_finishes(tmp_path):
