@@ -8,7 +8,8 @@ Prints Markdown rows for BENCHMARKS.md and writes the figures as JSON (--json).
 - JAX: ``jit(vmap(scan(step_jerk)))`` over 1, 256 and 4096 envs in float32 (as training runs it);
   steps/s = envs * steps / wall time, after a warm-up call.
 - NumPy: one ``platform.step_jerk`` call at a time in float64 (as deployment runs it), median and p99,
-  for the default 2 DLS iterations and for 1.
+  for the default 2 DLS iterations and for 1; and the time of the kinematics primitives one default
+  step calls (FK + Jacobian, DLS pseudo-inverse, FK, two log maps, exp map, Euler angles, limiter).
 - Fuzz: float64 JAX (a subprocess with JAX_ENABLE_X64=1), 4096 envs per batch, for each input kind;
   every emitted joint trajectory is checked from finite differences of q alone (tolerance 1e-9).
 """
@@ -66,6 +67,32 @@ def numpy_step_times_us(n_steps: int = 20000, ik_iterations: int = 2) -> np.ndar
         if i % 250 == 249:  # washout by hand: restart near neutral so the run stays in the operating region
             state = P.initial_state(robot, config)
     return times[100:] * 1e6
+
+
+def numpy_primitives_us(number: int = 2000) -> dict:
+    """Time (us per call, best of 5) of each NumPy primitive the default step calls, times its count
+    per step: what a step costs before any of the arithmetic between them."""
+    import timeit
+
+    from jaxmca import kinematics as K
+    from jaxmca import platform as P
+    from jaxmca import so3
+    from jaxmca.robot import kr500
+
+    robot, config = kr500(), P.PlatformConfig()
+    q = robot.q_neutral_rad + 0.01
+    pos, rot, jac = K.head_pose_and_jacobian(robot, q)
+    zeros = np.zeros(6)
+    calls = {  # name: (calls per step, function)
+        "FK + Jacobian (IK iteration 2)": (1, lambda: K.head_pose_and_jacobian(robot, q)),
+        "DLS pseudo-inverse": (1, lambda: K.dls_pseudo_inverse(jac, config.ik_damping)),
+        "FK (emitted pose)": (1, lambda: K.head_pose(robot, q)),
+        "log map (pose error, felt omega)": (2, lambda: so3.log_map(rot, np)),
+        "exp map (suggested rotation)": (1, lambda: so3.exp_map(np.full(3, 0.01), np)),
+        "Euler angles": (1, lambda: so3.euler_zyx(rot, np)),
+        "joint limiter": (1, lambda: P.limit_joint_velocity(robot, config.dt_s, q, zeros, zeros)),
+    }
+    return {name: count * min(timeit.repeat(f, number=number, repeat=5)) / number * 1e6 for name, (count, f) in calls.items()}
 
 
 def fuzz_inputs(kind: str, rng: np.random.Generator, n_steps: int, n_envs: int):
@@ -180,6 +207,7 @@ def main(argv=None):
         for iterations in (2, 1):
             times = numpy_step_times_us(ik_iterations=iterations)
             report["numpy_step_us"][iterations] = {"median": float(np.median(times)), "p99": float(np.percentile(times, 99))}
+        report["numpy_primitives_us"] = numpy_primitives_us()
     if not args.skip_fuzz:
         env = dict(os.environ, JAX_ENABLE_X64="1")
         cmd = [sys.executable, __file__, "--fuzz-worker", "--fuzz-steps", str(args.fuzz_steps)]
@@ -193,6 +221,10 @@ def main(argv=None):
             print(f"| {n} | {sps:,.0f} |")
         for iterations, t in report["numpy_step_us"].items():
             print(f"\nNumPy single step (float64, ik_iterations={iterations}): median {t['median']:.1f} us, p99 {t['p99']:.1f} us")
+        print("\n| NumPy primitive (per default step) | us |\n|---|---|")
+        for name, us in report["numpy_primitives_us"].items():
+            print(f"| {name} | {us:.1f} |")
+        print(f"| sum | {sum(report['numpy_primitives_us'].values()):.1f} |")
     if "fuzz" in report:
         print("\n| fuzz input kind | steps | violations (q, qdot, qddot, NaN) |\n|---|---|---|")
         for kind, r in report["fuzz"].items():

@@ -162,8 +162,9 @@ def _all_finite(x, xp, axes):
 
 def _ik_velocity(robot: Robot, config: PlatformConfig, state: PlatformState, target_pos, target_rot, first_error, xp):
     """Joint velocity that reaches the target in one step (DLS IK from q_{t-1}), and the last DLS
-    pseudo-inverse used. The first DLS step uses the state's pseudo-inverse and ``first_error``, the
-    pose error at q_{t-1}; the others evaluate FK and Jacobian afresh."""
+    pseudo-inverse the IK computed (None with one iteration: then ``_advance`` computes it at the new q,
+    so the cached one never goes stale). The first DLS step uses the state's pseudo-inverse and
+    ``first_error``, the pose error at q_{t-1}; the others evaluate FK and Jacobian afresh."""
     q_ik, jac = inverse_kinematics(
         robot,
         state.q_rad,
@@ -174,7 +175,7 @@ def _ik_velocity(robot: Robot, config: PlatformConfig, state: PlatformState, tar
         xp,
         start=(state.ik_pinv, first_error),
     )
-    return (q_ik - state.q_rad) / config.dt_s, jac
+    return (q_ik - state.q_rad) / config.dt_s, (jac if config.ik_iterations > 1 else None)
 
 
 def suggested_pose(config: PlatformConfig, state: PlatformState, action, xp=np):

@@ -246,3 +246,22 @@ def test_unlimited_steps_reach_the_suggested_pose(robot, config, rng):
             assert np.linalg.norm(err[:3]) < 1e-8 and np.linalg.norm(err[3:]) < 1e-8
             checked += 1
     assert checked > 1000
+
+
+@pytest.mark.parametrize("iterations", [1, 2])
+def test_cached_pseudo_inverse_follows_the_platform(robot, config, rng, iterations):
+    """The state's DLS pseudo-inverse (the next IK's first step) is the one at the new q for one IK
+    iteration, and the one at the last IK iterate (within one DLS step of q) for more."""
+    from jaxmca import kinematics as K
+
+    config = config.replace(ik_iterations=iterations)
+    state = P.initial_state(robot, config)
+    neutral = state.head_pos_m
+    for x in noise_for(rng, 300):
+        state, _ = P.step_jerk(robot, config, state, washout_action(config, neutral, state, x, np))
+        fresh = K.dls_pseudo_inverse(K.head_pose_and_jacobian(robot, state.q_rad)[2], config.ik_damping)
+        if iterations == 1:
+            np.testing.assert_allclose(state.ik_pinv, fresh, rtol=0, atol=1e-12)
+        else:
+            assert np.linalg.norm(state.ik_pinv - fresh) < 0.05 * np.linalg.norm(fresh)
+    assert np.linalg.norm(state.q_rad - robot.q_neutral_rad) > 0.01  # the platform moved
