@@ -2,13 +2,14 @@
 
     python -m jaxmca.train --sweep --config sweeps/reward_weights.toml --workers 2
     python -m jaxmca.train --sweep --config sweeps/smoke.toml --out runs/sweeps/smoke
-    python -m jaxmca.train --sweep --config sweeps/reward_weights.toml --storage postgresql://host/db  # more machines
+    python -m jaxmca.train --sweep --config sweeps/reward_weights.toml --storage postgresql+psycopg2://user@host/db  # on every machine
 
 The TOML config holds the search space (log-uniform ranges), the per-trial preset and budget, the
-sampler seed and the pruner; the command line overrides trials, workers, study, storage, preset, steps.
-Each trial trains an agent with its weights (``jaxmca.train.run``, the same code path as training),
-reports the test J at every evaluation (so the pruner can stop bad trials early) and returns its best
-test J. A diverging trial (NaN) is recorded as failed with the reason; the study goes on.
+training seeds, the sampler seed and the pruner; the command line overrides trials, workers, study,
+storage, preset, steps. Each trial trains an agent with its weights once per training seed
+(``jaxmca.train.run``, the same code path as training), reports the test J at every evaluation (so
+the pruner can stop bad trials early) and returns the mean over the seeds of the best test J. A
+diverging trial (NaN) is recorded as failed with the reason; the study goes on.
 
 Storage: an SQLite file in the sweep folder by default, any Optuna RDB URL (``--storage``: PostgreSQL,
 MySQL), or a journal file (``--storage journal:PATH``, no heartbeats); rerunning with the same study
