@@ -20,7 +20,8 @@ trial stops sending heartbeats, is marked failed after ``2 * heartbeat_s`` and i
 rerun of the study finishes the requested number of trials.
 
 Results in the sweep folder: ``best_reward_weights.json`` (for ``python -m jaxmca.train
---reward-weights``), ``trials.md`` (a table of all trials), and Optuna's plots (optimisation history,
+--reward-weights``), ``trials.md`` (a table of all trials), ``best_validation.md`` (the best trial's
+policies on the validation drives against zero motion), and Optuna's plots (optimisation history,
 parameter importances, slice) as PNG. ``optuna-dashboard <storage URL>`` browses the study live.
 """
 
@@ -29,6 +30,7 @@ from __future__ import annotations
 import argparse
 import dataclasses
 import functools
+import glob
 import json
 import math
 import multiprocessing
@@ -283,6 +285,7 @@ def write_results(config: SweepConfig, out_dir: str) -> dict:
         lines.append(f"| {t.number} | {t.state.name} | {value} | {params} | {note} |")
     with open(os.path.join(out_dir, "trials.md"), "w") as f:
         f.write("\n".join(lines) + "\n")
+    write_best_validation(best, os.path.join(out_dir, "best_validation.md"))
     completed = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     plots = {"optimization_history": ovm.plot_optimization_history, "slice": ovm.plot_slice}
     if len(completed) >= 2:
@@ -294,6 +297,26 @@ def write_results(config: SweepConfig, out_dir: str) -> dict:
         plt.savefig(os.path.join(out_dir, f"{name}.png"), dpi=100)
         plt.close("all")
     return result
+
+
+def write_best_validation(best, path: str) -> None:
+    """The best trial's policies (one per training seed) on the validation drives and the real one,
+    against zero motion: the sweep scores the test drive only, and a checkpoint picked by it can fail
+    elsewhere."""
+    from jaxmca import evaluate
+    from jaxmca.deploy import NumpyMCA
+
+    policies = sorted(glob.glob(os.path.join(best.user_attrs.get("run_dir", ""), "seed*", "policy.npz")))
+    if not policies:
+        return
+    logs = evaluate.drives(None)
+    sections = [f"# Trial {best.number} (mean best test J {best.value:.3f}) on the validation drives\n"]
+    for policy in policies:
+        rows = evaluate.evaluate(NumpyMCA.load(policy), logs)
+        better = sum(r["J"] < r["J_zero_motion"] for r in rows)
+        sections.append(f"## {os.path.relpath(policy, os.path.dirname(path))}: better than zero motion on {better} of {len(rows)}\n\n{evaluate.table(rows)}\n")
+    with open(path, "w") as f:
+        f.write("\n".join(sections))
 
 
 def main(argv=None) -> int:

@@ -24,6 +24,8 @@ def test_smoke_sweep_with_two_workers(tmp_path):
     assert train.read_reward_weights(out / "best_reward_weights.json") == train.RewardWeights(**best["reward_weights"])
     for plot in ("optimization_history", "slice", "param_importances"):
         assert (out / f"{plot}.png").stat().st_size > 5_000
+    validation = (out / "best_validation.md").read_text()
+    assert f"# Trial {best['trial']} " in validation and validation.count("| normal_") == 4 and "drive_segment40" in validation
     # Rerunning the same study with the same trial count resumes it: nothing more to do.
     assert sweep.main(["--config", SMOKE, "--out", str(out)]) == 0
     assert len((out / "trials.md").read_text().splitlines()) == 6
