@@ -117,15 +117,16 @@ def inverse_kinematics(
     head pose (a fixed count: the loop unrolls under jit).
 
     ``start``: optionally (J^+, pose error) at ``q_start`` for the first step, when the caller has
-    them already. Returns the final q and the pseudo-inverse the last step used.
+    them already. Returns the final q and the last pseudo-inverse computed here (None if none was:
+    one iteration from a given ``start``).
     """
-    q, pinv = q_start, None
+    q, computed = q_start, None
     for i in range(iterations):
         if i == 0 and start is not None:
             pinv, err = start
         else:
             pos, rot, jac = head_pose_and_jacobian(robot, q, xp)
-            pinv = dls_pseudo_inverse(jac, damping, xp)
+            pinv = computed = dls_pseudo_inverse(jac, damping, xp)
             err = pose_error(target_pos, target_rot, pos, rot, xp)
         q = q + matvec(pinv, err, xp)
-    return q, pinv
+    return q, computed

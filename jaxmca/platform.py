@@ -165,7 +165,7 @@ def _ik_velocity(robot: Robot, config: PlatformConfig, state: PlatformState, tar
     pseudo-inverse the IK computed (None with one iteration: then ``_advance`` computes it at the new q,
     so the cached one never goes stale). The first DLS step uses the state's pseudo-inverse and
     ``first_error``, the pose error at q_{t-1}; the others evaluate FK and Jacobian afresh."""
-    q_ik, jac = inverse_kinematics(
+    q_ik, pinv = inverse_kinematics(
         robot,
         state.q_rad,
         target_pos,
@@ -175,7 +175,7 @@ def _ik_velocity(robot: Robot, config: PlatformConfig, state: PlatformState, tar
         xp,
         start=(state.ik_pinv, first_error),
     )
-    return (q_ik - state.q_rad) / config.dt_s, (jac if config.ik_iterations > 1 else None)
+    return (q_ik - state.q_rad) / config.dt_s, pinv
 
 
 def suggested_pose(config: PlatformConfig, state: PlatformState, action, xp=np):
