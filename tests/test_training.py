@@ -15,6 +15,7 @@ import pytest
 from jaxmca import cueing, data
 from jaxmca.deploy import NumpyMCA, PolicyFileError
 from jaxmca.env import MotionCueingEnv, rollout_drives, wrap_for_training
+from jaxmca.train import checkpoint_steps
 from safety import limit_violations
 
 ROOT = os.path.join(os.path.dirname(__file__), "..")
@@ -132,11 +133,12 @@ def test_killed_run_resumes_to_the_full_step_count(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen(train_cmd(out, "--steps", "12288"), cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
     deadline = time.time() + 300
-    while time.time() < deadline and len([n for n in os.listdir(out / "checkpoints")] if (out / "checkpoints").exists() else []) < 2:
+    # Count finished checkpoints only: orbax writes into "<step>.orbax-checkpoint-tmp" and renames when done.
+    while time.time() < deadline and proc.poll() is None and len(checkpoint_steps(str(out))) < 2:
         time.sleep(0.2)
     proc.send_signal(signal.SIGKILL)
     proc.wait()
-    steps_before = sorted(int(n) for n in os.listdir(out / "checkpoints") if n.isdigit())
+    steps_before = checkpoint_steps(str(out))
     assert len(steps_before) >= 2 and steps_before[-1] < 12288
     subprocess.run(train_cmd(out, "--resume"), check=True, cwd=ROOT, timeout=600, capture_output=True)
     summary = json.loads((out / "summary.json").read_text())
