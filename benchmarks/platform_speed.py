@@ -9,7 +9,9 @@ Prints Markdown rows for BENCHMARKS.md and writes the figures as JSON (--json).
   steps/s = envs * steps / wall time, after a warm-up call.
 - NumPy: one ``platform.step_jerk`` call at a time in float64 (as deployment runs it), median and p99,
   for the default 2 DLS iterations and for 1; and the time of the kinematics primitives one default
-  step calls (FK + Jacobian, DLS pseudo-inverse, FK, two log maps, exp map, Euler angles, limiter).
+  step calls (FK + Jacobian, DLS pseudo-inverse, FK, two log maps, exp map, Euler angles, limiter),
+  and the number of NumPy calls one default step makes (counted by an ndarray subclass).
+- IK: the worst residual after 1 and 2 DLS iterations for 5 mm / 0.5 deg targets (500 poses).
 - Fuzz: float64 JAX (a subprocess with JAX_ENABLE_X64=1), 4096 envs per batch, for each input kind;
   every emitted joint trajectory is checked from finite differences of q alone (tolerance 1e-9).
 """
@@ -93,6 +95,80 @@ def numpy_primitives_us(number: int = 2000) -> dict:
         "joint limiter": (1, lambda: P.limit_joint_velocity(robot, config.dt_s, q, zeros, zeros)),
     }
     return {name: count * min(timeit.repeat(f, number=number, repeat=5)) / number * 1e6 for name, (count, f) in calls.items()}
+
+
+def ik_residuals(n_poses: int = 500, spread_rad: float = 0.3, seed: int = 0) -> dict:
+    """Worst IK residual (m, rad) after 1 and 2 DLS iterations from q, for targets 5 mm and 0.5 deg
+    from the head pose at q, q uniform within +-spread_rad of the neutral pose (the operating region;
+    the sampling of ``tests/test_kinematics.py::test_ik_residual_for_per_step_targets``)."""
+    from jaxmca import kinematics as K
+    from jaxmca import so3
+    from jaxmca.platform import PlatformConfig
+    from jaxmca.robot import DEG, kr500
+
+    robot, config = kr500(), PlatformConfig()
+    lim, rng = robot.limits, np.random.default_rng(seed)
+    worst = {1: [0.0, 0.0], 2: [0.0, 0.0]}
+    for q in np.clip(robot.q_neutral_rad + rng.uniform(-spread_rad, spread_rad, (n_poses, 6)), lim.q_min_rad + 0.05, lim.q_max_rad - 0.05):
+        pos, rot = K.head_pose(robot, q)
+        d, w = rng.normal(size=3), rng.normal(size=3)
+        target_pos, target_rot = pos + 0.005 * d / np.linalg.norm(d), so3.exp_map(0.5 * DEG * w / np.linalg.norm(w), np) @ rot
+        for iterations, w_pos_rot in worst.items():
+            q_ik, _ = K.inverse_kinematics(robot, q, target_pos, target_rot, iterations, config.ik_damping)
+            err = K.pose_error(target_pos, target_rot, *K.head_pose(robot, q_ik))
+            w_pos_rot[0], w_pos_rot[1] = max(w_pos_rot[0], np.linalg.norm(err[:3])), max(w_pos_rot[1], np.linalg.norm(err[3:]))
+    return {n: {"m": float(m), "rad": float(r)} for n, (m, r) in worst.items()}
+
+
+class _CountedArray(np.ndarray):
+    """An ndarray that counts every NumPy ufunc call (reductions included) and array function made on it."""
+
+    calls = 0
+
+    def __array_ufunc__(self, ufunc, method, *inputs, **kwargs):
+        _CountedArray.calls += 1
+        return _counted(getattr(ufunc, method)(*_plain(inputs), **_plain(kwargs)))
+
+    def __array_function__(self, func, types, args, kwargs):
+        _CountedArray.calls += 1
+        return _counted(func(*_plain(args), **_plain(kwargs)))
+
+
+def _plain(x):
+    if isinstance(x, _CountedArray):
+        return x.view(np.ndarray)
+    if isinstance(x, (list, tuple)):
+        return type(x)(_plain(v) for v in x)
+    if isinstance(x, dict):
+        return {k: _plain(v) for k, v in x.items()}
+    return x
+
+
+def _counted(x):
+    if isinstance(x, np.ndarray):
+        return x.view(_CountedArray)
+    return type(x)(_counted(v) for v in x) if isinstance(x, tuple) else x
+
+
+def numpy_calls_per_step() -> int:
+    """NumPy calls (ufuncs, reductions, array functions; not indexing or reshapes) in one default
+    ``step_jerk``, counted on a robot and state whose arrays all count."""
+    import dataclasses
+
+    from jaxmca import platform as P
+    from jaxmca.robot import kr500
+
+    def counted_fields(obj):
+        changes = {f.name: counted_fields(v) if dataclasses.is_dataclass(v) else _counted(v) for f in dataclasses.fields(obj) if not isinstance(v := getattr(obj, f.name), str)}
+        return dataclasses.replace(obj, **changes)
+
+    robot, config = counted_fields(kr500()), P.PlatformConfig()
+    state = counted_fields(P.initial_state(robot, config))
+    action = _counted(np.full(6, 0.1))
+    P.step_jerk(robot, config, state, action)  # computes the robot's cached constants
+    _CountedArray.calls = 0
+    P.step_jerk(robot, config, state, action)
+    return _CountedArray.calls
 
 
 def fuzz_inputs(kind: str, rng: np.random.Generator, n_steps: int, n_envs: int):
@@ -208,6 +284,8 @@ def main(argv=None):
             times = numpy_step_times_us(ik_iterations=iterations)
             report["numpy_step_us"][iterations] = {"median": float(np.median(times)), "p99": float(np.percentile(times, 99))}
         report["numpy_primitives_us"] = numpy_primitives_us()
+        report["numpy_calls_per_step"] = numpy_calls_per_step()
+        report["ik_residual_worst"] = ik_residuals()
     if not args.skip_fuzz:
         env = dict(os.environ, JAX_ENABLE_X64="1")
         cmd = [sys.executable, __file__, "--fuzz-worker", "--fuzz-steps", str(args.fuzz_steps)]
@@ -225,6 +303,9 @@ def main(argv=None):
         for name, us in report["numpy_primitives_us"].items():
             print(f"| {name} | {us:.1f} |")
         print(f"| sum | {sum(report['numpy_primitives_us'].values()):.1f} |")
+        print(f"\nNumPy calls in one default step (ufuncs, reductions, array functions): {report['numpy_calls_per_step']}")
+        for iterations, r in report["ik_residual_worst"].items():
+            print(f"IK residual, 5 mm / 0.5 deg targets, {iterations} DLS iteration(s): worst {r['m']:.2e} m, {r['rad']:.2e} rad")
     if "fuzz" in report:
         print("\n| fuzz input kind | steps | violations (q, qdot, qddot, NaN) |\n|---|---|---|")
         for kind, r in report["fuzz"].items():

@@ -72,8 +72,15 @@ def flange_pose(robot: Robot, q, xp=np):
 
 
 def head_pose(robot: Robot, q, xp=np):
-    """Head frame C in W: position (..., 3) m and rotation T^W (..., 3, 3)."""
-    _, head = joint_frames(robot, q, xp)
+    """Head frame C in W: position (..., 3) m and rotation T^W (..., 3, 3).
+
+    The six link transforms are multiplied in pairs first: four product calls (the first a batch of
+    three) where the frame-by-frame chain of ``joint_frames`` takes six; under NumPy each call costs.
+    """
+    _, dh6_to_head = _constants(robot, xp)
+    links = link_transforms(robot, q, xp)
+    pairs = matmul(links[..., 0::2, :, :], links[..., 1::2, :, :], xp)  # T_01, T_23, T_45
+    head = matmul(matmul(pairs[..., 0, :, :], pairs[..., 1, :, :], xp), matmul(pairs[..., 2, :, :], dh6_to_head, xp), xp)
     return head[..., :3, 3], head[..., :3, :3]
 
 

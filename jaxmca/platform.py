@@ -26,6 +26,7 @@ from jaxmca.robot import Robot
 from jaxmca.so3 import euler_zyx, exp_map, log_map
 
 GRAVITY_W_M_S2 = (0.0, 0.0, -9.81)
+_GRAVITY_W = np.array(GRAVITY_W_M_S2)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -89,7 +90,7 @@ def initial_state(robot: Robot, config: PlatformConfig, q_rad=None, xp=np) -> Pl
 
 def specific_force(head_rot, head_acc_m_s2, xp=np):
     """f^C = T^T (a^W - g^W) in m/s^2: (0, 0, +9.81) at rest with C upright."""
-    return matvec(head_rot.mT, head_acc_m_s2 - xp.asarray(GRAVITY_W_M_S2), xp)
+    return matvec(head_rot.mT, head_acc_m_s2 - _GRAVITY_W, xp)
 
 
 def limit_joint_velocity(robot: Robot, dt_s, q_prev, qd_prev, qd_wanted, xp=np):
@@ -100,8 +101,9 @@ def limit_joint_velocity(robot: Robot, dt_s, q_prev, qd_prev, qd_wanted, xp=np):
     ``q = q_prev + qd h`` the joint must still stop before its limit at deceleration A, i.e.
     ``qd h + qd^2 / (2 A) <= q_max - q_prev`` (the continuous bound, which covers the discrete one),
     so ``qd <= -A h + sqrt((A h)^2 + 2 A (q_max - q_prev))``; likewise towards q_min. If the previous
-    step kept these rules the bounds never cross (so the clamp is always feasible). A non-finite
-    ``qd_wanted`` brakes the joint towards zero.
+    step kept these rules the bounds never cross (so the clamp is always feasible). The result is
+    within the bounds whatever ``qd_wanted`` holds (NaN gives the lower bound); the platform steps
+    pass finite values only, replacing a non-finite input by zero (braking) before calling this.
     """
     lim = robot.limits
     acc_step = lim.qdd_max_rad_s2 * dt_s
@@ -111,8 +113,7 @@ def limit_joint_velocity(robot: Robot, dt_s, q_prev, qd_prev, qd_wanted, xp=np):
     brake_down = xp.sqrt(acc_step_sq + two_acc * xp.maximum(q_prev - lim.q_min_rad, 0.0)) - acc_step
     upper = xp.minimum(xp.minimum(qd_prev + acc_step, lim.qd_max_rad_s), brake_up)
     lower = xp.maximum(xp.maximum(qd_prev - acc_step, -lim.qd_max_rad_s), -brake_down)
-    wanted = xp.where(xp.isfinite(qd_wanted), qd_wanted, 0.0)
-    return xp.minimum(xp.maximum(wanted, lower), upper)
+    return xp.fmin(xp.fmax(qd_wanted, lower), upper)  # fmin/fmax: a NaN gives the lower bound
 
 
 def _advance(robot: Robot, config: PlatformConfig, state: PlatformState, qd_wanted, input_ok, ik_pinv, xp):
@@ -183,21 +184,22 @@ def suggested_pose(config: PlatformConfig, state: PlatformState, action, xp=np):
     rotation (..., 3, 3) in W, and the 6-vector from the current head pose to it (position change in
     W, then rotation vector in W: the IK's pose error at q_{t-1})."""
     dt = config.dt_s
-    jerk_w = matvec(state.head_rot, action[..., :3] * config.jerk_scale_m_s3, xp)
-    ang_acc_w = matvec(state.head_rot, action[..., 3:] * config.ang_acc_scale_rad_s2, xp)
-    acc = state.head_acc_m_s2 + jerk_w * dt
+    scales = xp.asarray([[config.jerk_scale_m_s3], [config.ang_acc_scale_rad_s2]])
+    rates_c = action.reshape(action.shape[:-1] + (2, 3)) * scales  # rows: jerk, angular acceleration in C
+    rates_w = matmul(rates_c, state.head_rot.mT, xp)  # the same in W
+    acc = state.head_acc_m_s2 + rates_w[..., 0, :] * dt
     vel = state.head_vel_m_s + acc * dt
     pos = state.head_pos_m + vel * dt
-    omega = state.head_omega_rad_s + ang_acc_w * dt
+    rotation_step = (state.head_omega_rad_s + rates_w[..., 1, :] * dt) * dt
     # T_{t-1} comes from FK every step, so no drift accumulates and no re-orthonormalisation is needed.
-    rot = matmul(exp_map(omega * dt, xp), state.head_rot, xp)
-    return pos, rot, xp.concatenate([vel * dt, omega * dt], axis=-1)
+    rot = matmul(exp_map(rotation_step, xp), state.head_rot, xp)
+    return pos, rot, xp.concatenate([vel * dt, rotation_step], axis=-1)
 
 
 def step_jerk(robot: Robot, config: PlatformConfig, state: PlatformState, action, xp=np):
     """One step from a DRL action (..., 6) in [-1, 1]: jerk (0..2) and angular acceleration (3..5) in C."""
     input_ok = _all_finite(action, xp, -1)
-    action = xp.minimum(xp.maximum(xp.where(input_ok[..., None], action, 0.0), -1.0), 1.0)
+    action = xp.fmin(xp.fmax(action, -1.0), 1.0)  # finite (NaN -> -1); a rejected input brakes in _advance
     target_pos, target_rot, displacement = suggested_pose(config, state, action, xp)
     qd_wanted, pinv = _ik_velocity(robot, config, state, target_pos, target_rot, displacement, xp)
     return _advance(robot, config, state, qd_wanted, input_ok, pinv, xp)

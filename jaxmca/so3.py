@@ -20,8 +20,9 @@ for _i, _j, _k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):
     _LEVI_CIVITA[_i, _j, _k], _LEVI_CIVITA[_j, _i, _k] = 1.0, -1.0
 _OUTER_TO_CROSS = _LEVI_CIVITA.transpose(1, 2, 0).reshape(9, 3)  # (a b^T).flat @ this = a x b
 _VEC_TO_SKEW = -_LEVI_CIVITA.transpose(2, 0, 1).reshape(3, 9)  # w @ this = [w]x.flat
-# rot.flat @ this = (vee(rot - rot^T), trace(rot)): 2 sin(theta) axis and 1 + 2 cos(theta).
-_FLAT_TO_VEE_TRACE = np.concatenate([-_OUTER_TO_CROSS, np.eye(3).reshape(9, 1)], axis=1)
+# rot.flat @ this + offset = (vee(rot - rot^T) / 2, (trace(rot) - 1) / 2) = (sin(theta) axis, cos(theta)).
+_FLAT_TO_SIN_AXIS_COS = 0.5 * np.concatenate([-_OUTER_TO_CROSS, np.eye(3).reshape(9, 1)], axis=1)
+_SIN_AXIS_COS_OFFSET = np.array([0.0, 0.0, 0.0, -0.5])
 
 
 def skew(w, xp):
@@ -38,21 +39,21 @@ def cross(a, b, xp):
 def exp_map(w, xp):
     """Rodrigues' formula: the rotation matrix of rotation vector w (..., 3).
 
-    No small-angle branch is needed: the (1 - cos) term multiplies [w]x^2 = O(theta^2), so its
-    rounding for tiny theta is negligible, and theta = 0 gives exactly the identity.
+    ``R = I + (sin(theta) / theta) [w]x + ((1 - cos(theta)) / theta^2) [w]x^2``. No small-angle
+    branch is needed: the last term is O(theta^2), so its rounding for tiny theta is negligible, and
+    theta = 0 gives exactly the identity.
     """
-    theta = xp.maximum(xp.sqrt((w * w).sum(axis=-1)), _TINY)[..., None, None]
+    theta = xp.maximum(xp.sqrt((w * w).sum(axis=-1, keepdims=True)), _TINY)[..., None]
     k = skew(w, xp)
     return _EYE3 + (xp.sin(theta) / theta) * k + ((1.0 - xp.cos(theta)) / (theta * theta)) * matmul(k, k, xp)
 
 
 def log_map(rot, xp):
     """The rotation vector (..., 3) of a rotation matrix, accurate for angles well below pi."""
-    vee_trace = rot.reshape(rot.shape[:-2] + (9,)) @ xp.asarray(_FLAT_TO_VEE_TRACE)
-    vee = 0.5 * vee_trace[..., :3]
-    sin_theta = xp.sqrt((vee * vee).sum(axis=-1))
-    cos_theta = 0.5 * (vee_trace[..., 3] - 1.0)
-    return (xp.arctan2(sin_theta, cos_theta) / xp.maximum(sin_theta, _TINY))[..., None] * vee
+    sin_axis_cos = rot.reshape(rot.shape[:-2] + (9,)) @ xp.asarray(_FLAT_TO_SIN_AXIS_COS) + _SIN_AXIS_COS_OFFSET
+    sin_axis = sin_axis_cos[..., :3]
+    sin_theta = xp.sqrt((sin_axis * sin_axis).sum(axis=-1, keepdims=True))
+    return (xp.arctan2(sin_theta, sin_axis_cos[..., 3:]) / xp.maximum(sin_theta, _TINY)) * sin_axis
 
 
 def euler_zyx(rot, xp):
