@@ -83,7 +83,7 @@ def numpy_primitives_us(number: int = 2000) -> dict:
 
     robot, config = kr500(), P.PlatformConfig()
     q = robot.q_neutral_rad + 0.01
-    pos, rot, jac = K.head_pose_and_jacobian(robot, q)
+    _, rot, jac = K.head_pose_and_jacobian(robot, q)
     zeros = np.zeros(6)
     calls = {  # name: (calls per step, function)
         "FK + Jacobian (IK iteration 2)": (1, lambda: K.head_pose_and_jacobian(robot, q)),
