@@ -3,7 +3,9 @@
     python benchmarks/deploy_speed.py
 
 Networks of the default (2 x 64) and paper (2 x 1024) presets with random weights (the time does not
-depend on the values), stepped through a generated validation drive one 12 ms step at a time.
+depend on the values), stepped through a generated validation drive one 12 ms step at a time: open
+loop, and closed loop with the last command reported back as the measured joints (as from a platform
+that tracks perfectly: the resync and the command-stream limiter are then part of every step).
 """
 
 from __future__ import annotations
@@ -31,18 +33,20 @@ def main():
     rng = np.random.default_rng(0)
     ref = data.simulate_split("validation")[0].cues
     print(f"date {datetime.date.today()}, {pyplatform.machine()}, {os.cpu_count()} cores")
-    print("| policy net | median (ms) | p99 (ms) |\n|---|---|---|")
+    print("| policy net | loop | median (ms) | p99 (ms) |\n|---|---|---|---|")
     for name in ("default", "paper"):
         mca = random_mca(ppo.preset(name).policy_hidden, rng)
-        times = []
-        for f, w in zip(ref[:, :3], ref[:, 3:]):
-            t0 = time.perf_counter()
-            mca.step(f, w)
-            times.append(time.perf_counter() - t0)
-        t = np.array(times[50:]) * 1e3
         hidden = "x".join(map(str, ppo.preset(name).policy_hidden))
-        print(f"| {name} ({hidden}) | {np.median(t):.3f} | {np.percentile(t, 99):.3f} |")
-
+        for closed in (False, True):
+            mca.reset()
+            times = []
+            for f, w in zip(ref[:, :3], ref[:, 3:]):
+                measured = mca.command_q_rad.copy() if closed else None
+                t0 = time.perf_counter()
+                mca.step(f, w, measured_q=measured)
+                times.append(time.perf_counter() - t0)
+            t = np.array(times[50:]) * 1e3
+            print(f"| {name} ({hidden}) | {'closed' if closed else 'open'} | {np.median(t):.3f} | {np.percentile(t, 99):.3f} |")
 
 if __name__ == "__main__":
     main()

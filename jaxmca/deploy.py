@@ -19,7 +19,7 @@ import zipfile
 
 import numpy as np
 
-from jaxmca import cueing, platform
+from jaxmca import cueing, kinematics, platform
 from jaxmca.robot import JointLimits, Robot
 
 FORMAT = "jaxmca-policy"
@@ -42,6 +42,8 @@ class Command:
     head_pos_m: np.ndarray
     head_rot: np.ndarray
     input_rejected: bool
+    command_limited: bool
+    """The limits of the command stream changed the command: it lags the model (after a measured jump)."""
 
 
 def _activation(name):
@@ -98,6 +100,7 @@ class NumpyMCA:
         self.state = platform.initial_state(self.robot, self.config, q_rad)
         self.felt = cueing.rest_output(self.robot, self.state)
         self.head_origin_m = platform.initial_state(self.robot, self.config).head_pos_m
+        self.command_q_rad, self.command_qd_rad_s = self.state.q_rad, np.zeros(6)
 
     def action(self, obs):
         """The deterministic policy (42,) -> (6,): the Gaussian's mean (the platform clips it to [-1, 1]),
@@ -115,22 +118,33 @@ class NumpyMCA:
         ``measured_q``: the joints the platform reports (closed loop); a finite one inside the limits
         replaces the model's joints (velocities are kept), anything else is ignored. NaN or inf in the
         references makes the platform brake and hold.
+
+        The command is the model's new q passed once more through the joint limiter, relative to the
+        previous commands: without a measurement, or with one that matches the last command, it is the
+        model's q; a measurement that jumps (a glitch, a lagging robot) moves the model, but the commands
+        follow it within q, qdot, qddot and braking limits.
         """
         if measured_q is not None:
             self._resync(np.asarray(measured_q, dtype=np.float64))
         obs = cueing.observation(self.robot, self.head_origin_m, self.state, self.felt, np.asarray(f_ref, float), np.asarray(omega_ref, float))
         self.state, self.felt = platform.step_jerk(self.robot, self.config, self.state, self.action(obs))
         s, o = self.state, self.felt
-        return Command(s.q_rad, o.specific_force_m_s2, o.omega_rad_s, s.head_pos_m, s.head_rot, bool(o.input_rejected))
+        dt = self.config.dt_s
+        q_cmd, self.command_qd_rad_s, _ = platform.limited_joint_step(
+            self.robot, dt, self.command_q_rad, self.command_qd_rad_s, (s.q_rad - self.command_q_rad) / dt
+        )
+        self.command_q_rad = q_cmd
+        limited = bool(np.any(np.abs(q_cmd - s.q_rad) > 1e-9))
+        return Command(q_cmd, o.specific_force_m_s2, o.omega_rad_s, s.head_pos_m, s.head_rot, bool(o.input_rejected), limited)
 
     def _resync(self, q):
         lim = self.robot.limits
         if q.shape != (6,) or not np.all(np.isfinite(q)) or np.any(q < lim.q_min_rad) or np.any(q > lim.q_max_rad):
             return
-        fresh = platform.initial_state(self.robot, self.config, q)
-        self.state = fresh.replace(qd_rad_s=self.state.qd_rad_s, qdd_rad_s2=self.state.qdd_rad_s2,
-                                   head_vel_m_s=self.state.head_vel_m_s, head_acc_m_s2=self.state.head_acc_m_s2,
-                                   head_omega_rad_s=self.state.head_omega_rad_s)
+        pos, rot = kinematics.head_pose(self.robot, q)
+        # Velocities, accelerations and the IK's cached pseudo-inverse stay the model's: the IK's second
+        # iteration evaluates the Jacobian afresh at whatever q the first one reaches.
+        self.state = self.state.replace(q_rad=q, head_pos_m=pos, head_rot=rot)
 
     def run_drive(self, f_ref, omega_ref):
         """Reset, then step through a whole drive (T, 3) + (T, 3); returns q (T, 6), felt cues (T, 6)."""

@@ -116,6 +116,16 @@ def limit_joint_velocity(robot: Robot, dt_s, q_prev, qd_prev, qd_wanted, xp=np):
     return xp.fmin(xp.fmax(qd_wanted, lower), upper)  # fmin/fmax: a NaN gives the lower bound
 
 
+def limited_joint_step(robot: Robot, dt_s, q_prev, qd_prev, qd_wanted, xp=np):
+    """The joints after one step towards ``qd_wanted`` (rad/s) from ``q_prev`` moving at ``qd_prev``:
+    the velocity limited by ``limit_joint_velocity``, integrated, clamped to the range (against
+    rounding). Returns q (rad), the emitted velocity ``(q - q_prev) / dt_s`` (the next step's
+    ``qd_prev``) and the limited velocity."""
+    qd = limit_joint_velocity(robot, dt_s, q_prev, qd_prev, qd_wanted, xp)
+    q = xp.minimum(xp.maximum(q_prev + qd * dt_s, robot.limits.q_min_rad), robot.limits.q_max_rad)
+    return q, (q - q_prev) / dt_s, qd
+
+
 def _advance(robot: Robot, config: PlatformConfig, state: PlatformState, qd_wanted, input_ok, ik_pinv, xp):
     """Limit, integrate the joints, run FK and Euler-differentiate: the shared end of every step.
 
@@ -125,9 +135,7 @@ def _advance(robot: Robot, config: PlatformConfig, state: PlatformState, qd_want
     dt = config.dt_s
     input_ok = xp.logical_and(input_ok, _all_finite(qd_wanted, xp, -1))
     qd_wanted = xp.where(input_ok[..., None], qd_wanted, 0.0)
-    qd = limit_joint_velocity(robot, dt, state.q_rad, state.qd_rad_s, qd_wanted, xp)
-    q = xp.minimum(xp.maximum(state.q_rad + qd * dt, robot.limits.q_min_rad), robot.limits.q_max_rad)
-    qd_emitted = (q - state.q_rad) / dt
+    q, qd_emitted, qd = limited_joint_step(robot, dt, state.q_rad, state.qd_rad_s, qd_wanted, xp)
     if ik_pinv is None:
         pos, rot, jac = head_pose_and_jacobian(robot, q, xp)
         ik_pinv = dls_pseudo_inverse(jac, config.ik_damping, xp)

@@ -50,3 +50,21 @@ def test_numpy_mca_and_jax_env_agree_on_the_shipped_policy(mca, drives):
     assert np.abs(np.asarray(q_jax[0]) - q_np).max() <= 1e-4
     assert np.ptp(q_np, axis=0).max() > 0.01
     assert limit_violations(mca.robot, mca.config.dt_s, np.vstack([mca.robot.q_neutral_rad, q_np])) == 0
+
+
+@pytest.mark.parametrize("kind", ["lagging", "glitching"])
+def test_measured_joints_never_push_the_command_stream_out_of_limits(mca, drives, kind):
+    """Closed loop with a platform that lags the command by 5 steps, or with a sensor that reports
+    random in-range joints 5 % of the time: the emitted commands still keep q, qdot, qddot limits."""
+    rng = np.random.default_rng(0)
+    lim = mca.robot.limits
+    refs = drives[1].cues[:1500]
+    mca.reset()
+    commands = [mca.state.q_rad.copy()]
+    for f, w in zip(refs[:, :3], refs[:, 3:]):
+        if kind == "lagging":
+            measured = commands[max(len(commands) - 6, 0)]
+        else:
+            measured = rng.uniform(lim.q_min_rad, lim.q_max_rad) if rng.random() < 0.05 else commands[-1]
+        commands.append(mca.step(f, w, measured_q=measured).q_rad.copy())
+    assert limit_violations(mca.robot, mca.config.dt_s, np.array(commands)) == 0
