@@ -8,6 +8,7 @@ from __future__ import annotations
 
 import dataclasses
 import functools
+import math
 
 PRESETS: dict[str, dict] = {}
 
@@ -50,6 +51,7 @@ class PPOConfig:
     """Steps of one reference window (an episode), 3.6 s at the default."""
 
     def __post_init__(self):
+        self._check_numbers()
         per_update = self.batch_size * self.num_minibatches
         if per_update % self.num_envs:
             raise ValueError(f"PPO config: num_envs ({self.num_envs}) must divide batch_size * num_minibatches ({per_update})")
@@ -57,6 +59,22 @@ class PPOConfig:
             raise ValueError(f"PPO config 'distribution': {self.distribution!r} is neither 'normal' nor 'tanh_normal'")
         if self.activation not in ACTIVATIONS:
             raise ValueError(f"PPO config 'activation': {self.activation!r} is not one of {sorted(ACTIVATIONS)}")
+
+    def _check_numbers(self):
+        for name in _COUNT_FIELDS:
+            value = getattr(self, name)
+            if isinstance(value, bool) or not isinstance(value, int) or value < 1:
+                raise ValueError(f"PPO config {name!r}: must be an int >= 1, got {value!r}")
+        for name in ("policy_hidden", "value_hidden"):
+            value = getattr(self, name)
+            if not value or any(isinstance(n, bool) or not isinstance(n, int) or n < 1 for n in value):
+                raise ValueError(f"PPO config {name!r}: must be a non-empty list of layer sizes >= 1, got {value!r}")
+        for name, (rule, ok) in _NUMBER_RULES.items():
+            value = getattr(self, name)
+            if value is None and rule.endswith("or null"):
+                continue
+            if isinstance(value, bool) or not isinstance(value, (int, float)) or not math.isfinite(value) or not ok(value):
+                raise ValueError(f"PPO config {name!r}: must be a finite number {rule}, got {value!r}")
 
     @property
     def transitions_per_update(self) -> int:
@@ -82,6 +100,20 @@ class PPOConfig:
 
 
 ACTIVATIONS = {"tanh", "relu", "swish"}
+_COUNT_FIELDS = ("num_timesteps", "num_envs", "unroll_length", "batch_size", "num_minibatches", "num_updates_per_batch", "num_evals", "window_steps")
+_NUMBER_RULES = {  # field: (the rule in words, the check)
+    "learning_rate": ("> 0", lambda v: v > 0),
+    "adaptive_kl": ("> 0 or null", lambda v: v > 0),
+    "discounting": ("in (0, 1]", lambda v: 0 < v <= 1),
+    "gae_lambda": ("in [0, 1]", lambda v: 0 <= v <= 1),
+    "clipping_epsilon": ("> 0", lambda v: v > 0),
+    "entropy_cost": (">= 0", lambda v: v >= 0),
+    "vf_loss_coefficient": (">= 0", lambda v: v >= 0),
+    "max_grad_norm": ("> 0 or null", lambda v: v > 0),
+    "reward_scaling": ("> 0", lambda v: v > 0),
+    "init_noise_std": ("> 0", lambda v: v > 0),
+    "obs_std_eps": (">= 0", lambda v: v >= 0),
+}
 
 # The paper (Stable-Baselines3 names in brackets): n_steps 2^17 transitions per update
 # = 32 x 32 x 128, minibatch 2^10 = 32 x 32, lr 0.000528, gamma 0.996273, 5 epochs, 2 x 1024 tanh

@@ -9,7 +9,7 @@ training seeds, the sampler seed and the pruner; the command line overrides tria
 storage, preset, steps. Each trial trains an agent with its weights once per training seed
 (``jaxmca.train.run``, the same code path as training), reports the test J at every evaluation (so
 the pruner can stop bad trials early) and returns the mean over the seeds of the best test J. A
-diverging trial (NaN) is recorded as failed with the reason; the study goes on.
+diverging trial (non-finite parameters) is recorded as failed with the reason; the study goes on.
 
 Storage: an SQLite file in the sweep folder by default, any Optuna RDB URL (``--storage``: PostgreSQL,
 MySQL), or a journal file (``--storage journal:PATH``, no heartbeats); rerunning with the same study

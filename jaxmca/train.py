@@ -65,6 +65,13 @@ def checkpoint_steps(run_dir: str) -> list[int]:
     return sorted(int(n) for n in os.listdir(folder) if n.isdigit() and os.path.isdir(os.path.join(folder, n)))
 
 
+def parameters_finite(params) -> bool:
+    """Whether every leaf of a parameter pytree (normaliser, policy, value network) is finite."""
+    import jax
+
+    return all(bool(np.isfinite(np.asarray(leaf)).all()) for leaf in jax.tree_util.tree_leaves(params))
+
+
 def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, data_dir: str | None = None,
         resume: bool = False, progress: bool = True, on_evaluation=None) -> dict:
     """Train (or resume) into run_dir; returns the summary also written to summary.json.
@@ -129,6 +136,8 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
         global_step = done_steps + int(step)
         if resume and step == 0 and restore is not None:
             return  # the restored checkpoint was evaluated and saved by the run that wrote it
+        if not parameters_finite(params):  # checked here: the platform brakes on NaN actions, so test J stays finite
+            raise FloatingPointError(f"training diverged: non-finite network or normaliser parameters at step {global_step}")
         test_j, test_reward = evaluate(make_policy, params)
         brax_checkpoint.save(os.path.join(run_dir, CHECKPOINTS), global_step, params, ckpt_config)
         now = time.perf_counter()
@@ -137,8 +146,6 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
         record = {"step": global_step, "test_J": test_j, "test_reward": test_reward, "wall_s": round(now - clock["start"], 2), "steps_per_s": round(sps, 1)}
         with open(os.path.join(run_dir, "metrics.jsonl"), "a") as f:
             f.write(json.dumps(record) + "\n")
-        if not np.isfinite(test_j):
-            raise FloatingPointError(f"training diverged: test J is {test_j} at step {global_step}")
         if test_j < best["test_J"]:
             best.update(step=global_step, test_J=test_j)
             with open(best_path, "w") as f:
@@ -187,7 +194,10 @@ def main(argv=None) -> int:
         name, sep, value = item.partition("=")
         if not sep:
             parser.error(f"--set {item!r}: expected FIELD=VALUE")
-        overrides[name] = json.loads(value)
+        try:
+            overrides[name] = json.loads(value)
+        except json.JSONDecodeError:
+            parser.error(f"--set {item!r}: VALUE must be JSON (a number, true/false, null, a list or a quoted string)")
     try:
         config = preset(args.preset, **overrides)
     except (TypeError, ValueError) as e:

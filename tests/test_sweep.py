@@ -190,3 +190,22 @@ def test_smoke_sweep_with_two_workers_on_postgresql(tmp_path, postgres_url):
     assert len({tuple(sorted(t.params.items())) for t in trials}) == 4
     best = json.loads((tmp_path / "pg" / "best_reward_weights.json").read_text())
     assert best["test_J"] == min(t.value for t in trials)
+
+
+def test_a_diverging_trial_is_recorded_as_failed_and_the_study_goes_on(tmp_path, monkeypatch):
+    import optuna
+
+    calls = []
+
+    def run_diverging_first(run_dir, config, weights, seed, **kwargs):
+        calls.append(run_dir)
+        if len(calls) == 1:
+            raise FloatingPointError("training diverged: non-finite network or normaliser parameters at step 3072")
+        return {"test_J": 1.0}
+
+    monkeypatch.setattr(train, "run", run_diverging_first)
+    config = sweep.SweepConfig(study_name="diverging", trials=2, preset="smoke", training_seeds=[0]).checked()
+    sweep._worker(config, str(tmp_path), 0, 3)
+    trials = optuna.load_study(study_name="diverging", storage=sweep.storage_url(config, str(tmp_path))).trials
+    assert [t.state for t in trials] == [optuna.trial.TrialState.FAIL, optuna.trial.TrialState.COMPLETE, optuna.trial.TrialState.COMPLETE]
+    assert "non-finite network" in trials[0].user_attrs["fail_reason"]

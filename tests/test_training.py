@@ -2,6 +2,7 @@
 
 import json
 import os
+import re
 import signal
 import subprocess
 import sys
@@ -146,6 +147,24 @@ def test_killed_run_resumes_to_the_full_step_count(tmp_path):
     steps = [json.loads(line)["step"] for line in (out / "metrics.jsonl").read_text().splitlines()]
     assert steps == sorted(set(steps))  # nothing evaluated twice
     assert (out / "policy.npz").exists()
+
+
+def test_a_diverging_run_stops_with_the_reason(tmp_path):
+    """A vanishing initial action noise turns the policy's log-probabilities and then its parameters into
+    NaN. The platform brakes on NaN actions, so test J stays finite: the run must notice the parameters."""
+    out = tmp_path / "run"
+    result = subprocess.run(train_cmd(out, "--set", "init_noise_std=1e-30"), cwd=ROOT, timeout=600, capture_output=True, text=True)
+    assert result.returncode != 0
+    assert "FloatingPointError: training diverged: non-finite network or normaliser parameters" in result.stderr
+    assert not (out / "policy.npz").exists()
+
+
+def test_bad_ppo_settings_fail_before_training(tmp_path):
+    for setting, message in (("learning_rate=NaN", "'learning_rate': must be a finite number > 0"), ("num_envs=0", "'num_envs': must be an int >= 1"),
+                             ("gae_lambda=1.5", r"'gae_lambda': must be a finite number in \[0, 1\]"), ("discounting=abc", "VALUE must be JSON")):
+        result = subprocess.run(train_cmd(tmp_path / "run", "--set", setting), cwd=ROOT, timeout=120, capture_output=True, text=True)
+        assert result.returncode == 2 and re.search(message, result.stderr), (setting, result.stderr[-500:])
+        assert not (tmp_path / "run").exists()
 
 
 def test_evaluate_reports_j_per_drive_against_zero_motion(smoke_run, tmp_path):
