@@ -50,11 +50,17 @@ def read_reward_weights(path: str) -> RewardWeights:
             values = json.load(f)
     except (OSError, json.JSONDecodeError) as e:
         raise SystemExit(f"error: {path}: cannot read reward weights: {e}") from None
-    values = values.get("reward_weights", values)
+    if isinstance(values, dict):
+        values = values.get("reward_weights", values)
+    if not isinstance(values, dict):
+        raise SystemExit(f"error: {path}: expected a JSON object of reward weights, got {type(values).__name__}")
     names = {f.name for f in dataclasses.fields(RewardWeights)}
     unknown = sorted(set(values) - names)
     if unknown:
         raise SystemExit(f"error: {path}: unknown reward weight(s) {', '.join(unknown)}; expected {', '.join(sorted(names))}")
+    for name, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
+            raise SystemExit(f"error: {path}: reward weight {name!r} must be a finite number >= 0, got {value!r}")
     return RewardWeights(**{k: float(v) for k, v in values.items()})
 
 

@@ -167,6 +167,21 @@ def test_bad_ppo_settings_fail_before_training(tmp_path):
         assert not (tmp_path / "run").exists()
 
 
+def test_reward_weight_files_are_checked(tmp_path):
+    from jaxmca.train import RewardWeights, read_reward_weights
+
+    good = tmp_path / "good.json"
+    good.write_text('{"reward_weights": {"f": 2.0, "r": 0.5}, "trial": 3}')
+    assert read_reward_weights(str(good)) == RewardWeights(f=2.0, r=0.5)
+    for i, (text, message) in enumerate((("{", "cannot read reward weights"), ('[1, 2]', "expected a JSON object"),
+                                         ('{"lambda_f": 1}', "unknown reward weight"), ('{"f": "abc"}', "'f' must be a finite number >= 0"),
+                                         ('{"omega": NaN}', "'omega' must be"), ('{"r": -1}', "'r' must be"))):
+        path = tmp_path / f"bad{i}.json"
+        path.write_text(text)
+        with pytest.raises(SystemExit, match=f"bad{i}.json: .*{re.escape(message)}"):
+            read_reward_weights(str(path))
+
+
 def test_evaluate_reports_j_per_drive_against_zero_motion(smoke_run, tmp_path):
     from jaxmca import evaluate, metrics
 
