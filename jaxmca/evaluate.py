@@ -18,7 +18,7 @@ import sys
 import numpy as np
 
 from jaxmca import data, metrics
-from jaxmca.deploy import NumpyMCA
+from jaxmca.deploy import NumpyMCA, PolicyFileError
 
 REAL_DRIVE = os.path.join(os.path.dirname(__file__), "..", "data", "real", "comma2k19", "drive_segment40.csv")
 
@@ -66,7 +66,10 @@ def main(argv=None) -> int:
     parser.add_argument("--data", default=None, help="folder written by `python -m jaxmca.data generate` (default: generate)")
     parser.add_argument("--out", default=None, help="folder for evaluation.json and plots")
     args = parser.parse_args(argv)
-    mca = NumpyMCA.load(args.policy)
+    try:
+        mca = NumpyMCA.load(args.policy)
+    except PolicyFileError as e:
+        parser.error(str(e))
     rows = evaluate(mca, drives(args.data), args.out)
     print(table(rows))
     if args.out is not None:

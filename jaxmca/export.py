@@ -70,14 +70,22 @@ def export_run(run_dir, step=None, out=None) -> str:
     from jaxmca.train import CHECKPOINTS, checkpoint_steps
 
     run_dir = os.path.abspath(run_dir)  # orbax wants absolute paths
-    with open(os.path.join(run_dir, "config.json")) as f:
-        config = json.load(f)
+    config_path = os.path.join(run_dir, "config.json")
+    try:
+        with open(config_path) as f:
+            config = json.load(f)
+    except (OSError, json.JSONDecodeError) as e:
+        raise SystemExit(f"error: {config_path}: not a training run's config ({type(e).__name__}: {e})") from None
     steps = checkpoint_steps(run_dir)
     if not steps:
         raise SystemExit(f"error: {run_dir}: no checkpoints")
     if step is None:
         best_path = os.path.join(run_dir, "best.json")
-        step = json.load(open(best_path))["step"] if os.path.exists(best_path) else steps[-1]
+        if os.path.exists(best_path):
+            with open(best_path) as f:
+                step = json.load(f)["step"]
+        else:
+            step = steps[-1]
     if step not in steps:
         raise SystemExit(f"error: {run_dir}: no checkpoint at step {step} (have {', '.join(map(str, steps))})")
     params = brax_checkpoint.load(os.path.join(run_dir, CHECKPOINTS, f"{step:012d}"))

@@ -182,6 +182,19 @@ def test_reward_weight_files_are_checked(tmp_path):
             read_reward_weights(str(path))
 
 
+def test_export_and_evaluate_refuse_bad_input_by_name(smoke_run, tmp_path):
+    from jaxmca import evaluate, export
+
+    with pytest.raises(SystemExit, match="missing/config.json: not a training run's config"):
+        export.main([str(tmp_path / "missing"), "--out", str(tmp_path / "p.npz")])
+    with pytest.raises(SystemExit, match="no checkpoint at step 7"):
+        export.main([str(smoke_run), "--step", "7", "--out", str(tmp_path / "p.npz")])
+    assert not (tmp_path / "p.npz").exists()
+    with pytest.raises(SystemExit) as exit_info:
+        evaluate.main([str(tmp_path / "missing.npz")])
+    assert exit_info.value.code == 2
+
+
 def test_evaluate_reports_j_per_drive_against_zero_motion(smoke_run, tmp_path):
     from jaxmca import evaluate, metrics
 
