@@ -46,6 +46,17 @@ class Command:
     """The limits of the command stream changed the command: it lags the model (after a measured jump)."""
 
 
+def _reference(name: str, value) -> np.ndarray:
+    """A reference vector as float64 (3,); ``ValueError`` naming it if it is not three numbers."""
+    try:
+        array = np.asarray(value, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected three numbers, got {value!r}") from None
+    if array.shape != (3,):
+        raise ValueError(f"{name}: expected three numbers, got shape {array.shape}")
+    return array
+
+
 def _activation(name):
     return {"tanh": np.tanh, "relu": lambda x: np.maximum(x, 0.0), "swish": lambda x: x / (1.0 + np.exp(-x))}[name]
 
@@ -117,16 +128,18 @@ class NumpyMCA:
 
         ``measured_q``: the joints the platform reports (closed loop); a finite one inside the limits
         replaces the model's joints (velocities are kept), anything else is ignored. NaN or inf in the
-        references makes the platform brake and hold.
+        references makes the platform brake and hold; a reference that is not three numbers raises
+        ``ValueError`` naming it, before anything changes.
 
         The command is the model's new q passed once more through the joint limiter, relative to the
         previous commands: without a measurement, or with one that matches the last command, it is the
         model's q; a measurement that jumps (a glitch, a lagging robot) moves the model, but the commands
         follow it within q, qdot, qddot and braking limits.
         """
+        f_ref, omega_ref = _reference("f_ref", f_ref), _reference("omega_ref", omega_ref)
         if measured_q is not None:
             self._resync(np.asarray(measured_q, dtype=np.float64))
-        obs = cueing.observation(self.robot, self.head_origin_m, self.state, self.felt, np.asarray(f_ref, float), np.asarray(omega_ref, float))
+        obs = cueing.observation(self.robot, self.head_origin_m, self.state, self.felt, f_ref, omega_ref)
         self.state, self.felt = platform.step_jerk(self.robot, self.config, self.state, self.action(obs))
         s, o = self.state, self.felt
         dt = self.config.dt_s

@@ -68,3 +68,13 @@ def test_measured_joints_never_push_the_command_stream_out_of_limits(mca, drives
             measured = rng.uniform(lim.q_min_rad, lim.q_max_rad) if rng.random() < 0.05 else commands[-1]
         commands.append(mca.step(f, w, measured_q=measured).q_rad.copy())
     assert limit_violations(mca.robot, mca.config.dt_s, np.array(commands)) == 0
+
+
+def test_malformed_references_raise_by_name_and_change_nothing(mca):
+    mca.reset()
+    before = mca.state
+    for f_ref, omega_ref, name in (([1.0, 2.0], [0.0] * 3, "f_ref"), ([0.0, 0.0, 9.81], "abc", "omega_ref"), (None, [0.0] * 3, "f_ref")):
+        with pytest.raises(ValueError, match=f"{name}: expected three numbers"):
+            mca.step(f_ref, omega_ref)
+        assert mca.state is before
+    assert mca.step([np.nan, 0.0, 9.81], [0.0] * 3).input_rejected  # NaN is a value: the platform brakes
