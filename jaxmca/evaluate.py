@@ -41,9 +41,12 @@ def drives(data_dir: str | None, seed: int = 0) -> list[data.CueLog]:
     return validation + [real]
 
 
-def evaluate(mca: NumpyMCA, logs: list[data.CueLog], out_dir: str | None = None) -> list[dict]:
+def evaluate(mca: NumpyMCA, logs: list[data.CueLog], out_dir: str | None = None, progress: bool = False) -> list[dict]:
+    """J of the MCA and of zero motion per drive (each run from rest); with ``out_dir``, a PNG per drive."""
+    from tqdm import tqdm
+
     rows = []
-    for log in logs:
+    for log in tqdm(logs, desc="drives", disable=not progress, leave=False):
         ref = log.cues
         _, felt = mca.run_drive(ref[:, :3], ref[:, 3:])
         row = {"drive": log.name, "J": float(metrics.objective(ref, felt)), "J_zero_motion": float(metrics.objective(ref, zero_motion(ref)))}
@@ -70,7 +73,7 @@ def main(argv=None) -> int:
         mca = NumpyMCA.load(args.policy)
     except PolicyFileError as e:
         parser.error(str(e))
-    rows = evaluate(mca, drives(args.data), args.out)
+    rows = evaluate(mca, drives(args.data), args.out, progress=True)
     print(table(rows))
     if args.out is not None:
         with open(os.path.join(args.out, "evaluation.json"), "w") as f:
