@@ -9,7 +9,8 @@ import numpy as np
 import pytest
 
 from jaxmca import evaluate
-from jaxmca.deploy import NumpyMCA
+from jaxmca.deploy import NumpyMCA, run_loop
+from jaxmca.deploy import main as deploy_main
 from jaxmca.env import MotionCueingEnv, rollout_drives
 from safety import limit_violations
 
@@ -54,13 +55,13 @@ def test_numpy_mca_and_jax_env_agree_on_the_shipped_policy(mca, drives):
 
 @pytest.mark.parametrize("kind", ["lagging", "glitching"])
 def test_measured_joints_never_push_the_command_stream_out_of_limits(mca, drives, kind):
-    """Closed loop with a platform that lags the command by 5 steps, or with a sensor that reports
-    random in-range joints 5 % of the time: the emitted commands still keep q, qdot, qddot limits."""
+    """Closed loop with a platform that lags the command by 5 steps (the MCA not told), or with a sensor
+    that reports random in-range joints 5 % of the time: the emitted commands still keep every limit."""
     rng = np.random.default_rng(0)
     lim = mca.robot.limits
     refs = drives[1].cues[:1500]
     mca.reset()
-    commands = [mca.state.q_rad.copy()]
+    commands = [mca.command_q_rad.copy()]
     for f, w in zip(refs[:, :3], refs[:, 3:]):
         if kind == "lagging":
             measured = commands[max(len(commands) - 6, 0)]
@@ -68,6 +69,41 @@ def test_measured_joints_never_push_the_command_stream_out_of_limits(mca, drives
             measured = rng.uniform(lim.q_min_rad, lim.q_max_rad) if rng.random() < 0.05 else commands[-1]
         commands.append(mca.step(f, w, measured_q=measured).q_rad.copy())
     assert limit_violations(mca.robot, mca.config.dt_s, np.array(commands)) == 0
+
+
+def test_a_platform_delay_the_mca_knows_is_not_a_tracking_error(mca, drives):
+    f, w = drives[1].cues[:800, :3], drives[1].cues[:800, 3:]
+    open_loop = run_loop(mca, f, w)
+    mca.measurement_delay_steps = 3
+    try:
+        delayed = run_loop(mca, f, w, lag_steps=3)
+        with pytest.raises(ValueError, match="measurement_delay_steps: must be an int >= 0"):
+            mca.measurement_delay_steps = -1
+    finally:
+        mca.measurement_delay_steps = 0
+    np.testing.assert_allclose(delayed.q_rad, open_loop.q_rad, atol=1e-12)
+    assert not delayed.command_limited.any()
+    untold = run_loop(mca, f, w, lag_steps=3)  # the MCA takes the delay for a tracking error and chases it
+    assert np.abs(untold.q_rad - open_loop.q_rad).max() > 1e-2
+    assert limit_violations(mca.robot, mca.config.dt_s, np.vstack([mca.robot.q_neutral_rad, untold.q_rad])) == 0
+
+
+def test_real_time_loop_cli_writes_the_command_stream(tmp_path):
+    from jaxmca import data
+
+    drive = tmp_path / "short.csv"
+    log = data.read_csv(evaluate.REAL_DRIVE)
+    keep = log.time_s <= 3.0
+    data.write_csv(drive, data.CueLog(log.time_s[keep], log.f_m_s2[keep], log.omega_rad_s[keep], name="short"))
+    assert deploy_main([SHIPPED, "--drive", str(drive), "--realtime", "--lag-steps", "2", "--out", str(tmp_path / "loop")]) == 0
+    table = np.loadtxt(tmp_path / "loop" / "commands.csv", delimiter=",", skiprows=1)
+    assert table.shape == (250, 16)  # 3 s at 12 ms, from t = 0
+    robot = NumpyMCA.load(SHIPPED).robot
+    assert limit_violations(robot, 0.012, np.vstack([robot.q_neutral_rad, table[:, 1:7]])) == 0
+    assert (tmp_path / "loop" / "cues.png").stat().st_size > 5_000
+    with pytest.raises(SystemExit):
+        deploy_main([SHIPPED, "--drive", str(tmp_path / "missing.csv"), "--out", str(tmp_path / "none")])
+    assert not (tmp_path / "none").exists()
 
 
 def test_malformed_references_raise_by_name_and_change_nothing(mca):
