@@ -215,8 +215,9 @@ def run_loop(mca: NumpyMCA, f_ref, omega_ref, lag_steps: int | None = None, real
 
     ``lag_steps``: None runs open loop; an int closes the loop with a simulated platform that reports,
     as ``measured_q``, the command it was sent ``lag_steps`` ticks before the last one (0: it reached
-    the last command); the MCA's ``measurement_delay_steps`` is left as it is (set it to match). ``realtime``: each step starts on a clock ticking every ``dt_s`` (sleeping, then
-    spinning for the last half millisecond); a step that finishes after its tick + dt_s counts as missed.
+    the last command); the MCA's ``measurement_delay_steps`` is left as it is (set it to match).
+    ``realtime``: each step starts on a clock ticking every ``dt_s`` (sleeping, then spinning for the
+    last half millisecond); a step that finishes after its tick + dt_s counts as missed.
     """
     from tqdm import tqdm
 
@@ -231,7 +232,8 @@ def run_loop(mca: NumpyMCA, f_ref, omega_ref, lag_steps: int | None = None, real
         if realtime:
             tick = start + k * dt
             while (left := tick - time.perf_counter()) > 0:
-                time.sleep(left - 5e-4) if left > 1e-3 else None
+                if left > 1e-3:
+                    time.sleep(left - 5e-4)
         measured = None if lag_steps is None else sent[max(len(sent) - 1 - lag_steps, 0)]
         t0 = time.perf_counter()
         command = mca.step(f_ref[k], omega_ref[k], measured_q=measured)
