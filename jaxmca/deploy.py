@@ -224,8 +224,8 @@ def run_loop(mca: NumpyMCA, f_ref, omega_ref, lag_steps: int | None = None, real
     f_ref, omega_ref = np.asarray(f_ref, dtype=np.float64), np.asarray(omega_ref, dtype=np.float64)
     dt = mca.config.dt_s
     mca.reset()
-    sent = [mca.command_q_rad]
-    q, felt, step_s, limited, rejected = [], [], [], [], []
+    sent = [mca.command_q_rad]  # the start, then every command
+    felt, step_s, limited, rejected = [], [], [], []
     missed = 0
     start = time.perf_counter()
     for k in tqdm(range(len(f_ref)), desc="steps", unit="step", disable=not progress, mininterval=1.0):
@@ -240,12 +240,11 @@ def run_loop(mca: NumpyMCA, f_ref, omega_ref, lag_steps: int | None = None, real
         t1 = time.perf_counter()
         missed += bool(realtime and t1 > start + (k + 1) * dt)
         sent.append(command.q_rad)
-        q.append(command.q_rad)
         felt.append(np.concatenate([command.specific_force_m_s2, command.omega_rad_s]))
         step_s.append(t1 - t0)
         limited.append(command.command_limited)
         rejected.append(command.input_rejected)
-    return LoopReport(np.array(q).reshape(-1, 6), np.array(felt).reshape(-1, 6), np.array(step_s) * 1e3, missed, np.array(limited), np.array(rejected))
+    return LoopReport(np.array(sent[1:]).reshape(-1, 6), np.array(felt).reshape(-1, 6), np.array(step_s) * 1e3, missed, np.array(limited), np.array(rejected))
 
 
 def main(argv=None) -> int:

@@ -43,6 +43,10 @@ def test_flange_and_head_match_roboticstoolbox(robot, rng):
     qs = random_joints(robot, rng, 1000, margin_rad=0.0)
     pos, rot = K.flange_pose(robot, qs)  # batched NumPy
     head_pos, head_rot = K.head_pose(robot, qs)
+    # The IK's pose comes from the frame-by-frame chain, head_pose multiplies pairs first: the same pose.
+    chain_pos, chain_rot, _ = K.head_pose_and_jacobian(robot, qs)
+    np.testing.assert_allclose(chain_pos, head_pos, atol=1e-12)
+    np.testing.assert_allclose(chain_rot, head_rot, atol=1e-12)
     for i, q in enumerate(qs):
         t = reference.fkine(q).A
         np.testing.assert_allclose(pos[i], t[:3, 3], atol=1e-9)
