@@ -10,7 +10,8 @@ Prints Markdown rows for BENCHMARKS.md and writes the figures as JSON (--json).
 - NumPy: one ``platform.step_jerk`` call at a time in float64 (as deployment runs it), median and p99,
   for the default 2 DLS iterations and for 1; and the time of the kinematics primitives one default
   step calls (FK + Jacobian, DLS pseudo-inverse, FK, two log maps, exp map, Euler angles, limiter),
-  and the number of NumPy calls one default step makes (counted by an ndarray subclass).
+  and the number of NumPy calls one default step makes (counted by an ndarray subclass), and the
+  time of one 6-vector add (the machine's per-call cost, to compare figures across machines).
 - IK: the worst residual after 1 and 2 DLS iterations for 5 mm / 0.5 deg targets (500 poses).
 - Fuzz: float64 JAX (a subprocess with JAX_ENABLE_X64=1), 4096 envs per batch, for each input kind;
   every emitted joint trajectory is checked from finite differences of q alone (tolerance 1e-9).
@@ -71,6 +72,15 @@ def numpy_step_times_us(n_steps: int = 20000, ik_iterations: int = 2) -> np.ndar
     return times[100:] * 1e6
 
 
+def numpy_add_us(number: int = 20000) -> float:
+    """The time (us, best of 7) of adding two 6-vectors: NumPy's per-call cost on this machine, the
+    scale of every step figure here (a step is about a hundred such calls)."""
+    import timeit
+
+    x = np.ones(6)
+    return min(timeit.repeat(lambda: x + x, number=number, repeat=7)) / number * 1e6
+
+
 def numpy_primitives_us(number: int = 2000) -> dict:
     """Time (us per call, best of 5) of each NumPy primitive the default step calls, times its count
     per step: what a step costs before any of the arithmetic between them."""
@@ -121,7 +131,7 @@ def ik_residuals(n_poses: int = 500, spread_rad: float = 0.3, seed: int = 0) -> 
 
 
 class _CountedArray(np.ndarray):
-    """An ndarray that counts every NumPy ufunc call (reductions included) and array function made on it."""
+    """An ndarray that counts every NumPy ufunc call (reductions included), array function and ``dot`` made on it."""
 
     calls = 0
 
@@ -132,6 +142,10 @@ class _CountedArray(np.ndarray):
     def __array_function__(self, func, types, args, kwargs):
         _CountedArray.calls += 1
         return _counted(func(*_plain(args), **_plain(kwargs)))
+
+    def dot(self, other):
+        _CountedArray.calls += 1
+        return _counted(self.view(np.ndarray).dot(_plain(other)))
 
 
 def _plain(x):
@@ -151,7 +165,7 @@ def _counted(x):
 
 
 def numpy_calls_per_step() -> int:
-    """NumPy calls (ufuncs, reductions, array functions; not indexing or reshapes) in one default
+    """NumPy calls (ufuncs, reductions, array functions, dot; not indexing or reshapes) in one default
     ``step_jerk``, counted on a robot and state whose arrays all count."""
     import dataclasses
 
@@ -285,6 +299,7 @@ def main(argv=None):
             report["numpy_step_us"][iterations] = {"median": float(np.median(times)), "p99": float(np.percentile(times, 99))}
         report["numpy_primitives_us"] = numpy_primitives_us()
         report["numpy_calls_per_step"] = numpy_calls_per_step()
+        report["numpy_add_us"] = numpy_add_us()
         report["ik_residual_worst"] = ik_residuals()
     if not args.skip_fuzz:
         env = dict(os.environ, JAX_ENABLE_X64="1")
@@ -303,7 +318,8 @@ def main(argv=None):
         for name, us in report["numpy_primitives_us"].items():
             print(f"| {name} | {us:.1f} |")
         print(f"| sum | {sum(report['numpy_primitives_us'].values()):.1f} |")
-        print(f"\nNumPy calls in one default step (ufuncs, reductions, array functions): {report['numpy_calls_per_step']}")
+        print(f"\nNumPy calls in one default step (ufuncs, reductions, array functions, dot): {report['numpy_calls_per_step']}")
+        print(f"NumPy per-call cost on this machine (6-vector add): {report['numpy_add_us']:.2f} us")
         for iterations, r in report["ik_residual_worst"].items():
             print(f"IK residual, 5 mm / 0.5 deg targets, {iterations} DLS iteration(s): worst {r['m']:.2e} m, {r['rad']:.2e} rad")
     if "fuzz" in report:

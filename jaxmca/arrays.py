@@ -5,9 +5,12 @@ Everything else in the physics is plain array code that runs unchanged under ``n
 
 - XLA:CPU lowers small batched ``dot_general`` (4x4 products over thousands of envs) to a slow
   per-matrix loop; a broadcast multiply and sum fuses into one vectorised loop (about 50x faster
-  measured on the 2-core CI machine). NumPy, in contrast, pays per call, so ``@`` is fastest there.
+  measured on the 2-core CI machine). NumPy, in contrast, pays per call, so one ``dot`` or ``@`` is
+  fastest there.
 - A batched ``linalg.solve`` is a LAPACK call per env under XLA:CPU; an unrolled Cholesky of the
-  small SPD system is elementwise and fuses. NumPy's ``linalg.solve`` is one call.
+  small SPD system is elementwise and fuses. NumPy's LAPACK solve is one call.
+- NumPy's per-call overhead dominates on 3- to 16-element arrays: ``dot`` beats ``matmul`` and a
+  product with ones beats a reduction.
 - ``np.stack`` costs about 3 us for a few tiny arrays or scalars; ``np.array`` of the list does the same
   in about 1 us.
 
@@ -17,6 +20,7 @@ Everything else in the physics is plain array code that runs unchanged under ``n
 from __future__ import annotations
 
 import numpy as np
+from numpy.linalg._umath_linalg import solve as _lapack_solve
 
 
 def stack(items, axis, xp):
@@ -29,23 +33,43 @@ def stack(items, axis, xp):
 
 
 def matmul(a, b, xp):
-    """Matrix product over the last two axes, broadcasting the leading ones."""
+    """Matrix product over the last two axes, broadcasting the leading ones; ``a`` may be a vector
+    (..., k) when ``b`` is one matrix (k, m).
+
+    NumPy: ``dot`` for a single matrix ``b`` (the same product, without matmul's per-call overhead:
+    about 2.5x faster on 4x4). JAX: a broadcast multiply and sum, which fuses with its neighbours
+    (a GEMM, even by a constant, is a kernel of its own on XLA:CPU).
+    """
     if xp is np:
-        return a @ b
+        return a.dot(b) if b.ndim == 2 else a @ b
+    if a.ndim == b.ndim - 1:  # a vector times a matrix
+        return (a[..., :, None] * b).sum(axis=-2)
     return (a[..., :, :, None] * b[..., None, :, :]).sum(axis=-2)
 
 
 def matvec(a, v, xp):
     """Matrix-vector product ``a @ v`` over the last axes, broadcasting the leading ones."""
     if xp is np:
-        return a @ v if a.ndim == 2 and v.ndim == 1 else (a @ v[..., None])[..., 0]
+        return a.dot(v) if a.ndim == 2 and v.ndim == 1 else (a @ v[..., None])[..., 0]
     return (a * v[..., None, :]).sum(axis=-1)
 
 
+def sum_squares(v, xp):
+    """``(v * v).sum(axis=-1, keepdims=True)`` for v (..., n), as a product with a column of ones:
+    NumPy's reductions cost about 2 us more per call than a ``dot`` on tiny arrays."""
+    return matmul(v * v, np.ones((v.shape[-1], 1)), xp)
+
+
 def solve_spd(a, b, xp):
-    """Solve ``a x = b`` for a symmetric positive-definite ``a`` (..., n, n) and b (..., n, k)."""
+    """Solve ``a x = b`` for a symmetric positive-definite ``a`` (..., n, n) and b (..., n, k).
+
+    NumPy: the LAPACK gufunc behind ``np.linalg.solve``, called directly. The wrapper's argument
+    checks and its ``errstate`` context cost several times the 6x6 solve itself (and slow the ufunc
+    calls after it); its one service, raising on a singular matrix, cannot arise for an SPD ``a``.
+    ``tests/test_arrays.py`` checks the two agree.
+    """
     if xp is np:
-        return np.linalg.solve(a, b)
+        return _lapack_solve(a, b, signature="dd->d")
     return _cholesky_solve_unrolled(a, b, xp)
 
 

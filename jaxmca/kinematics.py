@@ -17,9 +17,11 @@ _EYE4, _EYE6 = np.eye(4), np.eye(6)
 
 
 def link_coefficients(robot: Robot, xp):
-    """Constant parts of the link transforms: ``T_i = cos(theta_i) C_i + sin(theta_i) S_i + K_i``.
+    """The link transforms as linear functions of (sin theta_i, cos theta_i): ``T_i.flat = (sin, cos)
+    @ SC_i + K_i``, from ``Rz(theta) Tz(d) Tx(a) Rx(alpha)``. The sixth link carries the head: it is
+    DH frame 6 in frame 5 times ``dh6_to_head``, so the chain of the six ends at the head frame C.
 
-    Returns (C, S, K), each (6, 4, 4), from ``Rz(theta) Tz(d) Tx(a) Rx(alpha)``.
+    Returns SC (6, 2, 16) and K (6, 16).
     """
     ca, sa = xp.cos(robot.dh_alpha_rad), xp.sin(robot.dh_alpha_rad)
     a, d = robot.dh_a_m, robot.dh_d_m
@@ -27,7 +29,12 @@ def link_coefficients(robot: Robot, xp):
     cos_part = [one, zero, zero, a, zero, ca, -sa, zero, zero, zero, zero, zero, zero, zero, zero, zero]
     sin_part = [zero, -ca, sa, zero, one, zero, zero, a, zero, zero, zero, zero, zero, zero, zero, zero]
     const_part = [zero, zero, zero, zero, zero, zero, zero, zero, zero, sa, ca, d, zero, zero, zero, one]
-    return tuple(xp.stack(rows, axis=-1).reshape((6, 4, 4)) for rows in (cos_part, sin_part, const_part))
+    to_head = dh6_to_head(robot, xp)  # the link transform is linear in its parts: fold into all three of link 6
+    sin_m, cos_m, const_m = (
+        xp.concatenate([m[:5], (m[5] @ to_head)[None]]).reshape((6, 16))
+        for m in (xp.stack(rows, axis=-1).reshape((6, 4, 4)) for rows in (sin_part, cos_part, const_part))
+    )
+    return xp.stack([sin_m, cos_m], axis=1), const_m
 
 
 def dh6_to_head(robot: Robot, xp):
@@ -37,50 +44,58 @@ def dh6_to_head(robot: Robot, xp):
     return xp.concatenate([top, xp.asarray([[0.0, 0.0, 0.0, 1.0]])], axis=0)
 
 
+def joint_angle_map(robot: Robot, xp):
+    """(M (6, 12), b (12,)) with ``q @ M + b = (theta_1, theta_1 + pi/2, ..., theta_6, theta_6 + pi/2)``,
+    ``theta_i = s_i q_i + offset_i``: one ``sin`` of it gives every sine and cosine (``cos theta =
+    sin(theta + pi/2)`` to within rounding of the sum, 1e-16)."""
+    angle_map = xp.repeat(xp.eye(6) * robot.joint_sign, 2, axis=1)
+    offsets = xp.repeat(robot.joint_offset_rad, 2) + xp.tile(xp.asarray([0.0, np.pi / 2]), 6)
+    return angle_map, offsets
+
+
 def kinematic_constants(robot: Robot, xp):
-    """(C, S, K) of ``link_coefficients`` and ``dh6_to_head``."""
-    return link_coefficients(robot, xp), dh6_to_head(robot, xp)
+    """((SC, K) of ``link_coefficients``, (M, b) of ``joint_angle_map``)."""
+    return link_coefficients(robot, xp), joint_angle_map(robot, xp)
 
 
 def _constants(robot: Robot, xp):
-    if xp is np:
-        return robot.numpy_constants  # computed once per robot
+    if isinstance(robot.dh_a_m, np.ndarray):
+        return robot.numpy_constants  # a concrete robot (not traced by JAX): computed once
     return kinematic_constants(robot, xp)
 
 
 def link_transforms(robot: Robot, q, xp=np):
-    """DH link transforms ``Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``, shape (..., 6, 4, 4)."""
-    (cos_part, sin_part, const_part), _ = _constants(robot, xp)
-    theta = robot.joint_sign * q + robot.joint_offset_rad
-    return xp.cos(theta)[..., None, None] * cos_part + xp.sin(theta)[..., None, None] * sin_part + const_part
+    """Link transforms (..., 6, 4, 4): ``Rz(theta_i) Tz(d_i) Tx(a_i) Rx(alpha_i)``, the sixth
+    followed by ``dh6_to_head`` (DH frame 5 to the head frame C)."""
+    (sin_cos_part, const_part), (angle_map, offsets) = _constants(robot, xp)
+    sin_cos = xp.sin(matmul(q, angle_map, xp) + offsets).reshape(q.shape[:-1] + (6, 1, 2))
+    return (matmul(sin_cos, sin_cos_part, xp)[..., 0, :] + const_part).reshape(q.shape[:-1] + (6, 4, 4))
 
 
 def joint_frames(robot: Robot, q, xp=np):
-    """DH frames 1..6 in W (list of six (..., 4, 4)) and the head frame C in W (..., 4, 4)."""
-    _, dh6_to_head = _constants(robot, xp)
+    """DH frames 1..5 in W (list of five (..., 4, 4)) and the head frame C in W (..., 4, 4)."""
     links = link_transforms(robot, q, xp)
     frames = [links[..., 0, :, :]]
-    for i in range(1, 6):
+    for i in range(1, 5):
         frames.append(matmul(frames[-1], links[..., i, :, :], xp))
-    return frames, matmul(frames[-1], dh6_to_head, xp)
+    return frames, matmul(frames[-1], links[..., 5, :, :], xp)
 
 
 def flange_pose(robot: Robot, q, xp=np):
-    """KUKA flange frame in W: position (..., 3) m and rotation (..., 3, 3) (x out of the flange)."""
-    frames, _ = joint_frames(robot, q, xp)
-    return frames[-1][..., :3, 3], matmul(frames[-1][..., :3, :3], xp.asarray(FLANGE_IN_DH6_ROT), xp)
+    """KUKA flange frame in W: position (..., 3) m and rotation (..., 3, 3) (x out of the flange):
+    the head frame of the robot with the head at the flange."""
+    return head_pose(robot.replace(head_in_flange_pos_m=np.zeros(3), head_in_flange_rot=np.eye(3)), q, xp)
 
 
 def head_pose(robot: Robot, q, xp=np):
     """Head frame C in W: position (..., 3) m and rotation T^W (..., 3, 3).
 
-    The six link transforms are multiplied in pairs first: four product calls (the first a batch of
+    The six link transforms are multiplied in pairs first: three product calls (the first a batch of
     three) where the frame-by-frame chain of ``joint_frames`` takes six; under NumPy each call costs.
     """
-    _, dh6_to_head = _constants(robot, xp)
     links = link_transforms(robot, q, xp)
-    pairs = matmul(links[..., 0::2, :, :], links[..., 1::2, :, :], xp)  # T_01, T_23, T_45
-    head = matmul(matmul(pairs[..., 0, :, :], pairs[..., 1, :, :], xp), matmul(pairs[..., 2, :, :], dh6_to_head, xp), xp)
+    pairs = matmul(links[..., 0::2, :, :], links[..., 1::2, :, :], xp)  # T_01, T_23, T_45 (to the head)
+    head = matmul(matmul(pairs[..., 0, :, :], pairs[..., 1, :, :], xp), pairs[..., 2, :, :], xp)
     return head[..., :3, 3], head[..., :3, :3]
 
 
@@ -88,18 +103,16 @@ def head_pose_and_jacobian(robot: Robot, q, xp=np):
     """Head position (..., 3), rotation (..., 3, 3) and geometric Jacobian (..., 6, 6).
 
     Jacobian rows: linear velocity of the head point in W (m/s per rad/s), then angular velocity in
-    W; columns: joints q_1..q_6. Column i is ``s_i [z_{i-1} x (p_head - p_{i-1}); z_{i-1}]``, analytic
-    from the frames, with s_i the joint sign.
+    W; columns: joints q_1..q_6. Column i is ``[w_i x (p_head - p_{i-1}); w_i]`` with ``w_i = s_i z_{i-1}``,
+    analytic from the frames, with s_i the joint sign.
     """
     frames, head = joint_frames(robot, q, xp)
     base = _EYE4 if head.ndim == 2 else xp.zeros_like(head) + _EYE4  # frame 0: the base
-    parents = stack([base] + frames[:5], -3, xp)  # frames 0..5, (..., 6, 4, 4)
-    z_axes = parents[..., :3, 2]
-    origins = parents[..., :3, 3]
+    parents = stack([base] + frames, -3, xp)  # frames 0..5, (..., 6, 4, 4)
+    axes = robot.joint_sign[:, None] * parents[..., :3, 2]  # joint rotation axes in W
     head_pos = head[..., :3, 3]
-    linear = cross(z_axes, head_pos[..., None, :] - origins, xp)
-    columns = robot.joint_sign[:, None] * xp.concatenate([linear, z_axes], axis=-1)  # (..., 6 joints, 6)
-    return head_pos, head[..., :3, :3], columns.mT
+    linear = cross(axes, head_pos[..., None, :] - parents[..., :3, 3], xp)
+    return head_pos, head[..., :3, :3], xp.concatenate([linear, axes], axis=-1).mT
 
 
 def pose_error(target_pos, target_rot, pos, rot, xp=np):

@@ -93,6 +93,23 @@ def specific_force(head_rot, head_acc_m_s2, xp=np):
     return matvec(head_rot.mT, head_acc_m_s2 - _GRAVITY_W, xp)
 
 
+_BOTH_WAYS = np.concatenate([np.eye(6), -np.eye(6)], axis=1)  # x @ _BOTH_WAYS = (x, -x), (..., 12)
+
+
+def limit_constants(robot: Robot, xp):
+    """The joint limits for both directions at once, each (12,): upper bounds on (q, -q) in rad, on
+    (qd, -qd) in rad/s, and qdd_max twice in rad/s^2."""
+    lim = robot.limits
+    qdd_max = xp.concatenate([lim.qdd_max_rad_s2, lim.qdd_max_rad_s2])
+    return xp.concatenate([lim.q_max_rad, -lim.q_min_rad]), xp.concatenate([lim.qd_max_rad_s, lim.qd_max_rad_s]), qdd_max
+
+
+def _limit_constants(robot: Robot, xp):
+    if isinstance(robot.limits.q_min_rad, np.ndarray):
+        return robot.numpy_limit_constants  # a concrete robot (not traced by JAX): computed once
+    return limit_constants(robot, xp)
+
+
 def limit_joint_velocity(robot: Robot, dt_s, q_prev, qd_prev, qd_wanted, xp=np):
     """The velocity for this step, closest to ``qd_wanted``, that keeps every joint limit.
 
@@ -104,16 +121,16 @@ def limit_joint_velocity(robot: Robot, dt_s, q_prev, qd_prev, qd_wanted, xp=np):
     step kept these rules the bounds never cross (so the clamp is always feasible). The result is
     within the bounds whatever ``qd_wanted`` holds (NaN gives the lower bound); the platform steps
     pass finite values only, replacing a non-finite input by zero (braking) before calling this.
+
+    Both directions are bounded at once, as upper bounds on (qd, -qd) (12 entries, see ``limit_constants``).
     """
-    lim = robot.limits
-    acc_step = lim.qdd_max_rad_s2 * dt_s
-    acc_step_sq, two_acc = acc_step * acc_step, 2.0 * lim.qdd_max_rad_s2
+    q_bound, qd_bound, qdd_bound = _limit_constants(robot, xp)
+    acc_step = qdd_bound * dt_s
+    room = q_bound - matmul(q_prev, _BOTH_WAYS, xp)  # (q_max - q_prev, q_prev - q_min) >= 0 after a kept step
     # The largest speed towards each limit from which the joint can still stop before it.
-    brake_up = xp.sqrt(acc_step_sq + two_acc * xp.maximum(lim.q_max_rad - q_prev, 0.0)) - acc_step
-    brake_down = xp.sqrt(acc_step_sq + two_acc * xp.maximum(q_prev - lim.q_min_rad, 0.0)) - acc_step
-    upper = xp.minimum(xp.minimum(qd_prev + acc_step, lim.qd_max_rad_s), brake_up)
-    lower = xp.maximum(xp.maximum(qd_prev - acc_step, -lim.qd_max_rad_s), -brake_down)
-    return xp.fmin(xp.fmax(qd_wanted, lower), upper)  # fmin/fmax: a NaN gives the lower bound
+    brake = xp.sqrt(acc_step * acc_step + 2.0 * qdd_bound * xp.maximum(room, 0.0)) - acc_step
+    bound = xp.minimum(xp.minimum(matmul(qd_prev, _BOTH_WAYS, xp) + acc_step, qd_bound), brake)
+    return xp.fmin(xp.fmax(qd_wanted, -bound[..., 6:]), bound[..., :6])  # fmin/fmax: a NaN gives the lower bound
 
 
 def limited_joint_step(robot: Robot, dt_s, q_prev, qd_prev, qd_wanted, xp=np):
@@ -159,7 +176,7 @@ def _advance(robot: Robot, config: PlatformConfig, state: PlatformState, qd_want
         specific_force_m_s2=specific_force(rot, acc, xp),
         omega_rad_s=omega_c,
         euler_rad=euler_zyx(rot, xp),
-        joint_limited=xp.abs(qd - qd_wanted) > 1e-12,
+        joint_limited=qd != qd_wanted,  # the clamp returns qd_wanted itself when within bounds
         input_rejected=xp.logical_not(input_ok),
     )
     return new_state, output
@@ -192,13 +209,11 @@ def suggested_pose(config: PlatformConfig, state: PlatformState, action, xp=np):
     rotation (..., 3, 3) in W, and the 6-vector from the current head pose to it (position change in
     W, then rotation vector in W: the IK's pose error at q_{t-1})."""
     dt = config.dt_s
-    scales = xp.asarray([[config.jerk_scale_m_s3], [config.ang_acc_scale_rad_s2]])
-    rates_c = action.reshape(action.shape[:-1] + (2, 3)) * scales  # rows: jerk, angular acceleration in C
-    rates_w = matmul(rates_c, state.head_rot.mT, xp)  # the same in W
-    acc = state.head_acc_m_s2 + rates_w[..., 0, :] * dt
+    rates_w = matmul(action.reshape(action.shape[:-1] + (2, 3)), state.head_rot.mT, xp)  # jerk, angular acc. in W per unit
+    acc = state.head_acc_m_s2 + rates_w[..., 0, :] * (config.jerk_scale_m_s3 * dt)
     vel = state.head_vel_m_s + acc * dt
     pos = state.head_pos_m + vel * dt
-    rotation_step = (state.head_omega_rad_s + rates_w[..., 1, :] * dt) * dt
+    rotation_step = state.head_omega_rad_s * dt + rates_w[..., 1, :] * (config.ang_acc_scale_rad_s2 * dt * dt)
     # T_{t-1} comes from FK every step, so no drift accumulates and no re-orthonormalisation is needed.
     rot = matmul(exp_map(rotation_step, xp), state.head_rot, xp)
     return pos, rot, xp.concatenate([vel * dt, rotation_step], axis=-1)

@@ -117,10 +117,17 @@ class Robot:
 
     @functools.cached_property
     def numpy_constants(self):
-        """The kinematics' constant arrays for NumPy, computed once (see ``kinematics._constants``)."""
+        """The kinematics' constant arrays as NumPy arrays, computed once (see ``kinematics._constants``)."""
         from jaxmca.kinematics import kinematic_constants
 
         return kinematic_constants(self, np)
+
+    @functools.cached_property
+    def numpy_limit_constants(self):
+        """The limiter's constant arrays as NumPy arrays, computed once (see ``platform._limit_constants``)."""
+        from jaxmca.platform import limit_constants
+
+        return limit_constants(self, np)
 
 
 KR500_R2830_DH = dict(

@@ -8,7 +8,7 @@ from __future__ import annotations
 
 import numpy as np
 
-from jaxmca.arrays import matmul, stack
+from jaxmca.arrays import matmul, stack, sum_squares
 
 _EYE3 = np.eye(3)
 _TINY = 1e-12  # floors an angle (rad) before dividing by it: theta^2 stays a normal float32
@@ -27,13 +27,13 @@ _SIN_AXIS_COS_OFFSET = np.array([0.0, 0.0, 0.0, -0.5])
 
 def skew(w, xp):
     """The cross-product matrix [w]x of w (..., 3), shape (..., 3, 3)."""
-    return (w @ xp.asarray(_VEC_TO_SKEW)).reshape(w.shape[:-1] + (3, 3))
+    return matmul(w, _VEC_TO_SKEW, xp).reshape(w.shape[:-1] + (3, 3))
 
 
 def cross(a, b, xp):
     """a x b over the last axis (..., 3)."""
     outer = (a[..., :, None] * b[..., None, :]).reshape(a.shape[:-1] + (9,))
-    return outer @ xp.asarray(_OUTER_TO_CROSS)
+    return matmul(outer, _OUTER_TO_CROSS, xp)
 
 
 def exp_map(w, xp):
@@ -43,16 +43,17 @@ def exp_map(w, xp):
     branch is needed: the last term is O(theta^2), so its rounding for tiny theta is negligible, and
     theta = 0 gives exactly the identity.
     """
-    theta = xp.maximum(xp.sqrt((w * w).sum(axis=-1, keepdims=True)), _TINY)[..., None]
+    theta_sq = xp.maximum(sum_squares(w, xp), _TINY * _TINY)[..., None]
+    theta = xp.sqrt(theta_sq)
     k = skew(w, xp)
-    return _EYE3 + (xp.sin(theta) / theta) * k + ((1.0 - xp.cos(theta)) / (theta * theta)) * matmul(k, k, xp)
+    return _EYE3 + (xp.sin(theta) / theta) * k + ((1.0 - xp.cos(theta)) / theta_sq) * matmul(k, k, xp)
 
 
 def log_map(rot, xp):
     """The rotation vector (..., 3) of a rotation matrix, accurate for angles well below pi."""
-    sin_axis_cos = rot.reshape(rot.shape[:-2] + (9,)) @ xp.asarray(_FLAT_TO_SIN_AXIS_COS) + _SIN_AXIS_COS_OFFSET
+    sin_axis_cos = matmul(rot.reshape(rot.shape[:-2] + (9,)), _FLAT_TO_SIN_AXIS_COS, xp) + _SIN_AXIS_COS_OFFSET
     sin_axis = sin_axis_cos[..., :3]
-    sin_theta = xp.sqrt((sin_axis * sin_axis).sum(axis=-1, keepdims=True))
+    sin_theta = xp.sqrt(sum_squares(sin_axis, xp))
     return (xp.arctan2(sin_theta, sin_axis_cos[..., 3:]) / xp.maximum(sin_theta, _TINY)) * sin_axis
 
 

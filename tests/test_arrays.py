@@ -13,12 +13,26 @@ def test_matmul_matvec_agree(rng):
     np.testing.assert_allclose(arrays.matvec(a[0, 0], v[0, 0], np), a[0, 0] @ v[0, 0], atol=1e-12)
 
 
+def test_products_with_a_single_matrix_agree(rng):
+    """A vector or a batch times one matrix: NumPy's ``dot`` path and the broadcast path of JAX."""
+    m = rng.normal(size=(6, 12))
+    for a in (rng.normal(size=6), rng.normal(size=(5, 6)), rng.normal(size=(4, 5, 6))):
+        np.testing.assert_allclose(arrays.matmul(a, m, np), a @ m, atol=1e-12)
+        np.testing.assert_allclose(arrays.matmul(jnp.asarray(a), jnp.asarray(m), jnp), a @ m, atol=1e-12)
+    v = rng.normal(size=(5, 3))
+    np.testing.assert_allclose(arrays.sum_squares(v, np), (v * v).sum(axis=-1, keepdims=True), atol=1e-12)
+    np.testing.assert_allclose(arrays.sum_squares(jnp.asarray(v), jnp), (v * v).sum(axis=-1, keepdims=True), atol=1e-12)
+    np.testing.assert_allclose(arrays.sum_squares(v[0], np), [(v[0] * v[0]).sum()], atol=1e-12)
+
+
 def test_spd_solvers_agree(rng):
     m = rng.normal(size=(7, 6, 6))
     a = m @ np.swapaxes(m, -1, -2) + 0.1 * np.eye(6)
     b = rng.normal(size=(7, 6, 3))
     x_np = arrays.solve_spd(a, b, np)
     np.testing.assert_allclose(a @ x_np, b, atol=1e-9)
+    np.testing.assert_allclose(x_np, np.linalg.solve(a, b), atol=1e-12)  # the gufunc without its wrapper
+    np.testing.assert_allclose(arrays.solve_spd(a[0], b[0], np), np.linalg.solve(a[0], b[0]), atol=1e-12)
     np.testing.assert_allclose(arrays.solve_spd(jnp.asarray(a), jnp.asarray(b), jnp), x_np, atol=1e-9)
 
 
