@@ -19,6 +19,8 @@ Everything else in the physics is plain array code that runs unchanged under ``n
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 from numpy.linalg._umath_linalg import solve as _lapack_solve
 
@@ -57,7 +59,12 @@ def matvec(a, v, xp):
 def sum_squares(v, xp):
     """``(v * v).sum(axis=-1, keepdims=True)`` for v (..., n), as a product with a column of ones:
     NumPy's reductions cost about 2 us more per call than a ``dot`` on tiny arrays."""
-    return matmul(v * v, np.ones((v.shape[-1], 1)), xp)
+    return matmul(v * v, _ones_column(v.shape[-1]), xp)
+
+
+@functools.cache
+def _ones_column(n: int) -> np.ndarray:
+    return np.ones((n, 1))
 
 
 def solve_spd(a, b, xp):
