@@ -91,7 +91,7 @@ def head_pose(robot: Robot, q, xp=np):
     """Head frame C in W: position (..., 3) m and rotation T^W (..., 3, 3).
 
     The six link transforms are multiplied in pairs first: three product calls (the first a batch of
-    three) where the frame-by-frame chain of ``joint_frames`` takes six; under NumPy each call costs.
+    three) where the frame-by-frame chain of ``joint_frames`` takes five; under NumPy each call costs.
     """
     links = link_transforms(robot, q, xp)
     pairs = matmul(links[..., 0::2, :, :], links[..., 1::2, :, :], xp)  # T_01, T_23, T_45 (to the head)
