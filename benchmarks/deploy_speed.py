@@ -17,21 +17,22 @@ import time
 
 import numpy as np
 
-from jaxmca import cueing, data, ppo
-from jaxmca.deploy import NumpyMCA
+from jaxmca import cueing, ppo
+from jaxmca.deploy import NumpyMCA, Policy
 from jaxmca.platform import PlatformConfig
+from jaxmca.reference.datasets import simulate_split
 from jaxmca.robot import kr500
 
 
 def random_mca(hidden, rng) -> NumpyMCA:
     sizes = [cueing.OBSERVATION_SIZE, *hidden, 6]
     layers = [(rng.normal(size=(a, b)) * 0.01 / np.sqrt(a), np.zeros(b)) for a, b in zip(sizes[:-1], sizes[1:])]
-    return NumpyMCA(layers, "tanh", "mean", np.zeros(sizes[0]), np.ones(sizes[0]), kr500(), PlatformConfig(), {})
+    return NumpyMCA(Policy(layers, "tanh", "mean", np.zeros(sizes[0]), np.ones(sizes[0]), kr500(), PlatformConfig()))
 
 
 def main():
     rng = np.random.default_rng(0)
-    ref = data.simulate_split("validation")[0].cues
+    ref = simulate_split("validation")[0].cues
     print(f"date {datetime.date.today()}, {pyplatform.machine()}, {os.cpu_count()} cores")
     print("| policy net | loop | median (ms) | p99 (ms) |\n|---|---|---|---|")
     for name in ("default", "paper"):

@@ -30,6 +30,8 @@ import time
 
 import numpy as np
 
+from jaxmca.files import write_json
+
 FUZZ_KINDS = ("uniform", "saturated", "alternating", "nan_inf", "huge", "pose", "joint_acc")
 
 
@@ -330,8 +332,7 @@ def main(argv=None):
         bad = sum(r["violations"] for r in report["fuzz"].values())
         print(f"| total | {total:,} | {bad} |")
     if args.json:
-        with open(args.json, "w") as f:
-            json.dump(report, f, indent=2)
+        write_json(args.json, report)
     return 0
 
 

@@ -2,7 +2,7 @@
 
     python benchmarks/preset_comparison.py [--steps 4000000]
 
-Each candidate trains from scratch (`jaxmca.train.run`, generated references, seed 0) into a temporary
+Each candidate trains from scratch (`jaxmca.training.run`, generated references, seed 0) into a temporary
 folder; the table lists, per candidate, the wall time, the mean training-episode return per step at the
 start and at the end (Brax's episode metrics, stochastic policy), and the best test J of the
 deterministic policy over the 5-minute test drive.
@@ -41,14 +41,14 @@ def main():
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--steps", type=int, default=4_000_000)
     args = parser.parse_args()
-    from jaxmca import train
+    from jaxmca import training
 
     print("| candidate | wall (s) | return/step, first 10 % | return/step, last 10 % | best test J |\n|---|---|---|---|---|")
     for name, overrides in CANDIDATES.items():
         with tempfile.TemporaryDirectory() as tmp:
             config = preset("default", num_timesteps=args.steps, num_evals=8, **overrides)
             start = time.perf_counter()
-            summary = train.run(os.path.join(tmp, "run"), config, RewardWeights(), progress=False)
+            summary = training.run(os.path.join(tmp, "run"), config, RewardWeights(), progress=False)
             wall = time.perf_counter() - start
             first, last = per_step_returns(os.path.join(tmp, "run"))
         print(f"| {name} | {wall:.0f} | {first:.2f} | {last:.2f} | {summary['test_J']:.2f} |")

@@ -19,7 +19,7 @@ import numpy as np
 def measure(preset_name: str, updates: int) -> float:
     from jaxmca import ppo
     from jaxmca.env import MotionCueingEnv
-    from jaxmca.train import load_references
+    from jaxmca.training import load_references
 
     config = ppo.preset(preset_name, num_evals=updates + 1)
     train_refs, _ = load_references(None, 0)

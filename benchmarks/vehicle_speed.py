@@ -15,23 +15,24 @@ import platform
 import tempfile
 import time
 
-from jaxmca import data, scenarios
+from jaxmca.constants import DT_S
+from jaxmca.reference import datasets, scenarios
 
 
 def main():
     start = time.perf_counter()
-    for offset, duration, kinds in data.SPLITS["train"]:
+    for offset, duration, kinds in datasets.SPLITS["train"]:
         scenarios.drive(offset, duration, kinds)
     targets_s = time.perf_counter() - start
     runs = []
     for _ in range(2):
         start = time.perf_counter()
-        logs = data.simulate_split("train", seed=0)
+        logs = datasets.simulate_split("train", seed=0)
         runs.append(time.perf_counter() - start)
-    minutes = sum(len(log) for log in logs) * data.DT_S / 60
+    minutes = sum(len(log) for log in logs) * DT_S / 60
     with tempfile.TemporaryDirectory() as tmp:
         start = time.perf_counter()
-        data.generate(os.path.join(tmp, "gen"), seed=0)
+        datasets.generate(os.path.join(tmp, "gen"), seed=0)
         generate_s = time.perf_counter() - start
     print(f"date {datetime.date.today()}, {platform.machine()}, {os.cpu_count()} cores")
     print("| what | wall time (s) |\n|---|---|")

@@ -9,8 +9,10 @@ import dataclasses
 
 import numpy as np
 
-from jaxmca.platform import PlatformState, StepOutput
+from jaxmca.constants import GRAVITY_M_S2
+from jaxmca.platform import PlatformState, StepOutput, specific_force
 from jaxmca.robot import Robot
+from jaxmca.so3 import euler_zyx
 
 OBSERVATION_LAYOUT_VERSION = 1
 """Bump when ``observation`` changes; a policy file of another version is refused."""
@@ -30,7 +32,8 @@ OBSERVATION_FIELDS = (
 )
 """The observation's parts, in order, with their sizes (what ``observation`` concatenates)."""
 OBSERVATION_SIZE = sum(size for _, size in OBSERVATION_FIELDS)
-GRAVITY_C = (0.0, 0.0, 9.81)
+GRAVITY_C = (0.0, 0.0, GRAVITY_M_S2)
+"""The specific force felt at rest, m/s^2, in the cockpit (and vehicle) frame."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -101,9 +104,6 @@ def reward_terms(weights: RewardWeights, head_origin_m, state: PlatformState, fe
 
 def rest_output(robot: Robot, state: PlatformState, xp=np) -> StepOutput:
     """What is felt on the platform at rest (before the first step)."""
-    from jaxmca.platform import specific_force
-    from jaxmca.so3 import euler_zyx
-
     zeros3 = xp.zeros_like(state.head_pos_m)
     return StepOutput(
         specific_force_m_s2=specific_force(state.head_rot, state.head_acc_m_s2, xp),

@@ -21,6 +21,7 @@ import numpy as np
 
 from jaxmca import platform as P
 from jaxmca import so3
+from jaxmca.files import write_json
 from jaxmca.robot import DEG, kr500
 
 
@@ -143,8 +144,7 @@ def main(argv=None) -> int:
         "numpy_step_us_median": float(np.median(step_times) * 1e6),
         "plot": png,
     }
-    with open(os.path.join(args.out, "summary.json"), "w") as f:
-        json.dump(summary, f, indent=2)
+    write_json(os.path.join(args.out, "summary.json"), summary)
     print(json.dumps(summary, indent=2))
     return 0
 

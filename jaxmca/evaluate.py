@@ -1,85 +1,8 @@
-"""Evaluate a deployed policy (``.npz``) on the 15 validation drives and the real comma2k19 drive.
+"""``python -m jaxmca.evaluate``: J of a policy file per validation drive (``jaxmca.validation.evaluate``)."""
 
-    python -m jaxmca.evaluate policies/kr500.npz [--data data/generated] [--out results/]
-
-Runs the NumPy MCA (the deployment path) through each drive from rest and prints a Markdown table of
-the objective J per drive, next to the zero-motion MCA (the platform held at the neutral pose, so the
-driver feels (0, 0, 9.81) and no rotation). With --out, writes ``evaluation.json`` and one PNG per drive
-(felt against reference cues).
-"""
-
-from __future__ import annotations
-
-import argparse
-import json
-import os
 import sys
 
-import numpy as np
-
-from jaxmca import data, metrics
-from jaxmca.deploy import NumpyMCA, PolicyFileError
-
-REAL_DRIVE = os.path.join(os.path.dirname(__file__), "..", "data", "real", "comma2k19", "drive_segment40.csv")
-
-
-def zero_motion(ref_cues: np.ndarray) -> np.ndarray:
-    """What the driver feels on a platform that never moves."""
-    felt = np.zeros_like(ref_cues)
-    felt[:, 2] = 9.81
-    return felt
-
-
-def drives(data_dir: str | None, seed: int = 0) -> list[data.CueLog]:
-    """The validation drives (generated in memory without a folder) and the real drive, pre-processed."""
-    prep = data.ReferencePreprocessing()
-    if data_dir is None:
-        validation = [prep.apply(log) for log in data.simulate_split("validation", seed)]
-    else:
-        validation = data.load_split(data_dir, "validation")
-    real = prep.apply(data.resample(data.read_csv(REAL_DRIVE)))
-    return validation + [real]
-
-
-def evaluate(mca: NumpyMCA, logs: list[data.CueLog], out_dir: str | None = None, progress: bool = False) -> list[dict]:
-    """J of the MCA and of zero motion per drive (each run from rest); with ``out_dir``, a PNG per drive."""
-    from tqdm import tqdm
-
-    rows = []
-    for log in tqdm(logs, desc="drives", disable=not progress, leave=False):
-        ref = log.cues
-        _, felt = mca.run_drive(ref[:, :3], ref[:, 3:])
-        row = {"drive": log.name, "J": float(metrics.objective(ref, felt)), "J_zero_motion": float(metrics.objective(ref, zero_motion(ref)))}
-        rows.append(row)
-        if out_dir is not None:
-            data.plot_cues(data.CueLog(log.time_s, felt[:, :3], felt[:, 3:], name="MCA"), os.path.join(out_dir, log.name.replace(".csv", ".png")), reference=log)
-    return rows
-
-
-def table(rows: list[dict]) -> str:
-    lines = ["| drive | J (policy) | J (zero motion) | better |", "|---|---|---|---|"]
-    for r in rows:
-        lines.append(f"| {r['drive']} | {r['J']:.3f} | {r['J_zero_motion']:.3f} | {'yes' if r['J'] < r['J_zero_motion'] else 'no'} |")
-    return "\n".join(lines)
-
-
-def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m jaxmca.evaluate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("policy")
-    parser.add_argument("--data", default=None, help="folder written by `python -m jaxmca.data generate` (default: generate)")
-    parser.add_argument("--out", default=None, help="folder for evaluation.json and plots")
-    args = parser.parse_args(argv)
-    try:
-        mca = NumpyMCA.load(args.policy)
-    except PolicyFileError as e:
-        parser.error(str(e))
-    rows = evaluate(mca, drives(args.data), args.out, progress=True)
-    print(table(rows))
-    if args.out is not None:
-        with open(os.path.join(args.out, "evaluation.json"), "w") as f:
-            json.dump(rows, f, indent=2)
-    return 0
-
+from jaxmca.validation.evaluate import main
 
 if __name__ == "__main__":
     sys.exit(main())

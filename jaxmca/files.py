@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import tempfile
 
@@ -26,3 +27,16 @@ def atomic_path(path, suffix=""):
         if os.path.exists(tmp):
             os.unlink(tmp)
         raise
+
+
+def write_json(path, value, indent=2) -> None:
+    """Write ``value`` as JSON, atomically: the file appears whole or not at all."""
+    with atomic_path(path, ".json") as tmp, open(tmp, "w") as f:
+        json.dump(value, f, indent=indent)
+        f.write("\n")
+
+
+def write_text(path, text: str) -> None:
+    """Write a text file atomically."""
+    with atomic_path(path) as tmp, open(tmp, "w") as f:
+        f.write(text)

@@ -59,9 +59,7 @@ def kinematic_constants(robot: Robot, xp):
 
 
 def _constants(robot: Robot, xp):
-    if isinstance(robot.dh_a_m, np.ndarray):
-        return robot.numpy_constants  # a concrete robot (not traced by JAX): computed once
-    return kinematic_constants(robot, xp)
+    return robot.constants(kinematic_constants, xp)
 
 
 def link_transforms(robot: Robot, q, xp=np):

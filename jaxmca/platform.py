@@ -21,19 +21,20 @@ import dataclasses
 import numpy as np
 
 from jaxmca.arrays import matmul, matvec
+from jaxmca.constants import DT_S, GRAVITY_M_S2
 from jaxmca.kinematics import dls_pseudo_inverse, head_pose, head_pose_and_jacobian, inverse_kinematics, pose_error
+from jaxmca.records import numbers_from_dict, numbers_to_dict
 from jaxmca.robot import Robot
 from jaxmca.so3 import euler_zyx, exp_map, log_map
 
-GRAVITY_W_M_S2 = (0.0, 0.0, -9.81)
-_GRAVITY_W = np.array(GRAVITY_W_M_S2)
+_GRAVITY_W = np.array([0.0, 0.0, -GRAVITY_M_S2])
 
 
 @dataclasses.dataclass(frozen=True)
 class PlatformConfig:
     """Settings of the platform model other than the robot."""
 
-    dt_s: float = 0.012
+    dt_s: float = DT_S
     jerk_scale_m_s3: float = 20.0
     """Suggested jerk in C per unit action (actions 0..2)."""
     ang_acc_scale_rad_s2: float = 1.0
@@ -49,6 +50,14 @@ class PlatformConfig:
 
     def replace(self, **changes) -> "PlatformConfig":
         return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return numbers_to_dict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict) -> "PlatformConfig":
+        """The inverse of ``to_dict``; ``ValueError`` naming an unknown or malformed field."""
+        return numbers_from_dict(cls, values, "platform config")
 
 
 @dataclasses.dataclass(frozen=True)
@@ -105,9 +114,7 @@ def limit_constants(robot: Robot, xp):
 
 
 def _limit_constants(robot: Robot, xp):
-    if isinstance(robot.limits.q_min_rad, np.ndarray):
-        return robot.numpy_limit_constants  # a concrete robot (not traced by JAX): computed once
-    return limit_constants(robot, xp)
+    return robot.constants(limit_constants, xp)
 
 
 def limit_joint_velocity(robot: Robot, dt_s, q_prev, qd_prev, qd_wanted, xp=np):

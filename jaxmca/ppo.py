@@ -10,6 +10,8 @@ import dataclasses
 import functools
 import math
 
+from jaxmca import mlp
+
 PRESETS: dict[str, dict] = {}
 
 
@@ -57,8 +59,8 @@ class PPOConfig:
             raise ValueError(f"PPO config: num_envs ({self.num_envs}) must divide batch_size * num_minibatches ({per_update})")
         if self.distribution not in ("normal", "tanh_normal"):
             raise ValueError(f"PPO config 'distribution': {self.distribution!r} is neither 'normal' nor 'tanh_normal'")
-        if self.activation not in ACTIVATIONS:
-            raise ValueError(f"PPO config 'activation': {self.activation!r} is not one of {sorted(ACTIVATIONS)}")
+        if self.activation not in mlp.ACTIVATIONS:
+            raise ValueError(f"PPO config 'activation': {self.activation!r} is not one of {sorted(mlp.ACTIVATIONS)}")
 
     def _check_numbers(self):
         for name in _COUNT_FIELDS:
@@ -99,7 +101,6 @@ class PPOConfig:
         return cls(**values)
 
 
-ACTIVATIONS = {"tanh", "relu", "swish"}
 _COUNT_FIELDS = ("num_timesteps", "num_envs", "unroll_length", "batch_size", "num_minibatches", "num_updates_per_batch", "num_evals", "window_steps")
 _NUMBER_RULES = {  # field: (the rule in words, the check)
     "learning_rate": ("> 0", lambda v: v > 0),
@@ -164,21 +165,16 @@ def preset(name: str, **overrides) -> PPOConfig:
     return PPOConfig.from_dict(PRESETS[name] | overrides)
 
 
-def activation_fn(name: str):
-    from flax import linen
-
-    return {"tanh": linen.tanh, "relu": linen.relu, "swish": linen.swish}[name]
-
-
 def network_factory(config: PPOConfig):
     import jax
+    import jax.numpy as jnp
     from brax.training.agents.ppo import networks as ppo_networks
 
     return functools.partial(
         ppo_networks.make_ppo_networks,
         policy_hidden_layer_sizes=tuple(config.policy_hidden),
         value_hidden_layer_sizes=tuple(config.value_hidden),
-        activation=activation_fn(config.activation),
+        activation=mlp.activation(config.activation, jnp),
         distribution_type=config.distribution,
         noise_std_type="log",
         init_noise_std=config.init_noise_std,

@@ -18,7 +18,6 @@ Sources (see ``../shared/reference/robot_kr500.md`` and README "Robot model"):
 from __future__ import annotations
 
 import dataclasses
-import functools
 
 import numpy as np
 
@@ -115,20 +114,37 @@ class Robot:
     def replace(self, **changes) -> "Robot":
         return dataclasses.replace(self, **changes)
 
-    @functools.cached_property
-    def numpy_constants(self):
-        """The kinematics' constant arrays as NumPy arrays, computed once (see ``kinematics._constants``)."""
-        from jaxmca.kinematics import kinematic_constants
+    def to_dict(self) -> dict:
+        """Every field as JSON-ready values: arrays as (nested) lists, ``limits`` as a dict."""
+        arrays = {name: getattr(self, name).tolist() for name in ROBOT_ARRAY_FIELDS}
+        return arrays | {"limits": {name: getattr(self.limits, name).tolist() for name in LIMIT_FIELDS}, "name": self.name}
 
-        return kinematic_constants(self, np)
+    @classmethod
+    def from_dict(cls, values: dict) -> "Robot":
+        """The inverse of ``to_dict``, checked; ``ValueError`` naming a missing or bad field."""
+        try:
+            limits = JointLimits(**{name: values["limits"][name] for name in LIMIT_FIELDS})
+            return cls(**{name: values[name] for name in ROBOT_ARRAY_FIELDS}, limits=limits, name=str(values["name"])).checked()
+        except KeyError as e:
+            raise ValueError(f"robot: missing field {e.args[0]!r}") from None
+        except TypeError as e:
+            raise ValueError(f"robot: {e}") from None
 
-    @functools.cached_property
-    def numpy_limit_constants(self):
-        """The limiter's constant arrays as NumPy arrays, computed once (see ``platform._limit_constants``)."""
-        from jaxmca.platform import limit_constants
+    def constants(self, compute, xp):
+        """``compute(self, xp)``: the constant arrays a module derives from this robot (the kinematics'
+        link coefficients, the limiter's bounds). For a concrete robot (NumPy leaves) they are computed
+        once and kept on the robot, keyed by ``compute``; for a robot traced by JAX, on every call."""
+        if not isinstance(self.dh_a_m, np.ndarray):
+            return compute(self, xp)
+        cache = self.__dict__.setdefault("_numpy_constants", {})  # not a field: JAX never sees it
+        if compute not in cache:
+            cache[compute] = compute(self, np)
+        return cache[compute]
 
-        return limit_constants(self, np)
 
+ROBOT_ARRAY_FIELDS = tuple(f.name for f in dataclasses.fields(Robot) if f.name not in ("limits", "name"))
+"""The robot's array fields (the rest: ``limits``, ``name``)."""
+LIMIT_FIELDS = tuple(f.name for f in dataclasses.fields(JointLimits))
 
 KR500_R2830_DH = dict(
     dh_a_m=[0.500, 1.300, 0.055, 0.0, 0.0, 0.0],

@@ -7,7 +7,7 @@
 The TOML config holds the search space (log-uniform ranges), the per-trial preset and budget, the
 training seeds, the sampler seed and the pruner; the command line overrides trials, workers, study,
 storage, preset, steps. Each trial trains an agent with its weights once per training seed
-(``jaxmca.train.run``, the same code path as training), reports the test J at every evaluation (so
+(``jaxmca.training.run``, the same code path as training), reports the test J at every evaluation (so
 the pruner can stop bad trials early) and returns the mean over the seeds of the best test J. A
 diverging trial (non-finite parameters) is recorded as failed with the reason; the study goes on.
 
@@ -42,8 +42,14 @@ import zlib
 
 import numpy as np
 
+from jaxmca.files import write_json, write_text
+
 DEFAULT_SEARCH_SPACE = {"f": (0.1, 10.0), "omega": (0.1, 50.0), "r": (0.05, 20.0)}
 """Log-uniform ranges of the reward weights (lambda_f per m/s^2, lambda_omega per rad/s, lambda_r per m)."""
+
+class SweepError(ValueError):
+    """A sweep config or storage that cannot be used; the message names the file or URL and the field."""
+
 
 PRUNERS = {"median": {"n_startup_trials", "n_warmup_steps"}, "hyperband": {"min_resource", "reduction_factor"}, "none": set()}
 """Pruner kinds and the options each takes (Optuna's MedianPruner, HyperbandPruner, NopPruner)."""
@@ -73,12 +79,12 @@ class SweepConfig:
     heartbeat_s: int = 30  # a RUNNING trial without a heartbeat for 2x this is failed and retried once
 
     def checked(self, source: str = "sweep config") -> "SweepConfig":
-        """This config, or SystemExit naming ``source`` and the offending field."""
+        """This config, or ``SweepError`` naming ``source`` and the offending field."""
         from jaxmca.cueing import RewardWeights
         from jaxmca.ppo import PPOConfig, preset
 
         def fail(message):
-            raise SystemExit(f"error: {source}: {message}")
+            raise SweepError(f"{source}: {message}")
 
         if self.trials < 1 or self.workers < 1:
             fail(f"'trials' ({self.trials}) and 'workers' ({self.workers}) must be >= 1")
@@ -112,11 +118,11 @@ class SweepConfig:
             with open(path, "rb") as f:
                 values = tomllib.load(f)
         except (OSError, tomllib.TOMLDecodeError) as e:
-            raise SystemExit(f"error: {path}: cannot read the sweep config: {e}") from None
+            raise SweepError(f"{path}: cannot read the sweep config: {e}") from None
         names = {f.name for f in dataclasses.fields(cls)}
         unknown = sorted(set(values) - names)
         if unknown:
-            raise SystemExit(f"error: {path}: unknown parameter(s) {', '.join(unknown)}; known: {', '.join(sorted(names))}")
+            raise SweepError(f"{path}: unknown parameter(s) {', '.join(unknown)}; known: {', '.join(sorted(names))}")
         return cls(**values).checked(path)
 
 
@@ -165,7 +171,7 @@ def open_study(config: SweepConfig, out_dir: str, worker: int = 0):
             load_if_exists=True,
         )
     except Exception as e:  # noqa: BLE001  (any storage backend's connection error)
-        raise SystemExit(f"error: storage {url!r} cannot be used: {type(e).__name__}: {e}") from None
+        raise SweepError(f"storage {url!r} cannot be used: {type(e).__name__}: {e}") from None
 
 
 def reward_weights(params: dict):
@@ -178,7 +184,7 @@ def reward_weights(params: dict):
 def objective(trial, config: SweepConfig, out_dir: str) -> float:
     import optuna
 
-    from jaxmca import train
+    from jaxmca import training
     from jaxmca.cueing import RewardWeights
     from jaxmca.ppo import PPOConfig, preset
 
@@ -208,7 +214,7 @@ def objective(trial, config: SweepConfig, out_dir: str) -> float:
     best_js = []
     for run_index, seed in enumerate(config.training_seeds):
         try:
-            summary = train.run(os.path.join(trial_dir, f"seed{seed}"), ppo_config, weights, seed, progress=False,
+            summary = training.run(os.path.join(trial_dir, f"seed{seed}"), ppo_config, weights, seed, progress=False,
                                 on_evaluation=functools.partial(report, run_index))
         except FloatingPointError as e:  # diverged
             fail(e)
@@ -273,8 +279,7 @@ def write_results(config: SweepConfig, out_dir: str) -> dict:
     best = study.best_trial
     result = {"trial": best.number, "test_J": best.value, "params": best.params,
               "reward_weights": dataclasses.asdict(reward_weights(best.params))}
-    with open(os.path.join(out_dir, "best_reward_weights.json"), "w") as f:
-        json.dump(result, f, indent=2)
+    write_json(os.path.join(out_dir, "best_reward_weights.json"), result)
     names = list(config.search_space)
     lines = ["| trial | state | test J | " + " | ".join(names) + " | note |", "|---" * (len(names) + 4) + "|"]
     for t in study.trials:
@@ -283,8 +288,7 @@ def write_results(config: SweepConfig, out_dir: str) -> dict:
         per_seed = t.user_attrs.get("test_J_per_seed", [])
         note = t.user_attrs.get("fail_reason", "") or (f"per seed: {', '.join(f'{j:.3f}' for j in per_seed)}" if len(per_seed) > 1 else "")
         lines.append(f"| {t.number} | {t.state.name} | {value} | {params} | {note} |")
-    with open(os.path.join(out_dir, "trials.md"), "w") as f:
-        f.write("\n".join(lines) + "\n")
+    write_text(os.path.join(out_dir, "trials.md"), "\n".join(lines) + "\n")
     write_best_validation(best, os.path.join(out_dir, "best_validation.md"))
     completed = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     plots = {"optimization_history": ovm.plot_optimization_history, "slice": ovm.plot_slice}
@@ -303,8 +307,8 @@ def write_best_validation(best, path: str) -> None:
     """The best trial's policies (one per training seed) on the validation drives and the real one,
     against zero motion: the sweep scores the test drive only, and a checkpoint picked by it can fail
     elsewhere."""
-    from jaxmca import evaluate
     from jaxmca.deploy import NumpyMCA
+    from jaxmca.validation import evaluate
 
     policies = sorted(glob.glob(os.path.join(best.user_attrs.get("run_dir", ""), "seed*", "policy.npz")))
     if not policies:
@@ -315,8 +319,7 @@ def write_best_validation(best, path: str) -> None:
         rows = evaluate.evaluate(NumpyMCA.load(policy), logs)
         better = sum(r["J"] < r["J_zero_motion"] for r in rows)
         sections.append(f"## {os.path.relpath(policy, os.path.dirname(path))}: better than zero motion on {better} of {len(rows)}\n\n{evaluate.table(rows)}\n")
-    with open(path, "w") as f:
-        f.write("\n".join(sections))
+    write_text(path, "\n".join(sections))
 
 
 def main(argv=None) -> int:
@@ -330,14 +333,19 @@ def main(argv=None) -> int:
     parser.add_argument("--preset", default=None, help="PPO preset per trial")
     parser.add_argument("--steps", type=int, default=None, help="environment steps per trial")
     args = parser.parse_args(argv)
-    config = SweepConfig.from_file(args.config) if args.config else SweepConfig()
-    cli = {"trials": args.trials, "workers": args.workers, "preset": args.preset, "storage": args.storage, "study_name": args.study}
-    config = dataclasses.replace(config, **{k: v for k, v in cli.items() if v is not None})
-    if args.steps is not None:
-        config = dataclasses.replace(config, training=config.training | {"num_timesteps": args.steps})
-    config = config.checked("command line" if args.config is None else f"{args.config} (with the command line)")
-    out = args.out or os.path.join("runs", "sweeps", config.study_name)
-    print(json.dumps(run_sweep(config, out), indent=2))
+    try:
+        config = SweepConfig.from_file(args.config) if args.config else SweepConfig()
+        cli = {"trials": args.trials, "workers": args.workers, "preset": args.preset, "storage": args.storage, "study_name": args.study}
+        config = dataclasses.replace(config, **{k: v for k, v in cli.items() if v is not None})
+        if args.steps is not None:
+            config = dataclasses.replace(config, training=config.training | {"num_timesteps": args.steps})
+        config = config.checked("command line" if args.config is None else f"{args.config} (with the command line)")
+        out = args.out or os.path.join("runs", "sweeps", config.study_name)
+        result = run_sweep(config, out)
+    except SweepError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
+    print(json.dumps(result, indent=2))
     return 0
 
 

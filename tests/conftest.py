@@ -7,9 +7,9 @@ import pytest
 
 jax.config.update("jax_enable_x64", True)
 
-from jaxmca import jax_backend  # noqa: F401  (registers the pytrees)
-from jaxmca.platform import PlatformConfig
-from jaxmca.robot import kr500
+from jaxmca import jax_backend  # noqa: E402, F401  (after the x64 switch; registers the pytrees)
+from jaxmca.platform import PlatformConfig  # noqa: E402
+from jaxmca.robot import kr500  # noqa: E402
 
 
 @pytest.fixture(scope="session")

@@ -7,17 +7,18 @@ import shutil
 import numpy as np
 import pytest
 
-from jaxmca import data, scenarios
-from jaxmca.data import CueLog, LogError, read_csv, resample, write_csv
+from jaxmca.reference import cli, datasets, scenarios
+from jaxmca.reference.cuelog import CueLog, LogError, read_csv, resample, write_csv
+from jaxmca.reference.datasets import REAL_DRIVE as REAL
+from jaxmca.reference.preprocessing import ReferencePreprocessing
 
-REAL = os.path.join(os.path.dirname(__file__), "..", "data", "real", "comma2k19", "drive_segment40.csv")
 HEADER = "time_s,f_x,f_y,f_z,omega_x,omega_y,omega_z"
 
 
 @pytest.fixture(scope="module")
 def generated(tmp_path_factory):
     out = tmp_path_factory.mktemp("generated")
-    data.generate(out, seed=0)
+    datasets.generate(out, seed=0)
     return out
 
 
@@ -32,7 +33,7 @@ def test_splits_have_the_papers_shape(generated):
 
 
 def test_training_set_covers_the_scenarios(generated):
-    cov = data.coverage(data.load_split(generated, "train", preprocessing=None))
+    cov = datasets.coverage(datasets.load_split(generated, "train", preprocessing=None))
     assert cov["min"]["f_x"] < -8.0  # harsh braking
     assert cov["max"]["f_x"] > 4.0  # full acceleration
     assert cov["min"]["f_y"] < -7.0 and cov["max"]["f_y"] > 7.0  # lateral, both directions
@@ -41,12 +42,12 @@ def test_training_set_covers_the_scenarios(generated):
 
 
 def test_same_seed_gives_byte_identical_files(generated, tmp_path):
-    data.generate(tmp_path, seed=0)
+    datasets.generate(tmp_path, seed=0)
     for split in ("train", "test", "validation"):
         for name in sorted(os.listdir(generated / split)):
             assert (generated / split / name).read_bytes() == (tmp_path / split / name).read_bytes(), name
     other = tmp_path / "other"
-    data.generate(other, seed=1)
+    datasets.generate(other, seed=1)
     assert (other / "test" / "test_00.csv").read_bytes() != (generated / "test" / "test_00.csv").read_bytes()
 
 
@@ -92,7 +93,7 @@ def test_reader_rejects_bad_files_clearly_and_writes_nothing(tmp_path, lines, ex
     assert str(err.value).startswith(str(path))
     assert expected in str(err.value)
     out = tmp_path / "out.csv"
-    assert data.main(["resample", str(path), "--out", str(out)]) == 2
+    assert cli.main(["resample", str(path), "--out", str(out)]) == 2
     assert not out.exists() and [p.name for p in tmp_path.iterdir()] == ["log.csv"]
 
 
@@ -150,17 +151,17 @@ def test_real_recording_loads_and_resamples():
 
 def test_preprocessing_scales_and_limits():
     log = CueLog(np.arange(3) * 0.012, np.array([[-20.0, 3.0, 9.81], [0.0, 0.0, 30.0], [2.0, -2.0, 9.81]]), np.array([[0.1, 2.0, -3.0]] * 3))
-    out = data.ReferencePreprocessing(f_scale=0.5, omega_scale=0.5).apply(log)
+    out = ReferencePreprocessing(f_scale=0.5, omega_scale=0.5).apply(log)
     np.testing.assert_allclose(out.f_m_s2, [[-10.0, 1.5, 9.81], [0.0, 0.0, 9.81 + 5.0], [1.0, -1.0, 9.81]])
     np.testing.assert_allclose(out.omega_rad_s[0], [0.05, 1.0, -1.0])
 
 
 def test_cli_check_plot_and_resample(tmp_path, capsys):
-    assert data.main(["check", REAL]) == 0
+    assert cli.main(["check", REAL]) == 0
     summary = json.loads(capsys.readouterr().out)
     assert summary["rate_hz"] == pytest.approx(104.3, abs=0.2) and summary["duration_s"] == pytest.approx(60.0, abs=0.1)
-    assert data.main(["plot", REAL, "--out", str(tmp_path / "cues.png")]) == 0
+    assert cli.main(["plot", REAL, "--out", str(tmp_path / "cues.png")]) == 0
     assert (tmp_path / "cues.png").stat().st_size > 10_000
-    assert data.main(["resample", REAL, "--out", str(tmp_path / "r.csv")]) == 0
+    assert cli.main(["resample", REAL, "--out", str(tmp_path / "r.csv")]) == 0
     assert np.allclose(np.diff(read_csv(tmp_path / "r.csv").time_s), 0.012, atol=1e-6)
     shutil.rmtree(tmp_path)

@@ -7,12 +7,12 @@ gym = pytest.importorskip("gymnasium")
 
 from gymnasium.utils.env_checker import check_env  # noqa: E402
 
-from jaxmca import data  # noqa: E402
 from jaxmca.gym_env import MotionCueingGymEnv  # noqa: E402
+from jaxmca.reference.datasets import simulate_split  # noqa: E402
 
 
 def test_gym_adapter_passes_check_env():
-    refs = np.stack([log.cues for log in data.simulate_split("validation")[:3]])
+    refs = np.stack([log.cues for log in simulate_split("validation")[:3]])
     env = MotionCueingGymEnv(refs, window_steps=20)
     check_env(env, skip_render_check=True)
     obs, _ = env.reset(seed=1)

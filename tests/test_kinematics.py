@@ -6,8 +6,8 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
 from conftest import random_joints
+
 from jaxmca import kinematics as K
 from jaxmca import so3
 from jaxmca.robot import DEG, FLANGE_IN_DH6_ROT

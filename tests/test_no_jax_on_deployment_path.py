@@ -6,7 +6,12 @@ import sys
 SCRIPT = """
 import sys
 import numpy as np
-from jaxmca import platform, deploy, cueing, metrics, evaluate, data
+from jaxmca import platform, cueing, metrics, evaluate, data
+from jaxmca import deploy, baselines, validation, reference, mlp, constants
+from jaxmca.deploy import cli, loop, mca, policy_file
+from jaxmca.reference import cuelog, datasets, plots, preprocessing
+from jaxmca.baselines import zero_motion
+from jaxmca.validation import evaluate
 from jaxmca.robot import kr500
 robot, config = kr500(), platform.PlatformConfig()
 state, out = platform.step_jerk(robot, config, platform.initial_state(robot, config), np.zeros(6))

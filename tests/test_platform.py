@@ -4,15 +4,15 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from conftest import random_joints
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
+from safety import limit_violations
 
-from conftest import random_joints
 from jaxmca import jax_backend as jb
 from jaxmca import platform as P
 from jaxmca import so3
 from jaxmca.robot import DEG
-from safety import limit_violations
 
 G = 9.81
 

@@ -7,12 +7,14 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
-
-from jaxmca import evaluate
-from jaxmca.deploy import NumpyMCA, run_loop
-from jaxmca.deploy import main as deploy_main
-from jaxmca.env import MotionCueingEnv, rollout_drives
 from safety import limit_violations
+
+from jaxmca.deploy import NumpyMCA, run_loop
+from jaxmca.deploy.cli import main as deploy_main
+from jaxmca.env import MotionCueingEnv, rollout_drives
+from jaxmca.reference.cuelog import CueLog, read_csv, write_csv
+from jaxmca.reference.datasets import REAL_DRIVE, VALIDATION_NAMES
+from jaxmca.validation import evaluate
 
 SHIPPED = os.path.join(os.path.dirname(__file__), "..", "policies", "kr500.npz")
 
@@ -29,7 +31,7 @@ def drives():
 
 def test_shipped_policy_beats_zero_motion_everywhere(mca, drives):
     rows = evaluate.evaluate(mca, drives)
-    assert len(rows) == 16  # 15 validation drives and comma2k19
+    assert len(rows) == len(VALIDATION_NAMES) + 1  # the validation drives and comma2k19
     worse = [r for r in rows if not r["J"] < r["J_zero_motion"]]
     assert not worse, evaluate.table(worse)
 
@@ -38,11 +40,7 @@ def test_numpy_mca_and_jax_env_agree_on_the_shipped_policy(mca, drives):
     """The same network evaluated in JAX inside the env's rollout, against the NumPy MCA: 1000 steps."""
 
     def jax_policy(obs):
-        x = (obs - mca.obs_mean) / mca.obs_std
-        for i, (w, b) in enumerate(mca.layers):
-            x = x @ w + b
-            x = jnp.tanh(x) if i < len(mca.layers) - 1 else x
-        return x
+        return mca.policy.action(obs, jnp)
 
     refs = drives[0].cues[None, :1000]
     env = MotionCueingEnv(np.concatenate([refs] * 2, axis=1), window_steps=50)
@@ -89,12 +87,10 @@ def test_a_platform_delay_the_mca_knows_is_not_a_tracking_error(mca, drives):
 
 
 def test_real_time_loop_cli_writes_the_command_stream(tmp_path):
-    from jaxmca import data
-
     drive = tmp_path / "short.csv"
-    log = data.read_csv(evaluate.REAL_DRIVE)
+    log = read_csv(REAL_DRIVE)
     keep = log.time_s <= 3.0
-    data.write_csv(drive, data.CueLog(log.time_s[keep], log.f_m_s2[keep], log.omega_rad_s[keep], name="short"))
+    write_csv(drive, CueLog(log.time_s[keep], log.f_m_s2[keep], log.omega_rad_s[keep], name="short"))
     assert deploy_main([SHIPPED, "--drive", str(drive), "--realtime", "--lag-steps", "2", "--out", str(tmp_path / "loop")]) == 0
     table = np.loadtxt(tmp_path / "loop" / "commands.csv", delimiter=",", skiprows=1)
     assert table.shape == (250, 16)  # 3 s at 12 ms, from t = 0

@@ -4,10 +4,12 @@ a killed worker, a journal file, and bad input failing at once."""
 import importlib.util
 import json
 import os
+import re
 
 import pytest
 
-from jaxmca import sweep, train
+from jaxmca import sweep, train, training
+from jaxmca.cueing import RewardWeights
 
 ROOT = os.path.join(os.path.dirname(__file__), "..")
 SMOKE = os.path.join(ROOT, "sweeps", "smoke.toml")
@@ -21,7 +23,7 @@ def test_smoke_sweep_with_two_workers(tmp_path):
     weights = {tuple(r.split("|")[4:7]) for r in rows}
     assert len(weights) == 4  # two workers, four distinct samples
     best = json.loads((out / "best_reward_weights.json").read_text())
-    assert train.read_reward_weights(out / "best_reward_weights.json") == train.RewardWeights(**best["reward_weights"])
+    assert training.read_reward_weights(out / "best_reward_weights.json") == RewardWeights(**best["reward_weights"])
     for plot in ("optimization_history", "slice", "param_importances"):
         assert (out / f"{plot}.png").stat().st_size > 5_000
     validation = (out / "best_validation.md").read_text()
@@ -31,9 +33,16 @@ def test_smoke_sweep_with_two_workers(tmp_path):
     assert len((out / "trials.md").read_text().splitlines()) == 6
 
 
-def test_bad_sweep_input_fails_before_training(tmp_path):
-    with pytest.raises(SystemExit, match="missing.toml: cannot read the sweep config"):
-        sweep.main(["--config", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "a")])
+def fails_naming(capsys, argv, message):
+    """``sweep.main(argv)`` exits 2 with an error line matching ``message``."""
+    assert sweep.main(argv) == 2
+    assert re.search(message, capsys.readouterr().err)
+
+
+def test_bad_sweep_input_fails_before_training(tmp_path, capsys):
+    with pytest.raises(sweep.SweepError, match="missing.toml: cannot read the sweep config"):
+        sweep.SweepConfig.from_file(str(tmp_path / "missing.toml"))
+    fails_naming(capsys, ["--config", str(tmp_path / "missing.toml"), "--out", str(tmp_path / "a")], "error: .*missing.toml: cannot read")
     cases = {
         'trials = 3\nworkers = = 2\n': r"syntax.toml: cannot read the sweep config: .*line 2",
         'trails = 3\n': r"unknown parameter\(s\) trails",
@@ -47,12 +56,10 @@ def test_bad_sweep_input_fails_before_training(tmp_path):
     for i, (text, message) in enumerate(cases.items()):
         path = tmp_path / ("syntax.toml" if i == 0 else f"bad{i}.toml")
         path.write_text(text)
-        with pytest.raises(SystemExit, match=message):
-            sweep.main(["--config", str(path), "--out", str(tmp_path / f"out{i}")])
+        fails_naming(capsys, ["--config", str(path), "--out", str(tmp_path / f"out{i}")], message)
         assert not (tmp_path / f"out{i}").exists()
     for url in ("sqlite:////nonexistent-dir/x/study.db", "postgresql+psycopg2://nobody@127.0.0.1:1/none"):
-        with pytest.raises(SystemExit, match="cannot be used"):
-            sweep.main(["--storage", url, "--out", str(tmp_path / "c"), "--preset", "smoke"])
+        fails_naming(capsys, ["--storage", url, "--out", str(tmp_path / "c"), "--preset", "smoke"], "cannot be used")
         assert not (tmp_path / "c" / "trials").exists()
 
 
@@ -68,7 +75,7 @@ def test_search_space_may_hold_ppo_knobs(tmp_path, monkeypatch):
         seen.setdefault("seeds", []).append(seed)
         return {"test_J": float(seed)}
 
-    monkeypatch.setattr(train, "run", fake_run)
+    monkeypatch.setattr(training, "run", fake_run)
     config = sweep.SweepConfig(preset="smoke", training={"num_timesteps": 1234}, training_seeds=[3, 8],
                                search_space={"omega": [1.0, 2.0], "learning_rate": [1e-4, 1e-3], "unroll_length": [4, 16]}).checked()
     study = optuna.create_study()
@@ -76,7 +83,7 @@ def test_search_space_may_hold_ppo_knobs(tmp_path, monkeypatch):
     params = study.best_trial.params
     assert seen["config"].learning_rate == params["learning_rate"] and seen["config"].unroll_length == params["unroll_length"]
     assert isinstance(params["unroll_length"], int) and seen["config"].num_timesteps == 1234
-    assert seen["weights"] == train.RewardWeights(omega=params["omega"])
+    assert seen["weights"] == RewardWeights(omega=params["omega"])
     assert seen["seeds"] == [3, 8] and study.best_value == 5.5  # one run per training seed, scored by the mean
 
 
@@ -203,7 +210,7 @@ def test_a_diverging_trial_is_recorded_as_failed_and_the_study_goes_on(tmp_path,
             raise FloatingPointError("training diverged: non-finite network or normaliser parameters at step 3072")
         return {"test_J": 1.0}
 
-    monkeypatch.setattr(train, "run", run_diverging_first)
+    monkeypatch.setattr(training, "run", run_diverging_first)
     config = sweep.SweepConfig(study_name="diverging", trials=2, preset="smoke", training_seeds=[0]).checked()
     sweep._worker(config, str(tmp_path), 0, 3)
     trials = optuna.load_study(study_name="diverging", storage=sweep.storage_url(config, str(tmp_path))).trials

@@ -12,19 +12,21 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
+from safety import limit_violations
 
-from jaxmca import cueing, data
+from jaxmca import cueing, run_folder
+from jaxmca.baselines.zero_motion import zero_motion
 from jaxmca.deploy import NumpyMCA, PolicyFileError
 from jaxmca.env import MotionCueingEnv, rollout_drives, wrap_for_training
-from jaxmca.train import checkpoint_steps
-from safety import limit_violations
+from jaxmca.reference.datasets import simulate_split
+from jaxmca.run_folder import checkpoint_steps
 
 ROOT = os.path.join(os.path.dirname(__file__), "..")
 
 
 @pytest.fixture(scope="module")
 def validation_refs():
-    return np.stack([log.cues for log in data.simulate_split("validation")])
+    return np.stack([log.cues for log in simulate_split("validation")])
 
 
 def test_consecutive_episodes_see_different_windows(validation_refs):
@@ -46,7 +48,7 @@ def test_consecutive_episodes_see_different_windows(validation_refs):
 
 
 def test_zero_policy_holds_still_and_scores_the_zero_motion_j(validation_refs):
-    from jaxmca import evaluate, metrics
+    from jaxmca import metrics
     from jaxmca.env import objective_per_drive
 
     env = MotionCueingEnv(validation_refs, window_steps=50)
@@ -55,7 +57,7 @@ def test_zero_policy_holds_still_and_scores_the_zero_motion_j(validation_refs):
     np.testing.assert_allclose(np.asarray(q), np.broadcast_to(env.robot.q_neutral_rad, q.shape), atol=1e-12)
     np.testing.assert_allclose(np.asarray(felt)[..., :3], np.broadcast_to([0, 0, 9.81], felt[..., :3].shape), atol=1e-9)
     j, _ = objective_per_drive(env, zero, validation_refs)  # all 15 validation drives at once
-    expected = [float(metrics.objective(r, evaluate.zero_motion(r))) for r in validation_refs]
+    expected = [float(metrics.objective(r, zero_motion(r))) for r in validation_refs]
     np.testing.assert_allclose(np.asarray(j), expected, atol=1e-6)
 
 
@@ -89,10 +91,9 @@ def test_numpy_mca_matches_the_jax_policy_rollout(smoke_run, validation_refs):
 
     from jaxmca import ppo
 
-    config = json.loads((smoke_run / "config.json").read_text())
-    step = json.loads((smoke_run / "best.json").read_text())["step"]
-    ppo_config = ppo.PPOConfig.from_dict(config["ppo"])
-    policy = brax_checkpoint.load_policy(smoke_run / "checkpoints" / f"{step:012d}", ppo.network_factory(ppo_config))
+    config = run_folder.read_config(str(smoke_run))
+    step = run_folder.read_best(str(smoke_run))["step"]
+    policy = brax_checkpoint.load_policy(run_folder.checkpoint_path(str(smoke_run), step), ppo.network_factory(config.ppo))
     refs = validation_refs[:1, :350]
     env = MotionCueingEnv(validation_refs, window_steps=50)
     _, q_jax, _ = rollout_drives(env, lambda obs: policy(obs, jax.random.PRNGKey(0))[0], refs)
@@ -168,7 +169,8 @@ def test_bad_ppo_settings_fail_before_training(tmp_path):
 
 
 def test_reward_weight_files_are_checked(tmp_path):
-    from jaxmca.train import RewardWeights, read_reward_weights
+    from jaxmca.cueing import RewardWeights
+    from jaxmca.training import RewardWeightsError, read_reward_weights
 
     good = tmp_path / "good.json"
     good.write_text('{"reward_weights": {"f": 2.0, "r": 0.5}, "trial": 3}')
@@ -178,56 +180,95 @@ def test_reward_weight_files_are_checked(tmp_path):
                                          ('{"omega": NaN}', "'omega' must be"), ('{"r": -1}', "'r' must be"))):
         path = tmp_path / f"bad{i}.json"
         path.write_text(text)
-        with pytest.raises(SystemExit, match=f"bad{i}.json: .*{re.escape(message)}"):
+        with pytest.raises(RewardWeightsError, match=f"bad{i}.json: .*{re.escape(message)}"):
             read_reward_weights(str(path))
 
 
-def test_export_and_evaluate_refuse_bad_input_by_name(smoke_run, tmp_path):
-    from jaxmca import evaluate, export
+def test_export_and_evaluate_refuse_bad_input_by_name(smoke_run, tmp_path, capsys):
+    from jaxmca import export
+    from jaxmca.validation import evaluate
 
-    with pytest.raises(SystemExit, match="missing/config.json: not a training run's config"):
-        export.main([str(tmp_path / "missing"), "--out", str(tmp_path / "p.npz")])
-    with pytest.raises(SystemExit, match="no checkpoint at step 7"):
-        export.main([str(smoke_run), "--step", "7", "--out", str(tmp_path / "p.npz")])
+    with pytest.raises(run_folder.RunFolderError, match="missing/config.json: not a training run's config"):
+        export.export_run(str(tmp_path / "missing"), out=str(tmp_path / "p.npz"))
+    assert export.main([str(tmp_path / "missing"), "--out", str(tmp_path / "p.npz")]) == 2
+    assert "missing/config.json: not a training run's config" in capsys.readouterr().err
+    assert export.main([str(smoke_run), "--step", "7", "--out", str(tmp_path / "p.npz")]) == 2
+    assert "no checkpoint at step 7" in capsys.readouterr().err
     assert not (tmp_path / "p.npz").exists()
     with pytest.raises(SystemExit) as exit_info:
         evaluate.main([str(tmp_path / "missing.npz")])
     assert exit_info.value.code == 2
 
 
-def test_evaluate_reports_j_per_drive_against_zero_motion(smoke_run, tmp_path):
-    from jaxmca import evaluate, metrics
+def test_readme_main_chain_export_then_evaluate(smoke_run, tmp_path):
+    """The README's main job after training, as a user runs it: export the run, evaluate the policy file
+    with --out; what it writes is checked against an independent computation of zero motion's J."""
+    from jaxmca import metrics
+    from jaxmca.reference.datasets import VALIDATION_NAMES, real_drive
+    from jaxmca.reference.preprocessing import ReferencePreprocessing
+    from jaxmca.validation import evaluate
 
-    logs = data.simulate_split("validation")[:2]
-    rows = evaluate.evaluate(NumpyMCA.load(smoke_run / "policy.npz"), logs, str(tmp_path))
-    assert [r["drive"] for r in rows] == [log.name for log in logs]
+    policy = tmp_path / "policy.npz"
+    subprocess.run([sys.executable, "-m", "jaxmca.export", str(smoke_run), "--out", str(policy)], check=True, cwd=ROOT, timeout=300, capture_output=True)
+    out = tmp_path / "validation"
+    result = subprocess.run([sys.executable, "-m", "jaxmca.evaluate", str(policy), "--out", str(out)], check=True, cwd=ROOT, timeout=600,
+                            capture_output=True, text=True)
+    rows = json.loads((out / "evaluation.json").read_text())
+    prep = ReferencePreprocessing()
+    logs = [prep.apply(log) for log in simulate_split("validation")] + [real_drive(prep)]
+    assert [r["drive"] for r in rows] == [f"{name}.csv" for name in VALIDATION_NAMES] + [logs[-1].name]
     for row, log in zip(rows, logs):
         assert np.isfinite(row["J"])
-        assert row["J_zero_motion"] == pytest.approx(float(metrics.objective(log.cues, evaluate.zero_motion(log.cues))))
-        assert (tmp_path / log.name.replace(".csv", ".png")).exists()
+        # rel 1e-4: the subprocess generates the drives in float32, this test session runs JAX in float64
+        assert row["J_zero_motion"] == pytest.approx(float(metrics.objective(log.cues, zero_motion(log.cues))), rel=1e-4)
+        assert (out / log.name.replace(".csv", ".png")).stat().st_size > 5_000
+        assert f"| {row['drive']} | {row['J']:.3f} |" in result.stdout
     assert evaluate.table(rows).count("\n") == len(rows) + 1
 
 
-def test_observation_matches_its_declared_layout(validation_refs):
-    env = MotionCueingEnv(validation_refs, window_steps=50)
-    obs = cueing.observation(env.robot, env.head_origin_m, env._rest, env._rest_felt, validation_refs[0, 0, :3], validation_refs[0, 0, 3:], jnp)
+def test_observation_matches_its_declared_layout(rng):
+    """Each declared field sits where OBSERVATION_FIELDS says, in that order, scaled by fixed_scale."""
+    from jaxmca.platform import PlatformState, StepOutput
+    from jaxmca.robot import kr500
+
+    robot = kr500()
+    r = lambda *shape: rng.normal(size=shape)  # noqa: E731
+    state = PlatformState(r(6), r(6), r(6), r(3), r(3), r(3), np.eye(3), r(3), np.eye(6))
+    felt = StepOutput(r(3), r(3), r(3), np.zeros(6, bool), np.bool_(False))
+    origin, f_ref, omega_ref = r(3), r(3), r(3)
+    g = np.array(cueing.GRAVITY_C)
+    expected = {
+        "f_ref": f_ref - g, "omega_ref": omega_ref, "q": state.q_rad - robot.q_neutral_rad, "qd": state.qd_rad_s,
+        "qdd": state.qdd_rad_s2, "head_offset": state.head_pos_m - origin, "head_vel": state.head_vel_m_s,
+        "head_acc": state.head_acc_m_s2, "euler": felt.euler_rad, "f_felt": felt.specific_force_m_s2 - g, "omega_felt": felt.omega_rad_s,
+    }
+    assert [name for name, _ in cueing.OBSERVATION_FIELDS] == list(expected)
+    obs = cueing.observation(robot, origin, state, felt, f_ref, omega_ref) * cueing.fixed_scale(robot)
     assert obs.shape == (cueing.OBSERVATION_SIZE,) == (42,)
-    assert cueing.fixed_scale(env.robot).shape == (cueing.OBSERVATION_SIZE,)
+    start = 0
+    for name, size in cueing.OBSERVATION_FIELDS:
+        np.testing.assert_allclose(obs[start:start + size], expected[name], atol=1e-12, err_msg=name)
+        start += size
 
 
 def test_numpy_mca_closed_loop_measured_joints(smoke_run, validation_refs):
-    """measured_q replaces the model's joints when it is usable, and is ignored otherwise."""
+    """measured_q moves the model when it is usable (a tracking error larger than one step's motion
+    shows up in the next state), and is ignored otherwise."""
     ref = validation_refs[0, :60]
     open_loop, closed = NumpyMCA.load(smoke_run / "policy.npz"), NumpyMCA.load(smoke_run / "policy.npz")
     for f, w in zip(ref[:, :3], ref[:, 3:]):
         a = open_loop.step(f, w)
-        b = closed.step(f, w, measured_q=closed.state.q_rad.copy())  # the platform reached the command
+        b = closed.step(f, w, measured_q=closed.command_q_rad.copy())  # the platform reached the command
     np.testing.assert_allclose(b.q_rad, a.q_rad, atol=1e-9)
     for bad in (np.full(6, np.nan), closed.robot.limits.q_max_rad + 0.1, np.zeros(3)):
         before = closed.state.q_rad.copy()
         closed._resync(np.asarray(bad))
         np.testing.assert_array_equal(closed.state.q_rad, before)
-    lagging = closed.state.q_rad - 1e-3
-    closed.step(ref[0, :3], ref[0, 3:], measured_q=lagging)
-    moved = closed.state.q_rad - lagging
-    assert np.all(np.abs(moved) <= closed.robot.limits.qd_max_rad_s * closed.config.dt_s + 1e-12)  # continues from the measurement
+    lim = closed.robot.limits
+    step_motion = lim.qd_max_rad_s * closed.config.dt_s  # the most a joint moves in one step
+    error = np.where(np.arange(6) == 0, 5 * step_motion, 0.0)  # A1 lags 5 steps' worth of motion
+    measured = closed.command_q_rad - error
+    open_loop.step(ref[0, :3], ref[0, 3:])
+    closed.step(ref[0, :3], ref[0, 3:], measured_q=measured)
+    assert np.all(np.abs(closed.state.q_rad - measured) <= step_motion + 1e-12)  # continues from the measurement
+    assert abs(closed.state.q_rad[0] - open_loop.state.q_rad[0]) > 3 * step_motion[0]  # which open loop does not

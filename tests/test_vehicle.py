@@ -6,7 +6,8 @@ import numpy as np
 import pytest
 from scipy.optimize import brentq
 
-from jaxmca.vehicle import GRAVITY_M_S2, DriverTargets, VehicleParams, rest_state, simulate
+from jaxmca.constants import GRAVITY_M_S2
+from jaxmca.reference.vehicle import DriverTargets, VehicleParams, rest_state, simulate
 
 PARAMS = VehicleParams()
 run = jax.jit(simulate)

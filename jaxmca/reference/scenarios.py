@@ -1,4 +1,4 @@
-"""Driving scenarios as driver targets (NumPy, seeded): what the driver model of ``jaxmca.vehicle`` follows.
+"""Driving scenarios as driver targets (NumPy, seeded): what the driver model of ``jaxmca.reference.vehicle`` follows.
 
 Each scenario kind is a function ``(rng, start_speed, dt) -> Segment`` with its parameters drawn from
 documented ranges; ``drive`` strings segments together. The targets are continuous: the speed target
@@ -12,7 +12,8 @@ import dataclasses
 
 import numpy as np
 
-DT_S = 0.012
+from jaxmca.constants import DT_S
+
 RAMP_ACC_M_S2 = 2.5
 CURVATURE_RATE_1_M_S = 0.3  # fast enough for the tightest slalom
 HOLD_BRAKE = 0.3  # brake pedal that holds a stopped car

@@ -27,7 +27,7 @@ import dataclasses
 import jax
 import jax.numpy as jnp
 
-GRAVITY_M_S2 = 9.81
+from jaxmca.constants import GRAVITY_M_S2
 
 
 @jax.tree_util.register_dataclass
@@ -91,7 +91,7 @@ class VehicleState:
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class DriverTargets:
-    """What the driver follows at one output step (12 ms): from ``jaxmca.scenarios``."""
+    """What the driver follows at one output step (12 ms): from ``jaxmca.reference.scenarios``."""
 
     speed_m_s: jax.Array
     curvature_1_m: jax.Array

@@ -1,0 +1,9 @@
+"""The deployed MCA, NumPy only (importing this package imports no JAX): the policy-file format
+(``policy_file``), the MCA (``mca.NumpyMCA``), the loop through a drive (``loop.run_loop``) and its CLI
+(``python -m jaxmca.deploy``)."""
+
+from jaxmca.deploy.loop import LoopReport, run_loop
+from jaxmca.deploy.mca import Command, NumpyMCA
+from jaxmca.deploy.policy_file import Policy, PolicyFileError
+
+__all__ = ["Command", "LoopReport", "NumpyMCA", "Policy", "PolicyFileError", "run_loop"]

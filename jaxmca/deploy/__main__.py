@@ -1,0 +1,7 @@
+"""``python -m jaxmca.deploy``: see ``jaxmca.deploy.cli``."""
+
+import sys
+
+from jaxmca.deploy.cli import main
+
+sys.exit(main())

@@ -1,0 +1,130 @@
+"""The policy file (``.npz``): written by ``python -m jaxmca.export``, read by ``NumpyMCA.load``.
+
+Entries (all NumPy arrays, no pickles): ``format`` ("jaxmca-policy"), ``layout_version`` (the
+observation layout, ``jaxmca.cueing``), ``activation``, ``output`` ("mean": the Gaussian's mean,
+clipped to [-1, 1] by the platform; "tanh": tanh of a squashed Gaussian's location), ``policy_layers``
+and ``policy/W{i}``, ``policy/b{i}`` (dense layers), ``obs_mean`` and ``obs_std`` (the observation
+normaliser), ``robot/<field>`` and ``robot/limits/<field>`` (``jaxmca.robot.Robot``), ``platform/<field>``
+(``PlatformConfig``), ``preprocessing`` (JSON of ``ReferencePreprocessing``; older files without it get
+the default), ``reward/<weight>`` (the training's reward weights) and ``metadata`` (JSON: the run and
+its config).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import zipfile
+
+import numpy as np
+
+from jaxmca import cueing, mlp
+from jaxmca.files import atomic_path
+from jaxmca.platform import PlatformConfig
+from jaxmca.reference.preprocessing import ReferencePreprocessing
+from jaxmca.robot import LIMIT_FIELDS, ROBOT_ARRAY_FIELDS, JointLimits, Robot
+
+FORMAT = "jaxmca-policy"
+OUTPUTS = {"mean": 6, "tanh": 12}
+"""Policy output kinds and the network's output size for each (tanh: location and scale)."""
+ACTION_SIZE = 6
+
+
+class PolicyFileError(ValueError):
+    """A policy file that cannot be used; the message names the file and the problem."""
+
+
+@dataclasses.dataclass
+class Policy:
+    """A deterministic policy and everything its MCA needs: the platform it was trained on and how its
+    references were pre-processed."""
+
+    layers: list  # [(kernel (n_in, n_out), bias (n_out,)), ...] float64
+    activation: str
+    output: str
+    obs_mean: np.ndarray  # (42,)
+    obs_std: np.ndarray  # (42,)
+    robot: Robot
+    platform: PlatformConfig
+    preprocessing: ReferencePreprocessing = ReferencePreprocessing()
+    reward_weights: dict = dataclasses.field(default_factory=dict)
+    metadata: dict = dataclasses.field(default_factory=dict)
+
+    def __post_init__(self):
+        if self.output not in OUTPUTS:
+            raise PolicyFileError(f"policy output {self.output!r}: choose one of {', '.join(OUTPUTS)}")
+        if self.activation not in mlp.ACTIVATIONS:
+            raise PolicyFileError(f"policy activation {self.activation!r}: choose one of {', '.join(mlp.ACTIVATIONS)}")
+        n_in, n_out = self.layers[0][0].shape[0], self.layers[-1][0].shape[1]
+        if n_in != cueing.OBSERVATION_SIZE or n_out != OUTPUTS[self.output]:
+            raise PolicyFileError(f"network shape {n_in} -> {n_out} does not fit {cueing.OBSERVATION_SIZE} -> {OUTPUTS[self.output]}")
+
+    def action(self, obs, xp=np):
+        """The deterministic action (..., 42) -> (..., 6)."""
+        x = mlp.forward(self.layers, self.activation, (obs - self.obs_mean) / self.obs_std, xp)
+        return xp.tanh(x[..., :ACTION_SIZE]) if self.output == "tanh" else x
+
+
+def to_arrays(policy: Policy) -> dict:
+    """The npz entries of a policy."""
+    out = {
+        "format": np.array(FORMAT),
+        "layout_version": np.array(cueing.OBSERVATION_LAYOUT_VERSION),
+        "activation": np.array(policy.activation),
+        "output": np.array(policy.output),
+        "policy_layers": np.array(len(policy.layers)),
+        "obs_mean": np.asarray(policy.obs_mean, dtype=np.float64),
+        "obs_std": np.asarray(policy.obs_std, dtype=np.float64),
+        "robot/name": np.array(policy.robot.name),
+        "preprocessing": np.array(json.dumps(policy.preprocessing.to_dict())),
+        "metadata": np.array(json.dumps(policy.metadata)),
+    }
+    for i, (kernel, bias) in enumerate(policy.layers):
+        out[f"policy/W{i}"], out[f"policy/b{i}"] = np.asarray(kernel), np.asarray(bias)
+    out |= {f"robot/{k}": np.asarray(getattr(policy.robot, k)) for k in ROBOT_ARRAY_FIELDS}
+    out |= {f"robot/limits/{k}": np.asarray(getattr(policy.robot.limits, k)) for k in LIMIT_FIELDS}
+    out |= {f"platform/{k}": np.asarray(v) for k, v in policy.platform.to_dict().items()}
+    out |= {f"reward/{k}": np.asarray(v) for k, v in policy.reward_weights.items()}
+    return out
+
+
+def write(path, policy: Policy) -> None:
+    """Write a policy file atomically: it appears whole or not at all."""
+    with atomic_path(path, ".npz") as tmp:
+        np.savez(tmp, **to_arrays(policy))
+
+
+def read(path) -> Policy:
+    """Read and check a policy file; ``PolicyFileError`` naming the file and the problem."""
+    path = os.fspath(path)
+    try:
+        with np.load(path, allow_pickle=False) as z:
+            files = {k: z[k] for k in z.files}
+    except (OSError, ValueError, zipfile.BadZipFile, EOFError) as e:
+        raise PolicyFileError(f"{path}: not a readable policy file ({type(e).__name__}: {e})") from None
+    try:
+        if str(files["format"]) != FORMAT:
+            raise PolicyFileError(f"{path}: not a jaxmca policy file (format {files['format']!s})")
+        version = int(files["layout_version"])
+        if version != cueing.OBSERVATION_LAYOUT_VERSION:
+            raise PolicyFileError(
+                f"{path}: observation layout version {version}, this jaxmca expects {cueing.OBSERVATION_LAYOUT_VERSION}: "
+                "retrain or export with a matching version"
+            )
+        n = int(files["policy_layers"])
+        layers = [(files[f"policy/W{i}"].astype(np.float64), files[f"policy/b{i}"].astype(np.float64)) for i in range(n)]
+        limits = JointLimits(**{k: files[f"robot/limits/{k}"] for k in LIMIT_FIELDS})
+        robot = Robot(**{k: files[f"robot/{k}"] for k in ROBOT_ARRAY_FIELDS}, limits=limits, name=str(files["robot/name"])).checked()
+        platform_fields = {f.name for f in dataclasses.fields(PlatformConfig)}
+        config = PlatformConfig.from_dict({k: files[f"platform/{k}"].item() for k in platform_fields})
+        prep = ReferencePreprocessing.from_dict(json.loads(str(files["preprocessing"]))) if "preprocessing" in files else ReferencePreprocessing()
+        weights = {k.split("/", 1)[1]: float(v) for k, v in files.items() if k.startswith("reward/")}
+        return Policy(layers, str(files["activation"]), str(files["output"]), files["obs_mean"].astype(np.float64),
+                      files["obs_std"].astype(np.float64), robot, config, prep, weights, json.loads(str(files["metadata"])))
+    except KeyError as e:
+        raise PolicyFileError(f"{path}: missing entry {e.args[0]!r} (truncated or not a jaxmca policy file)") from None
+    except PolicyFileError as e:
+        raise PolicyFileError(e.args[0] if e.args[0].startswith(path) else f"{path}: {e}") from None
+    except ValueError as e:  # a field that does not check out (robot, platform, preprocessing)
+        raise PolicyFileError(f"{path}: {e}") from None

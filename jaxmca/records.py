@@ -1,0 +1,36 @@
+"""Frozen dataclasses of numbers (and tuples of numbers) to and from JSON-ready dicts."""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+
+def numbers_to_dict(record) -> dict:
+    return {k: list(v) if isinstance(v, tuple) else v for k, v in dataclasses.asdict(record).items()}
+
+
+def numbers_from_dict(cls, values: dict, what: str):
+    """``cls(**values)`` with each value checked against its field's default (a finite number, an int
+    for ``int`` fields, or a tuple of that length); ``ValueError`` naming ``what`` and the field."""
+    fields = {f.name: f for f in dataclasses.fields(cls)}
+    unknown = sorted(set(values) - set(fields))
+    if unknown:
+        raise ValueError(f"{what}: unknown field(s) {', '.join(unknown)}; known: {', '.join(fields)}")
+    out = {}
+    for name, value in values.items():
+        shape = np.shape(fields[name].default)
+        try:
+            array = np.asarray(value, dtype=np.float64)
+        except (TypeError, ValueError):
+            array = np.full(shape, np.nan)
+        if array.shape != shape or not np.all(np.isfinite(array)):
+            raise ValueError(f"{what} {name!r}: expected {f'{shape[0]} finite numbers' if shape else 'a finite number'}, got {value!r}")
+        if fields[name].type == "int":
+            if array != np.round(array):
+                raise ValueError(f"{what} {name!r}: expected a whole number, got {value!r}")
+            out[name] = int(array)
+        else:
+            out[name] = tuple(array.tolist()) if shape else float(array)
+    return cls(**out)

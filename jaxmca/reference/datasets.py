@@ -1,0 +1,104 @@
+"""The reference datasets: generated splits (train, test, validation) and the real comma2k19 drive."""
+
+from __future__ import annotations
+
+import importlib.resources
+import os
+
+import numpy as np
+
+from jaxmca.constants import DT_S
+from jaxmca.files import write_json
+from jaxmca.reference.cuelog import CUE_COLUMNS, CueLog, LogError, read_csv, resample, write_csv
+from jaxmca.reference.preprocessing import ReferencePreprocessing
+
+REAL_DRIVE = str(importlib.resources.files("jaxmca.reference") / "real" / "comma2k19" / "drive_segment40.csv")
+"""One minute of real highway driving (comma2k19, MIT licence; see real/comma2k19/README.md), shipped in the package."""
+
+
+def real_drive(preprocessing: ReferencePreprocessing | None = ReferencePreprocessing()) -> CueLog:
+    """The real comma2k19 drive on the 12 ms grid, pre-processed, named after its file."""
+    log = resample(read_csv(REAL_DRIVE))
+    return log if preprocessing is None else preprocessing.apply(log)
+
+
+VALIDATION_GROUPS = (
+    # (name, first seed offset, scenario kinds, drives): the paper's 15 validation drives of 51 s
+    ("normal", 600, ("normal",), 4),
+    ("braking_acceleration", 610, ("harsh_braking", "full_acceleration"), 4),
+    ("slalom", 620, ("slalom",), 4),
+    ("circle", 630, ("circle",), 3),
+)
+VALIDATION_DURATION_S = 51.0
+VALIDATION_NAMES = [f"{name}_{i}" for name, _, _, n in VALIDATION_GROUPS for i in range(n)]
+SPLITS = {
+    # name: list of (seed offset, duration_s, scenario kinds or None for all)
+    "train": [(i, 180.0, None) for i in range(28)],  # 84 min
+    "test": [(500, 300.0, None)],  # 5 min
+    "validation": [(first + i, VALIDATION_DURATION_S, kinds) for _, first, kinds, n in VALIDATION_GROUPS for i in range(n)],
+}
+
+
+def simulate_split(split: str, seed: int = 0, params=None) -> list[CueLog]:
+    """Generate one split's drives (vmapped vehicle simulation) as logs on the 12 ms grid."""
+    import jax
+    import jax.numpy as jnp
+
+    from jaxmca.reference import scenarios
+    from jaxmca.reference.vehicle import DriverTargets, VehicleParams, simulate
+
+    params = VehicleParams() if params is None else params
+    specs = SPLITS[split]
+    targets, kinds = zip(*(scenarios.drive(seed * 1000 + off, dur, k) for off, dur, k in specs))
+    logs = []
+    for length in sorted({len(k) for k in kinds}):
+        idx = [i for i, k in enumerate(kinds) if len(k) == length]
+        batch = DriverTargets(**{f: jnp.asarray(np.stack([targets[i][f] for i in idx])) for f in targets[0]})
+        out = jax.jit(jax.vmap(simulate, in_axes=(None, 0)))(params, batch)
+        out = {k: np.asarray(v, dtype=np.float64) for k, v in out.items()}
+        for j, i in enumerate(idx):
+            name = VALIDATION_NAMES[i] if split == "validation" else f"{split}_{i:02d}"
+            extras = {"speed_m_s": out["speed"][j]}
+            t = np.arange(length) * DT_S
+            logs.append((i, CueLog(t, out["f"][j], out["omega"][j], extras, name + ".csv")))
+    return [log for _, log in sorted(logs, key=lambda x: x[0])]
+
+
+def generate(out_dir, seed: int = 0, params=None, progress: bool = False) -> dict:
+    """Write train/, test/ and validation/ CSVs and a manifest under out_dir; returns the manifest."""
+    from tqdm import tqdm
+
+    manifest = {"seed": seed, "dt_s": DT_S, "splits": {}}
+    for split in tqdm(SPLITS, desc="splits", disable=not progress, leave=False):
+        logs = simulate_split(split, seed, params)
+        for log in logs:
+            write_csv(os.path.join(out_dir, split, log.name), log)
+        manifest["splits"][split] = {
+            "files": [log.name for log in logs],
+            "duration_s": float(sum(len(log) * DT_S for log in logs)),
+        }
+    write_json(os.path.join(out_dir, "manifest.json"), manifest)
+    return manifest
+
+
+def load_split(data_dir, split: str, preprocessing: ReferencePreprocessing | None = ReferencePreprocessing()) -> list[CueLog]:
+    """The logs of a written split (sorted by name), resampled to 12 ms and pre-processed."""
+    folder = os.path.join(data_dir, split)
+    names = sorted(n for n in os.listdir(folder) if n.endswith(".csv"))
+    if not names:
+        raise LogError(f"{folder}: no .csv files")
+    logs = [resample(read_csv(os.path.join(folder, n))) for n in names]
+    return logs if preprocessing is None else [preprocessing.apply(log) for log in logs]
+
+
+def coverage(logs: list[CueLog], standstill_speed_m_s: float = 0.05) -> dict:
+    """Per-channel percentiles (0.1, 1, 50, 99, 99.9) and the standstill share of a set of logs."""
+    cues = np.concatenate([log.cues for log in logs])
+    result = {c: dict(zip(("p0.1", "p1", "p50", "p99", "p99.9"), np.percentile(cues[:, i], [0.1, 1, 50, 99, 99.9]).round(3).tolist())) for i, c in enumerate(CUE_COLUMNS)}
+    result["min"] = dict(zip(CUE_COLUMNS, cues.min(axis=0).round(3).tolist()))
+    result["max"] = dict(zip(CUE_COLUMNS, cues.max(axis=0).round(3).tolist()))
+    speeds = [log.extras["speed_m_s"] for log in logs if "speed_m_s" in log.extras]
+    if speeds:
+        result["standstill_share"] = float(np.mean(np.concatenate(speeds) < standstill_speed_m_s))
+    return result
+

@@ -1,0 +1,163 @@
+"""A training run (the library behind ``python -m jaxmca.train``): Brax PPO on the platform model, with
+evaluation on the test drive, checkpoints, resume, and export of the best policy.
+
+The run folder's layout is ``jaxmca.run_folder``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import json
+import os
+import time
+
+import numpy as np
+
+from jaxmca import ppo, run_folder
+from jaxmca.cueing import RewardWeights
+from jaxmca.files import write_json
+from jaxmca.platform import PlatformConfig
+from jaxmca.ppo import PPOConfig
+from jaxmca.reference.preprocessing import ReferencePreprocessing
+from jaxmca.robot import Robot, kr500
+
+
+class RewardWeightsError(ValueError):
+    """A reward-weight file that cannot be used; the message names the file and the weight."""
+
+
+def load_references(data_dir: str | None, seed: int, preprocessing: ReferencePreprocessing = ReferencePreprocessing()):
+    """(train (N, T, 6), test (M, T', 6)) cue arrays, pre-processed; generated in memory if no folder."""
+    from jaxmca.reference import datasets
+
+    if data_dir is None:
+        train = [preprocessing.apply(log) for log in datasets.simulate_split("train", seed)]
+        test = [preprocessing.apply(log) for log in datasets.simulate_split("test", seed)]
+    else:
+        train, test = datasets.load_split(data_dir, "train", preprocessing), datasets.load_split(data_dir, "test", preprocessing)
+    stack = lambda logs: np.stack([log.cues[: min(len(x) for x in logs)] for log in logs])  # noqa: E731
+    return stack(train), stack(test)
+
+
+def read_reward_weights(path: str) -> RewardWeights:
+    """Reward weights from a JSON file ``{"f": .., "omega": .., "r": ..}`` (the sweep writes these)."""
+    try:
+        with open(path) as f:
+            values = json.load(f)
+    except (OSError, json.JSONDecodeError) as e:
+        raise RewardWeightsError(f"{path}: cannot read reward weights: {e}") from None
+    if isinstance(values, dict):
+        values = values.get("reward_weights", values)
+    if not isinstance(values, dict):
+        raise RewardWeightsError(f"{path}: expected a JSON object of reward weights, got {type(values).__name__}")
+    names = {f.name for f in dataclasses.fields(RewardWeights)}
+    unknown = sorted(set(values) - names)
+    if unknown:
+        raise RewardWeightsError(f"{path}: unknown reward weight(s) {', '.join(unknown)}; expected {', '.join(sorted(names))}")
+    for name, value in values.items():
+        if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
+            raise RewardWeightsError(f"{path}: reward weight {name!r} must be a finite number >= 0, got {value!r}")
+    return RewardWeights(**{k: float(v) for k, v in values.items()})
+
+
+def parameters_finite(params) -> bool:
+    """Whether every leaf of a parameter pytree (normaliser, policy, value network) is finite."""
+    import jax
+
+    return all(bool(np.isfinite(np.asarray(leaf)).all()) for leaf in jax.tree_util.tree_leaves(params))
+
+
+def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, data_dir: str | None = None,
+        resume: bool = False, progress: bool = True, on_evaluation=None, robot: Robot | None = None,
+        platform_config: PlatformConfig | None = None, preprocessing: ReferencePreprocessing | None = None) -> dict:
+    """Train (or resume) into run_dir; returns the summary also written to summary.json.
+
+    ``robot``, ``platform_config``, ``preprocessing``: the platform and the reference pre-processing
+    (defaults: ``kr500()``, ``PlatformConfig()``, ``ReferencePreprocessing()``), recorded in the run's
+    config so that export rebuilds the same MCA. With ``resume`` everything comes from the run's config.
+    ``on_evaluation(step, test_J)`` is called after every evaluation (the sweep reports to Optuna there;
+    an exception it raises, such as ``optuna.TrialPruned``, ends the run).
+    """
+    import jax
+    import jax.numpy as jnp
+    from brax.training.agents.ppo import checkpoint as brax_checkpoint
+    from tqdm import tqdm
+
+    from jaxmca import export
+    from jaxmca.env import MotionCueingEnv, objective_per_drive
+
+    run_dir = os.path.abspath(run_dir)  # orbax wants absolute paths
+    os.makedirs(run_dir, exist_ok=True)
+    done_steps = 0
+    restore = None
+    if resume:
+        run_config = run_folder.read_config(run_dir)
+        steps = run_folder.checkpoint_steps(run_dir)
+        if steps:
+            done_steps = steps[-1]
+            restore = run_folder.checkpoint_path(run_dir, done_steps)
+    else:
+        run_config = run_folder.RunConfig(
+            config, weights, seed, data_dir, kr500() if robot is None else robot,
+            PlatformConfig() if platform_config is None else platform_config,
+            ReferencePreprocessing() if preprocessing is None else preprocessing,
+        )
+        run_folder.write_config(run_dir, run_config)
+    config, seed = run_config.ppo, run_config.seed
+
+    train_refs, test_refs = load_references(run_config.data_dir, seed, run_config.preprocessing)
+    env = MotionCueingEnv(train_refs, robot=run_config.robot, platform_config=run_config.platform,
+                          reward_weights=run_config.reward_weights, window_steps=config.window_steps)
+    remaining = max(config.num_timesteps - done_steps, 1)
+    bar = tqdm(total=config.num_timesteps, initial=done_steps, unit="step", disable=not progress, dynamic_ncols=True)
+    clock = {"start": time.perf_counter(), "last_step": done_steps, "last_time": time.perf_counter()}
+    best = (run_folder.read_best(run_dir) if resume else None) or {"step": None, "test_J": float("inf")}
+    ckpt_config = brax_checkpoint.network_config(env.observation_size, env.action_size, True, ppo.network_factory(config))
+    compiled = {}
+
+    def evaluate(make_policy, params):
+        """Mean test J and test return of the deterministic policy over the whole test drive(s)."""
+        if "rollout" not in compiled:  # make_policy is the same function at every evaluation
+
+            def test_rollout(p, refs):
+                policy = make_policy(p, deterministic=True)
+                j, returns = objective_per_drive(env, lambda obs: policy(obs, jax.random.PRNGKey(0))[0], refs)
+                return jnp.mean(j), jnp.mean(returns)
+
+            compiled["rollout"] = jax.jit(test_rollout)
+        test_j, test_reward = compiled["rollout"](params, jnp.asarray(test_refs))
+        return float(test_j), float(test_reward)
+
+    def policy_params_fn(step, make_policy, params):
+        global_step = done_steps + int(step)
+        if resume and step == 0 and restore is not None:
+            return  # the restored checkpoint was evaluated and saved by the run that wrote it
+        if not parameters_finite(params):  # checked here: the platform brakes on NaN actions, so test J stays finite
+            raise FloatingPointError(f"training diverged: non-finite network or normaliser parameters at step {global_step}")
+        test_j, test_reward = evaluate(make_policy, params)
+        brax_checkpoint.save(os.path.join(run_dir, run_folder.CHECKPOINTS), global_step, params, ckpt_config)
+        now = time.perf_counter()
+        sps = (global_step - clock["last_step"]) / max(now - clock["last_time"], 1e-9)
+        clock.update(last_step=global_step, last_time=now)
+        record = {"step": global_step, "test_J": test_j, "test_reward": test_reward, "wall_s": round(now - clock["start"], 2), "steps_per_s": round(sps, 1)}
+        run_folder.append_record(run_dir, run_folder.METRICS, record)
+        if test_j < best["test_J"]:
+            best.update(step=global_step, test_J=test_j)
+            run_folder.write_best(run_dir, best)
+        bar.update(global_step - bar.n)
+        bar.set_postfix(sps=f"{sps:,.0f}", test_J=f"{test_j:.3f}", test_reward=f"{test_reward:.0f}", best_J=f"{best['test_J']:.3f}")
+        if on_evaluation is not None:
+            on_evaluation(global_step, test_j)
+
+    def progress_fn(step, training_metrics):
+        """Brax's training metrics (episode returns and reward terms), one line per evaluation."""
+        keep = {k: round(float(v), 4) for k, v in training_metrics.items() if k.startswith("episode/")}
+        run_folder.append_record(run_dir, run_folder.TRAINING_METRICS, {"step": done_steps + int(step)} | keep)
+
+    ppo.train(env, config, remaining, seed, progress_fn, policy_params_fn, restore_checkpoint_path=restore)
+    bar.close()
+    total_steps = run_folder.checkpoint_steps(run_dir)[-1]
+    export.export_run(run_dir, step=best["step"], out=os.path.join(run_dir, run_folder.POLICY))
+    summary = best | {"total_steps": total_steps, "wall_s": round(time.perf_counter() - clock["start"], 2)}
+    write_json(os.path.join(run_dir, run_folder.SUMMARY), summary)
+    return summary
