@@ -20,7 +20,7 @@ import dataclasses
 
 import numpy as np
 
-from jaxmca.arrays import matmul, matvec
+from jaxmca.arrays import matmul, matvec, sum_squares
 from jaxmca.constants import DT_S, GRAVITY_M_S2
 from jaxmca.kinematics import dls_pseudo_inverse, head_pose, head_pose_and_jacobian, inverse_kinematics, pose_error
 from jaxmca.records import numbers_from_dict, numbers_to_dict
@@ -235,14 +235,84 @@ def step_jerk(robot: Robot, config: PlatformConfig, state: PlatformState, action
     return _advance(robot, config, state, qd_wanted, input_ok, pinv, xp)
 
 
-def step_pose(robot: Robot, config: PlatformConfig, state: PlatformState, head_pos_m, head_rot, xp=np):
-    """One step towards a suggested head pose in W: position (..., 3) m, rotation (..., 3, 3)."""
+def step_pose(robot: Robot, config: PlatformConfig, state: PlatformState, head_pos_m, head_rot, head_vel_m_s=None,
+              head_omega_rad_s=None, xp=np):
+    """One step towards a suggested head pose in W: position (..., 3) m, rotation (..., 3, 3), and
+    optionally the pose's own velocity (..., 3) m/s and angular velocity (..., 3) rad/s in W (default:
+    a target at rest).
+
+    The follower is braking-aware towards its target, as the limiter is towards the joint limits: the
+    IK gives each joint's distance to the target, the target's twist (through the DLS pseudo-inverse)
+    its speed, and each joint closes the remaining distance no faster than it can still stop from at
+    its own deceleration (``approach_velocity``). A target the joints cannot follow is approached
+    without overshoot; an unreachable one ends at rest in the pose the IK converges to.
+    """
     input_ok = xp.logical_and(_all_finite(head_pos_m, xp, -1), _all_finite(head_rot, xp, (-2, -1)))
     target_pos = xp.where(input_ok[..., None], head_pos_m, state.head_pos_m)
     target_rot = xp.where(input_ok[..., None, None], head_rot, state.head_rot)
-    first_error = pose_error(target_pos, target_rot, state.head_pos_m, state.head_rot, xp)
-    qd_wanted, pinv = _ik_velocity(robot, config, state, target_pos, target_rot, first_error, xp)
-    return _advance(robot, config, state, qd_wanted, input_ok, pinv, xp)
+    qd_one_step, free_pinv = _pose_ik_velocity(robot, config, state, target_pos, target_rot, xp)
+    qd_target = xp.zeros_like(qd_one_step)
+    if head_vel_m_s is not None or head_omega_rad_s is not None:
+        zeros = xp.zeros_like(target_pos)
+        twist = xp.concatenate([zeros if head_vel_m_s is None else head_vel_m_s, zeros if head_omega_rad_s is None else head_omega_rad_s], axis=-1)
+        twist_ok = _all_finite(twist, xp, -1)
+        input_ok = xp.logical_and(input_ok, twist_ok)
+        qd_target = matvec(free_pinv, xp.where(twist_ok[..., None], twist, 0.0), xp)
+    qd_wanted = approach_velocity(robot, config.dt_s, state.qd_rad_s, qd_one_step, qd_target, xp)
+    return _advance(robot, config, state, qd_wanted, input_ok, None, xp)
+
+
+def _pose_ik_velocity(robot: Robot, config: PlatformConfig, state: PlatformState, target_pos, target_rot, xp):
+    """The joint velocity that would reach a (possibly far or unreachable) head pose in one step.
+
+    ``ik_iterations`` Levenberg-Marquardt steps from q_{t-1}, damped by ``lambda^2 = ik_damping^2 + |e|^2``
+    (Sugihara 2011), and the last step's pseudo-inverse (of the joints not at a limit; it maps the
+    target's twist to the joints' feed-forward, damped like the step). Near the target this is the DLS step; far from it, and at the edge of the
+    workspace, the step shrinks instead of swinging the arm through near-singular configurations.
+    Each step knows the joint ranges (one active-set pass): joints the step would carry past a limit
+    go to that limit, and the others are solved again for the error that remains. So an unreachable
+    target pulls the head to the nearest pose the iteration converges to, not into a joint stop
+    while the other joints wander.
+    """
+    lim = robot.limits
+    q = state.q_rad
+    for _ in range(config.ik_iterations):
+        pos, rot, jac = head_pose_and_jacobian(robot, q, xp)
+        err = pose_error(target_pos, target_rot, pos, rot, xp)
+        damping = xp.sqrt(config.ik_damping * config.ik_damping + sum_squares(err, xp))[..., None]  # (..., 1, 1)
+        step = matvec(dls_pseudo_inverse(jac, damping, xp), err, xp)
+        reached = q + step
+        blocked = xp.logical_or(reached > lim.q_max_rad, reached < lim.q_min_rad)
+        to_limit = xp.where(blocked, xp.minimum(xp.maximum(reached, lim.q_min_rad), lim.q_max_rad) - q, 0.0)
+        free_jac = xp.where(blocked[..., None, :], 0.0, jac)  # the blocked joints' columns removed
+        free_pinv = dls_pseudo_inverse(free_jac, damping, xp)
+        q = q + to_limit + matvec(free_pinv, err - matvec(jac, to_limit, xp), xp)
+    return (q - state.q_rad) / config.dt_s, free_pinv
+
+
+def approach_velocity(robot: Robot, dt_s, qd_prev, qd_one_step, qd_target, xp=np):
+    """The joint velocity (..., 6) towards a target that is ``qd_one_step * dt_s`` away at the end of
+    this step and moves at ``qd_target`` (rad/s), from joints moving at ``qd_prev``.
+
+    Synchronised, so that the head keeps to the IK's path instead of each joint running its own
+    bang-bang profile: the wanted velocity is ``qd_target + s * closing`` (``closing = qd_one_step -
+    qd_target``) with one scale ``s`` in [0, 1], the largest at which every joint stays within its top
+    speed and closes its remaining distance d no faster than it can still stop at its deceleration A,
+    ``|s closing| <= sqrt((A h)^2 + 2 A d) - A h`` (the limiter's braking rule with the target as the
+    limit); the change from ``qd_prev`` is then scaled as one vector to the joints' acceleration
+    limits. Following a target it keeps up with, this is ``qd_one_step``: the target in one step.
+    """
+    _, qd_bound, qdd_bound = _limit_constants(robot, xp)
+    qd_max, acc_step = qd_bound[..., :6], qdd_bound[..., :6] * dt_s
+    closing = qd_one_step - qd_target
+    magnitude = xp.abs(closing)
+    cap = xp.sqrt(acc_step * acc_step + 2.0 * qdd_bound[..., :6] * magnitude * dt_s) - acc_step
+    room = xp.minimum(cap, qd_max - xp.where(closing < 0.0, -qd_target, qd_target))
+    scale = xp.min(xp.where(magnitude > 1e-12, room / xp.maximum(magnitude, 1e-12), 1.0), axis=-1, keepdims=True)
+    change = qd_target + xp.clip(scale, 0.0, 1.0) * closing - qd_prev
+    size = xp.abs(change)
+    acc_scale = xp.min(xp.where(size > acc_step, acc_step / xp.maximum(size, 1e-12), 1.0), axis=-1, keepdims=True)
+    return qd_prev + acc_scale * change
 
 
 def step_joint_acc(robot: Robot, config: PlatformConfig, state: PlatformState, qdd_rad_s2, xp=np):
