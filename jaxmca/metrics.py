@@ -40,3 +40,12 @@ def objective(ref_cues, felt_cues, xp=np):
     """The objective J (...,) of felt against reference cues (..., T, 6)."""
     e, r = objective_terms(ref_cues, felt_cues, xp)
     return (xp.asarray(RMSE_WEIGHTS) * e - r).sum(axis=-1)
+
+
+def amplitude_ratio(ref, x, xp=np):
+    """The least-squares gain of felt on reference cue per channel, ``<a, b> / <a, a>`` of the centred
+    signals, (..., T, C) -> (..., C): 1 is full scale, 0 no motion (PCC is blind to it). A flat
+    reference channel gives 0."""
+    a = ref - xp.mean(ref, axis=-2, keepdims=True)
+    b = x - xp.mean(x, axis=-2, keepdims=True)
+    return xp.mean(a * b, axis=-2) / xp.maximum(xp.mean(a * a, axis=-2), _FLAT * _FLAT)

@@ -23,7 +23,7 @@ import numpy as np
 from jaxmca.arrays import matmul, matvec, sum_squares
 from jaxmca.constants import DT_S, GRAVITY_M_S2
 from jaxmca.kinematics import dls_pseudo_inverse, head_pose, head_pose_and_jacobian, inverse_kinematics, pose_error
-from jaxmca.records import numbers_from_dict, numbers_to_dict
+from jaxmca.records import NumberRecord
 from jaxmca.robot import Robot
 from jaxmca.so3 import euler_zyx, exp_map, log_map
 
@@ -31,8 +31,10 @@ _GRAVITY_W = np.array([0.0, 0.0, -GRAVITY_M_S2])
 
 
 @dataclasses.dataclass(frozen=True)
-class PlatformConfig:
+class PlatformConfig(NumberRecord):
     """Settings of the platform model other than the robot."""
+
+    record_name = "platform config"
 
     dt_s: float = DT_S
     jerk_scale_m_s3: float = 20.0
@@ -47,17 +49,6 @@ class PlatformConfig:
     def __post_init__(self):
         if not isinstance(self.ik_iterations, int) or self.ik_iterations < 1:
             raise ValueError(f"platform config 'ik_iterations': must be an int >= 1, got {self.ik_iterations!r}")
-
-    def replace(self, **changes) -> "PlatformConfig":
-        return dataclasses.replace(self, **changes)
-
-    def to_dict(self) -> dict:
-        return numbers_to_dict(self)
-
-    @classmethod
-    def from_dict(cls, values: dict) -> "PlatformConfig":
-        """The inverse of ``to_dict``; ``ValueError`` naming an unknown or malformed field."""
-        return numbers_from_dict(cls, values, "platform config")
 
 
 @dataclasses.dataclass(frozen=True)

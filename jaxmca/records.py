@@ -34,3 +34,20 @@ def numbers_from_dict(cls, values: dict, what: str):
         else:
             out[name] = tuple(array.tolist()) if shape else float(array)
     return cls(**out)
+
+
+class NumberRecord:
+    """Mixin for frozen dataclasses of numbers: ``replace``, and ``to_dict`` / ``from_dict`` for JSON
+    (checked field by field; errors name ``record_name`` and the field)."""
+
+    record_name = "record"
+
+    def replace(self, **changes):
+        return dataclasses.replace(self, **changes)
+
+    def to_dict(self) -> dict:
+        return numbers_to_dict(self)
+
+    @classmethod
+    def from_dict(cls, values: dict):
+        return numbers_from_dict(cls, values, cls.record_name)

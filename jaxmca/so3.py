@@ -63,3 +63,13 @@ def euler_zyx(rot, xp):
     pitch = xp.arctan2(-rot[..., 2, 0], xp.sqrt(rot[..., 2, 1] ** 2 + rot[..., 2, 2] ** 2))
     yaw = xp.arctan2(rot[..., 1, 0], rot[..., 0, 0])
     return stack([roll, pitch, yaw], -1, xp)
+
+
+_AXES = np.eye(3)
+
+
+def rot_zyx(euler_rad, xp):
+    """The rotation ``Rz(yaw) Ry(pitch) Rx(roll)`` (..., 3, 3) of roll, pitch, yaw (..., 3) in rad
+    (the inverse of ``euler_zyx``)."""
+    parts = [exp_map(euler_rad[..., i:i + 1] * _AXES[i], xp) for i in (2, 1, 0)]
+    return matmul(matmul(parts[0], parts[1], xp), parts[2], xp)

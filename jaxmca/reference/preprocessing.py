@@ -7,18 +7,20 @@ import dataclasses
 import numpy as np
 
 from jaxmca.constants import GRAVITY_M_S2
-from jaxmca.records import numbers_from_dict, numbers_to_dict
+from jaxmca.records import NumberRecord
 from jaxmca.reference.cuelog import CueLog
 
 
 @dataclasses.dataclass(frozen=True)
-class ReferencePreprocessing:
+class ReferencePreprocessing(NumberRecord):
     """Scaling and limiting of references before use (the paper scales and limits, values unstated).
 
     ``f = g_vec + f_scale * (f_raw - g_vec)`` clipped per axis to ``g_vec +- f_limit_m_s2``;
     ``omega = omega_scale * omega_raw`` clipped to ``+- omega_limit_rad_s``. The defaults keep the cues
     as the car felt them and only cut outliers.
     """
+
+    record_name = "reference preprocessing"
 
     f_scale: float = 1.0
     omega_scale: float = 1.0
@@ -30,11 +32,3 @@ class ReferencePreprocessing:
         f = g + np.clip(self.f_scale * (log.f_m_s2 - g), -np.asarray(self.f_limit_m_s2), np.asarray(self.f_limit_m_s2))
         omega = np.clip(self.omega_scale * log.omega_rad_s, -np.asarray(self.omega_limit_rad_s), np.asarray(self.omega_limit_rad_s))
         return dataclasses.replace(log, f_m_s2=f, omega_rad_s=omega)
-
-    def to_dict(self) -> dict:
-        return numbers_to_dict(self)
-
-    @classmethod
-    def from_dict(cls, values: dict) -> "ReferencePreprocessing":
-        """The inverse of ``to_dict``; ``ValueError`` naming an unknown or malformed field."""
-        return numbers_from_dict(cls, values, "reference preprocessing")

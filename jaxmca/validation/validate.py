@@ -1,0 +1,267 @@
+"""Compare MCAs on drives through the same platform model: the paper's tables and plots.
+
+    python -m jaxmca.validate --mca drl,cw,zero --out reports/validation            # the 15 validation drives + comma2k19
+    python -m jaxmca.validate --mca drl,cw --policy runs/x/policy.npz --data my_drive.csv --out runs/x/report
+    python -m jaxmca.validate --data ../shared/data/foreign --out runs/foreign     # a folder of CSV logs
+
+MCAs: ``drl`` (the policy file, ``--policy``, default the shipped one), ``cw`` (the classical washout
+with the shipped SHGO-tuned parameters, or ``--cw-params FILE``), ``zero`` (the platform held still).
+Every MCA runs step by step through its real-time NumPy code from rest, and its commands through the
+platform model; each step is timed. Writes ``report.md`` and ``report.json``: J per drive and MCA with
+means; per-axis RMSE, PCC and amplitude ratio (the least-squares gain of felt on reference cue: PCC is
+blind to scale); the same J on perceived cues (``vestibular``); the Wilcoxon signed-rank test of DRL
+against each other MCA; the compute time per 12 ms step; and PNGs per drive (cues of every MCA against
+the reference; head position and orientation; joints against their limits).
+"""
+
+from __future__ import annotations
+
+import argparse
+import datetime
+import os
+import platform as pyplatform
+import subprocess
+import sys
+
+import numpy as np
+
+from jaxmca import kinematics, metrics
+from jaxmca.baselines import tune_washout
+from jaxmca.baselines.washout import WashoutMCA
+from jaxmca.baselines.zero_motion import ZeroMotionMCA
+from jaxmca.deploy import NumpyMCA, PolicyFileError, run_loop
+from jaxmca.files import write_json, write_text
+from jaxmca.reference.cuelog import CUE_COLUMNS, LogError, read_csv, resample
+from jaxmca.reference.datasets import real_drive, simulate_split
+from jaxmca.reference.preprocessing import ReferencePreprocessing
+from jaxmca.so3 import euler_zyx
+from jaxmca.validation.vestibular import perceived
+
+SHIPPED_POLICY = os.path.join(os.path.dirname(__file__), "..", "..", "policies", "kr500.npz")
+MCA_NAMES = {"drl": "DRL", "cw": "CW (tuned)", "zero": "zero motion"}
+
+
+def load_drives(sources: list[str], preprocessing: ReferencePreprocessing, seed: int = 0):
+    """Drives from ``validation`` (the generated validation split, plus the real comma2k19 minute), a
+    folder of CSV logs or CSV files, on the 12 ms grid and pre-processed."""
+    logs = []
+    for source in sources:
+        if source == "validation":
+            logs += [preprocessing.apply(log) for log in simulate_split("validation", seed)] + [real_drive(preprocessing)]
+        elif os.path.isdir(source):
+            names = sorted(n for n in os.listdir(source) if n.endswith(".csv"))
+            if not names:
+                raise LogError(f"{source}: no .csv files")
+            logs += [preprocessing.apply(resample(read_csv(os.path.join(source, n)))) for n in names]
+        else:
+            logs.append(preprocessing.apply(resample(read_csv(source))))
+    return logs
+
+
+def make_mcas(names: list[str], robot, config, policy: str | None, cw_params: str | None) -> dict:
+    """The MCAs by name; with ``drl`` the baselines run on the policy file's robot and platform config."""
+    unknown = [n for n in names if n not in MCA_NAMES]
+    if unknown or not names:
+        raise ValueError(f"--mca {','.join(names)}: choose from {', '.join(MCA_NAMES)}")
+    mcas = {}
+    if "drl" in names:
+        drl = NumpyMCA.load(policy or SHIPPED_POLICY)
+        robot, config = drl.robot, drl.config
+    for name in names:
+        if name == "drl":
+            mcas[name] = drl
+        elif name == "cw":
+            mcas[name] = WashoutMCA(tune_washout.load_tuned(cw_params or tune_washout.TUNED), robot, config)
+        else:
+            mcas[name] = ZeroMotionMCA(robot, config)
+    return mcas
+
+
+def score(ref, felt) -> dict:
+    rmse, pcc = metrics.objective_terms(ref, felt)
+    return {
+        "J": float(metrics.objective(ref, felt)),
+        "rmse": rmse.tolist(),  # m/s^2 and deg/s
+        "pcc": pcc.tolist(),
+        "amplitude": metrics.amplitude_ratio(ref, felt).tolist(),
+        "J_perceived": float(metrics.objective(perceived(ref), perceived(felt))),
+    }
+
+
+def validate(mcas: dict, logs, out_dir: str | None = None, progress: bool = True) -> dict:
+    """Run every MCA over every drive; returns the report (also written, with PNGs, to ``out_dir``)."""
+    from tqdm import tqdm
+
+    rows, timing = [], {name: [] for name in mcas}
+    with tqdm(total=len(logs) * len(mcas), desc="drives x MCAs", disable=not progress) as bar:
+        for log in logs:
+            row = {"drive": log.name, "mca": {}}
+            runs = {}
+            for name, mca in mcas.items():
+                bar.set_postfix(drive=log.name, mca=name)
+                report = run_loop(mca, log.f_m_s2, log.omega_rad_s)
+                runs[name] = report
+                timing[name].append(report.step_ms)
+                row["mca"][name] = score(log.cues, report.felt)
+                bar.update()
+            rows.append(row)
+            if out_dir is not None:
+                plot_drive(log, runs, next(iter(mcas.values())).robot, out_dir)
+    result = {"rows": rows, "mcas": list(mcas), "summary": summarise(rows, list(mcas)), "timing_ms": timing_table(timing)}
+    if out_dir is not None:
+        result["provenance"] = provenance()
+        write_json(os.path.join(out_dir, "report.json"), result)
+        write_text(os.path.join(out_dir, "report.md"), markdown(result))
+    return result
+
+
+def summarise(rows, names) -> dict:
+    from scipy.stats import wilcoxon
+
+    j = {n: np.array([r["mca"][n]["J"] for r in rows]) for n in names}
+    jp = {n: np.array([r["mca"][n]["J_perceived"] for r in rows]) for n in names}
+    out = {"mean_J": {n: float(j[n].mean()) for n in names}, "mean_J_perceived": {n: float(jp[n].mean()) for n in names}, "wilcoxon": {}}
+    for key in ("rmse", "pcc", "amplitude"):
+        out[f"mean_{key}"] = {n: np.mean([r["mca"][n][key] for r in rows], axis=0).tolist() for n in names}
+    if "drl" in names:
+        for other in (n for n in names if n != "drl"):
+            wins = int(np.sum(j["drl"] < j[other]))
+            p = float(wilcoxon(j["drl"], j[other]).pvalue) if len(rows) >= 2 and np.any(j["drl"] != j[other]) else float("nan")
+            out["wilcoxon"][other] = {"wins": wins, "drives": len(rows), "p_value": p}
+    return out
+
+
+def timing_table(timing) -> dict:
+    out = {}
+    for name, chunks in timing.items():
+        t = np.concatenate(chunks)
+        out[name] = {"mean": float(t.mean()), "std": float(t.std()), "p99": float(np.percentile(t, 99)), "steps": int(t.size)}
+    return out
+
+
+def provenance() -> dict:
+    try:
+        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=10, cwd=os.path.dirname(__file__)).stdout.strip()
+    except (OSError, subprocess.SubprocessError):
+        rev = ""
+    return {"date": datetime.date.today().isoformat(), "git_revision": rev, "machine": f"{pyplatform.machine()}, {os.cpu_count()} cores, Python {pyplatform.python_version()}"}
+
+
+def markdown(result) -> str:
+    names, rows, s = result["mcas"], result["rows"], result["summary"]
+    head = " | ".join(MCA_NAMES[n] for n in names)
+    lines = ["# Validation report", ""]
+    if "provenance" in result:
+        p = result["provenance"]
+        lines += [f"{p['date']}, git {p['git_revision']}, {p['machine']}.", ""]
+    lines += ["Every MCA runs from rest through the same platform model (IK, joint limits, FK). The classical washout",
+              "uses the shipped SHGO-tuned parameters. J: the paper's objective (lower is better, -6 perfect).", "",
+              "## Objective J per drive", "", f"| drive | {head} |", "|---" * (len(names) + 1) + "|"]
+    for r in rows:
+        best = min(names, key=lambda n: r["mca"][n]["J"])
+        cells = [f"**{r['mca'][n]['J']:.3f}**" if n == best else f"{r['mca'][n]['J']:.3f}" for n in names]
+        lines.append(f"| {r['drive']} | " + " | ".join(cells) + " |")
+    lines.append("| **mean** | " + " | ".join(f"{s['mean_J'][n]:.3f}" for n in names) + " |")
+    lines.append("| mean J on perceived cues | " + " | ".join(f"{s['mean_J_perceived'][n]:.3f}" for n in names) + " |")
+    if s["wilcoxon"]:
+        lines += ["", "## DRL against the other MCAs (Wilcoxon signed-rank test on J, two-sided)", "", "| against | DRL better on | p-value |", "|---|---|---|"]
+        for other, w in s["wilcoxon"].items():
+            lines.append(f"| {MCA_NAMES[other]} | {w['wins']} of {w['drives']} | {w['p_value']:.3g} |")
+    lines += ["", "## Per axis, mean over the drives: RMSE (m/s^2, deg/s) / PCC / amplitude ratio", "",
+              "| MCA | " + " | ".join(CUE_COLUMNS) + " |", "|---" * 7 + "|"]
+    for n in names:
+        cells = [f"{e:.2f} / {c:.2f} / {a:.2f}" for e, c, a in zip(s["mean_rmse"][n], s["mean_pcc"][n], s["mean_amplitude"][n])]
+        lines.append(f"| {MCA_NAMES[n]} | " + " | ".join(cells) + " |")
+    lines += ["", "## Compute time per 12 ms step (ms, this machine, one NumPy step each)", "", "| MCA | mean | std | p99 |", "|---|---|---|---|"]
+    for n, t in result["timing_ms"].items():
+        lines.append(f"| {MCA_NAMES[n]} | {t['mean']:.3f} | {t['std']:.3f} | {t['p99']:.3f} |")
+    lines += ["", "Perceived cues: Telban/Cardullo otolith and semicircular-canal models (`jaxmca.validation.vestibular`)",
+              "applied to reference and felt cues alike. Amplitude ratio: least-squares gain of felt on reference", "(1 full scale, 0 no motion).",
+              "", "Plots per drive: `<drive>_cues.png`, `<drive>_head.png`, `<drive>_joints.png`."]
+    return "\n".join(lines) + "\n"
+
+
+def plot_drive(log, runs: dict, robot, out_dir: str) -> None:
+    """Three PNGs: the cues of every MCA against the reference, head position and orientation, joints."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    stem = os.path.join(out_dir, os.path.splitext(log.name)[0])
+    os.makedirs(out_dir, exist_ok=True)
+    t = log.time_s
+    deg = 180.0 / np.pi
+    fig, axes = plt.subplots(6, 1, figsize=(11, 12), sharex=True)
+    for i, ax in enumerate(axes):
+        scale = 1.0 if i < 3 else deg
+        ax.plot(t, log.cues[:, i] * scale, color="0.55", lw=1.6, label="reference")
+        for name, report in runs.items():
+            ax.plot(t, report.felt[:, i] * scale, lw=0.9, label=MCA_NAMES[name])
+        ax.set_ylabel(f"{CUE_COLUMNS[i]} ({'m/s^2' if i < 3 else 'deg/s'})")
+        ax.grid(alpha=0.3)
+    axes[0].legend(loc="upper right", fontsize=8, ncol=len(runs) + 1)
+    axes[0].set_title(f"{log.name}: felt against reference cues")
+    axes[-1].set_xlabel("t (s)")
+    fig.tight_layout()
+    fig.savefig(stem + "_cues.png", dpi=90)
+    plt.close(fig)
+
+    fig, axes = plt.subplots(2, 3, figsize=(13, 6), sharex=True)
+    for name, report in runs.items():
+        pos, rot = kinematics.head_pose(robot, report.q_rad)
+        pos0, _ = kinematics.head_pose(robot, robot.q_neutral_rad)
+        euler = euler_zyx(rot, np) * deg
+        for i in range(3):
+            axes[0, i].plot(t, pos[:, i] - pos0[i], lw=0.9, label=MCA_NAMES[name])
+            axes[1, i].plot(t, euler[:, i], lw=0.9, label=MCA_NAMES[name])
+    for i, axis in enumerate("xyz"):
+        axes[0, i].set_title(f"head {axis} from neutral (m)")
+        axes[1, i].set_title(f"{('roll', 'pitch', 'yaw')[i]} (deg)")
+    for ax in axes.flat:
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(stem + "_head.png", dpi=90)
+    plt.close(fig)
+
+    lim = robot.limits
+    fig, axes = plt.subplots(2, 3, figsize=(13, 6), sharex=True)
+    for j, ax in enumerate(axes.flat):
+        for name, report in runs.items():
+            ax.plot(t, report.q_rad[:, j] * deg, lw=0.9, label=MCA_NAMES[name])
+        for bound in (lim.q_min_rad[j], lim.q_max_rad[j]):
+            ax.axhline(bound * deg, color="r", lw=0.8, ls="--")
+        ax.set_title(f"A{j + 1} (deg)")
+        ax.grid(alpha=0.3)
+    axes[0, 0].legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(stem + "_joints.png", dpi=90)
+    plt.close(fig)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m jaxmca.validate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--mca", default="drl,cw,zero", help="comma-separated: drl, cw, zero (default all)")
+    parser.add_argument("--policy", default=None, help="policy file for drl (default: policies/kr500.npz)")
+    parser.add_argument("--cw-params", default=None, help="tuned-washout JSON (default: the shipped one)")
+    parser.add_argument("--data", nargs="+", default=["validation"], help="'validation', folders of CSV logs, or CSV files")
+    parser.add_argument("--out", required=True, help="folder for report.md, report.json and the PNGs")
+    args = parser.parse_args(argv)
+    from jaxmca.platform import PlatformConfig
+    from jaxmca.robot import kr500
+
+    names = [n.strip() for n in args.mca.split(",") if n.strip()]
+    try:
+        mcas = make_mcas(names, kr500(), PlatformConfig(), args.policy, args.cw_params)
+        prep = mcas["drl"].preprocessing if "drl" in mcas else ReferencePreprocessing()
+        logs = load_drives(args.data, prep)
+    except (PolicyFileError, LogError, ValueError) as e:
+        parser.error(str(e))
+    result = validate(mcas, logs, args.out)
+    print(markdown(result))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,81 @@
+"""The comparison report (python -m jaxmca.validate), the amplitude ratio and the vestibular model."""
+
+import json
+
+import numpy as np
+import pytest
+
+from jaxmca import metrics
+from jaxmca.baselines.zero_motion import zero_motion
+from jaxmca.reference.cuelog import CueLog, read_csv, write_csv
+from jaxmca.reference.datasets import REAL_DRIVE
+from jaxmca.reference.preprocessing import ReferencePreprocessing
+from jaxmca.validation import validate, vestibular
+
+
+def test_amplitude_ratio_is_the_gain_of_felt_on_reference(rng):
+    ref = rng.normal(size=(500, 6))
+    np.testing.assert_allclose(metrics.amplitude_ratio(ref, 0.5 * ref + 3.0), 0.5, rtol=1e-12)
+    np.testing.assert_allclose(metrics.amplitude_ratio(ref, np.zeros_like(ref)), 0.0, atol=1e-15)
+    np.testing.assert_allclose(metrics.pcc(ref, 0.01 * ref), 1.0)  # what PCC alone cannot tell
+
+
+def sine_gain(channel, hz, seconds=120.0):
+    t = np.arange(int(seconds / 0.012)) * 0.012
+    cues = np.zeros((len(t), 6))
+    cues[:, channel] = np.sin(2 * np.pi * hz * t)
+    out = vestibular.perceived(cues)[len(t) // 2:, channel]
+    return np.abs(out).max()
+
+
+def test_vestibular_models_have_their_published_gains():
+    assert sine_gain(3, 0.5) == pytest.approx(1.0, abs=0.01)  # canals: unit gain in the pass band
+    assert sine_gain(3, 0.002, 2000.0) < 0.2  # ... and none for a sustained rotation
+    constant = np.tile([1.0, 0.0, 9.81, 0.2, 0.0, 0.0], (3000, 1))
+    out = vestibular.perceived(constant)
+    np.testing.assert_allclose(out[[0, -1], 0], 0.4, rtol=1e-9)  # otoliths: DC gain 0.4, from the start
+    np.testing.assert_allclose(out[:, 3], 0.0, atol=1e-12)  # canals: a constant rate, from rest, is not felt
+
+
+@pytest.fixture(scope="module")
+def short_drive(tmp_path_factory):
+    log = read_csv(REAL_DRIVE)
+    keep = log.time_s <= 4.0
+    path = tmp_path_factory.mktemp("drive") / "short.csv"
+    write_csv(path, CueLog(log.time_s[keep], log.f_m_s2[keep], log.omega_rad_s[keep], name="short"))
+    return path
+
+
+def test_validate_compares_all_mcas_on_a_user_drive(short_drive, tmp_path, capsys):
+    out = tmp_path / "report"
+    assert validate.main(["--mca", "drl,cw,zero", "--data", str(short_drive), "--out", str(out)]) == 0
+    report = json.loads((out / "report.json").read_text())
+    assert report["mcas"] == ["drl", "cw", "zero"] and [r["drive"] for r in report["rows"]] == ["short.csv"]
+    from jaxmca.reference.cuelog import resample
+
+    ref = ReferencePreprocessing().apply(resample(read_csv(short_drive))).cues
+    zero = report["rows"][0]["mca"]["zero"]
+    assert zero["J"] == pytest.approx(float(metrics.objective(ref, zero_motion(ref))))  # independent of the MCA code
+    assert zero["amplitude"] == pytest.approx([0.0] * 6, abs=1e-9)
+    for name in ("drl", "cw"):
+        row = report["rows"][0]["mca"][name]
+        assert np.isfinite(row["J"]) and np.isfinite(row["J_perceived"]) and len(row["pcc"]) == 6
+        assert report["timing_ms"][name]["steps"] == len(ref)
+    assert set(report["summary"]["wilcoxon"]) == {"cw", "zero"}
+    text = (out / "report.md").read_text()
+    assert "| short.csv |" in text and "Wilcoxon" in text and "CW (tuned)" in text
+    for kind in ("cues", "head", "joints"):
+        assert (out / f"short_{kind}.png").stat().st_size > 10_000
+    assert "# Validation report" in capsys.readouterr().out
+
+
+def test_validate_names_a_bad_drive_or_mca(tmp_path, capsys):
+    bad = tmp_path / "bad.csv"
+    bad.write_text("time_s,f_x\n0,1\n")
+    with pytest.raises(SystemExit) as exit_info:
+        validate.main(["--data", str(bad), "--out", str(tmp_path / "r")])
+    assert exit_info.value.code == 2 and "bad.csv:1: missing column(s)" in capsys.readouterr().err
+    with pytest.raises(SystemExit):
+        validate.main(["--mca", "drl,nmpcx", "--data", str(bad), "--out", str(tmp_path / "r")])
+    assert "choose from drl, cw, zero" in capsys.readouterr().err
+    assert not (tmp_path / "r").exists()
