@@ -57,10 +57,12 @@ def test_validate_compares_all_mcas_on_a_user_drive(short_drive, tmp_path, capsy
     zero = report["rows"][0]["mca"]["zero"]
     assert zero["J"] == pytest.approx(float(metrics.objective(ref, zero_motion(ref))))  # independent of the MCA code
     assert zero["amplitude"] == pytest.approx([0.0] * 6, abs=1e-9)
+    assert zero["envelope_margin_min"] == pytest.approx(1.0)  # held at neutral
     for name in ("drl", "cw"):
         row = report["rows"][0]["mca"][name]
         assert np.isfinite(row["J"]) and np.isfinite(row["J_perceived"]) and len(row["pcc"]) == 6
         assert report["timing_ms"][name]["steps"] == len(ref)
+        assert row["envelope_exits"] == 0 and 0.0 < row["envelope_margin_min"] <= 1.0
     assert set(report["summary"]["wilcoxon"]) == {"cw", "zero"}
     text = (out / "report.md").read_text()
     assert "| short.csv |" in text and "Wilcoxon" in text and "CW (tuned)" in text

@@ -25,11 +25,12 @@ import sys
 
 import numpy as np
 
-from jaxmca import kinematics, metrics
+from jaxmca import envelope, kinematics, metrics
 from jaxmca.baselines import tune_washout
 from jaxmca.baselines.washout import WashoutMCA
 from jaxmca.baselines.zero_motion import ZeroMotionMCA
 from jaxmca.deploy import NumpyMCA, PolicyFileError, run_loop
+from jaxmca.envelope import CockpitEnvelope
 from jaxmca.files import write_json, write_text
 from jaxmca.reference.cuelog import CUE_COLUMNS, LogError, read_csv, resample
 from jaxmca.reference.datasets import real_drive, simulate_split
@@ -77,6 +78,14 @@ def make_mcas(names: list[str], robot, config, policy: str | None, cw_params: st
     return mcas
 
 
+def envelope_check(robot, q_rad, felt, cockpit: CockpitEnvelope = CockpitEnvelope()) -> dict:
+    """Steps outside the cockpit envelope and the smallest relative margin over a run."""
+    pos, rot = kinematics.head_pose(robot, q_rad)
+    pos0, rot0 = kinematics.head_pose(robot, robot.q_neutral_rad)
+    m = envelope.margin(cockpit, pos0, rot0, pos, rot, felt[:, :3])
+    return {"envelope_exits": int(np.sum(m < 0.0)), "envelope_margin_min": float(m.min())}
+
+
 def score(ref, felt) -> dict:
     rmse, pcc = metrics.objective_terms(ref, felt)
     return {
@@ -102,7 +111,7 @@ def validate(mcas: dict, logs, out_dir: str | None = None, progress: bool = True
                 report = run_loop(mca, log.f_m_s2, log.omega_rad_s)
                 runs[name] = report
                 timing[name].append(report.step_ms)
-                row["mca"][name] = score(log.cues, report.felt)
+                row["mca"][name] = score(log.cues, report.felt) | envelope_check(mca.robot, report.q_rad, report.felt)
                 bar.update()
             rows.append(row)
             if out_dir is not None:
@@ -167,6 +176,10 @@ def markdown(result) -> str:
         lines += ["", "## DRL against the other MCAs (Wilcoxon signed-rank test on J, two-sided)", "", "| against | DRL better on | p-value |", "|---|---|---|"]
         for other, w in s["wilcoxon"].items():
             lines.append(f"| {MCA_NAMES[other]} | {w['wins']} of {w['drives']} | {w['p_value']:.3g} |")
+    lines += ["", "## Cockpit envelope (`jaxmca.envelope`, defaults): steps outside / smallest relative margin", "",
+              f"| drive | {head} |", "|---" * (len(names) + 1) + "|"]
+    for r in rows:
+        lines.append(f"| {r['drive']} | " + " | ".join(f"{r['mca'][n]['envelope_exits']} / {r['mca'][n]['envelope_margin_min']:.2f}" for n in names) + " |")
     lines += ["", "## Per axis, mean over the drives: RMSE (m/s^2, deg/s) / PCC / amplitude ratio", "",
               "| MCA | " + " | ".join(CUE_COLUMNS) + " |", "|---" * 7 + "|"]
     for n in names:

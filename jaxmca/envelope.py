@@ -1,0 +1,71 @@
+"""The cockpit envelope: where a passenger may be taken, beyond the joint limits (array code for numpy
+and jax.numpy).
+
+Joint limits keep the robot whole; they do not keep the driver upright: every joint inside its range,
+the cockpit can still be rolled past upside down. The envelope bounds what the passenger feels and
+where the head goes, relative to the neutral pose:
+
+- roll and pitch of the cockpit (``euler_zyx`` of ``T_0^T T``): ``tilt_max_rad`` (30 deg). Tilt
+  coordination needs about asin(5 / 9.81) = 31 deg to render a sustained 5 m/s^2, and simulators with a
+  seated passenger keep to roughly this; more is no longer read as acceleration.
+- yaw: ``yaw_max_rad`` (45 deg): a washed-out yaw cue needs a few degrees, a policy that turns the
+  cabin further is losing it.
+- head displacement from its neutral position, a box of half-sizes ``head_box_m`` (1.0, 1.0, 0.6) m in
+  W: larger than any washout motion of this arm (the workspace reaches about 0.8 m forward), small
+  enough to catch an arm swinging round its base.
+- felt vertical specific force ``f_z_min_m_s2`` (4 m/s^2, about 0.4 g): a seated person is never pulled
+  out of the seat, and f_z well above 0 also excludes a cockpit turned over.
+
+``margins`` says how far a state is inside each bound (in the bound's units; negative: outside);
+``margin`` is the smallest of them, each divided by its bound, so 1 is the neutral pose at rest and 0
+the edge.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from jaxmca.arrays import matmul
+from jaxmca.constants import GRAVITY_M_S2
+from jaxmca.records import NumberRecord
+from jaxmca.so3 import euler_zyx
+
+MARGIN_NAMES = ("roll", "pitch", "yaw", "head_x", "head_y", "head_z", "f_z")
+
+
+@dataclasses.dataclass(frozen=True)
+class CockpitEnvelope(NumberRecord):
+    """The passenger envelope; angles in rad from the neutral orientation, the box in m from the neutral
+    head position (W), the force in m/s^2 (cockpit frame)."""
+
+    record_name = "cockpit envelope"
+
+    tilt_max_rad: float = math.radians(30.0)
+    yaw_max_rad: float = math.radians(45.0)
+    head_box_m: tuple = (1.0, 1.0, 0.6)
+    f_z_min_m_s2: float = 4.0
+
+
+def margins(envelope: CockpitEnvelope, head_origin_m, head_rot0, head_pos_m, head_rot, f_m_s2, xp=np):
+    """How far inside each bound the cockpit is, (..., 7) in the order of ``MARGIN_NAMES``: rad for
+    roll, pitch, yaw; m for the head box; m/s^2 for f_z (felt, ``f_m_s2[..., 2]``)."""
+    euler = euler_zyx(matmul(xp.swapaxes(xp.asarray(head_rot0), -1, -2), head_rot, xp), xp)
+    angle_bounds = np.array([envelope.tilt_max_rad, envelope.tilt_max_rad, envelope.yaw_max_rad])
+    angles = angle_bounds - xp.abs(euler)
+    box = np.asarray(envelope.head_box_m) - xp.abs(head_pos_m - head_origin_m)
+    force = f_m_s2[..., 2:3] - envelope.f_z_min_m_s2
+    return xp.concatenate([angles, box, force], axis=-1)
+
+
+def scales(envelope: CockpitEnvelope) -> np.ndarray:
+    """The margin of each bound at the neutral pose at rest (7,): what ``margin`` divides by."""
+    return np.array([envelope.tilt_max_rad, envelope.tilt_max_rad, envelope.yaw_max_rad, *envelope.head_box_m,
+                     GRAVITY_M_S2 - envelope.f_z_min_m_s2])
+
+
+def margin(envelope: CockpitEnvelope, head_origin_m, head_rot0, head_pos_m, head_rot, f_m_s2, xp=np):
+    """The smallest relative margin (...,): 1 at neutral and at rest, 0 on the edge, negative outside."""
+    return xp.min(margins(envelope, head_origin_m, head_rot0, head_pos_m, head_rot, f_m_s2, xp) / scales(envelope), axis=-1)
