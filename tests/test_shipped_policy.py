@@ -93,7 +93,8 @@ def test_real_time_loop_cli_writes_the_command_stream(tmp_path):
     write_csv(drive, CueLog(log.time_s[keep], log.f_m_s2[keep], log.omega_rad_s[keep], name="short"))
     assert deploy_main([SHIPPED, "--drive", str(drive), "--realtime", "--lag-steps", "2", "--out", str(tmp_path / "loop")]) == 0
     table = np.loadtxt(tmp_path / "loop" / "commands.csv", delimiter=",", skiprows=1)
-    assert table.shape == (250, 16)  # 3 s at 12 ms, from t = 0
+    assert table.shape == (250, 17)  # 3 s at 12 ms, from t = 0
+    assert table[:, -1].sum() == 0  # the supervisor, on by default, had nothing to do
     robot = NumpyMCA.load(SHIPPED).robot
     assert limit_violations(robot, 0.012, np.vstack([robot.q_neutral_rad, table[:, 1:7]])) == 0
     assert (tmp_path / "loop" / "cues.png").stat().st_size > 5_000

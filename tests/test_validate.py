@@ -69,6 +69,10 @@ def test_validate_compares_all_mcas_on_a_user_drive(short_drive, tmp_path, capsy
     for kind in ("cues", "head", "joints"):
         assert (out / f"short_{kind}.png").stat().st_size > 10_000
     assert "# Validation report" in capsys.readouterr().out
+    assert validate.main(["--mca", "drl,cw", "--supervisor", "--data", str(short_drive), "--out", str(tmp_path / "supervised")]) == 0
+    supervised = json.loads((tmp_path / "supervised" / "report.json").read_text())["rows"][0]["mca"]
+    assert supervised["drl"]["supervised_steps"] == 0 == supervised["cw"]["supervised_steps"]  # nothing to catch on an ordinary drive
+    assert supervised["drl"]["J"] == pytest.approx(report["rows"][0]["mca"]["drl"]["J"])
 
 
 def test_validate_names_a_bad_drive_or_mca(tmp_path, capsys):

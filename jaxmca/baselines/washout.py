@@ -146,6 +146,8 @@ class WashoutMCA:
     def __init__(self, params: WashoutParams, robot, config: platform.PlatformConfig):
         self.params, self.robot, self.config = params, robot, config
         self.coeffs = coefficients(params, config.dt_s)
+        self.supervisor = None
+        """A ``jaxmca.deploy.supervisor.Supervisor`` (None: none), as for ``NumpyMCA``."""
         self.reset()
 
     def reset(self) -> None:
@@ -153,6 +155,8 @@ class WashoutMCA:
         self.state = platform.initial_state(self.robot, self.config)
         self.head_origin_m, self.head_rot0 = self.state.head_pos_m, self.state.head_rot
         self.command_q_rad = self.state.q_rad
+        if self.supervisor is not None:
+            self.supervisor.reset()
 
     def step(self, f_ref, omega_ref, measured_q=None):
         """One step: references in the vehicle frame -> ``deploy.Command`` (``measured_q`` is ignored:
@@ -160,12 +164,16 @@ class WashoutMCA:
         self.filters, (offset, vel, attitude, omega_w) = washout_step(
             self.params, self.coeffs, self.config.dt_s, self.filters, np.asarray(f_ref, dtype=np.float64), np.asarray(omega_ref, dtype=np.float64)
         )
+        previous = self.state
         self.state, felt = platform.step_pose(
-            self.robot, self.config, self.state, self.head_origin_m + offset, attitude @ self.head_rot0, vel, omega_w
+            self.robot, self.config, previous, self.head_origin_m + offset, attitude @ self.head_rot0, vel, omega_w
         )
+        supervised = False
+        if self.supervisor is not None:
+            self.state, felt, supervised = self.supervisor.filter(previous, self.state, felt)
         self.command_q_rad = self.state.q_rad
         s = self.state
-        return Command(s.q_rad, felt.specific_force_m_s2, felt.omega_rad_s, s.head_pos_m, s.head_rot, bool(felt.input_rejected), False)
+        return Command(s.q_rad, felt.specific_force_m_s2, felt.omega_rad_s, s.head_pos_m, s.head_rot, bool(felt.input_rejected), False, supervised)
 
 
 def rollout(robot, config: platform.PlatformConfig, params: WashoutParams, references):

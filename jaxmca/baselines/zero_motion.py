@@ -21,6 +21,7 @@ class ZeroMotionMCA:
 
     def __init__(self, robot, config: platform.PlatformConfig):
         self.robot, self.config = robot, config
+        self.supervisor = None  # never needed: it does not move
         self.reset()
 
     def reset(self) -> None:

@@ -5,5 +5,6 @@
 from jaxmca.deploy.loop import LoopReport, run_loop
 from jaxmca.deploy.mca import Command, NumpyMCA
 from jaxmca.deploy.policy_file import Policy, PolicyFileError
+from jaxmca.deploy.supervisor import Supervisor, SupervisorConfig
 
-__all__ = ["Command", "LoopReport", "NumpyMCA", "Policy", "PolicyFileError", "run_loop"]
+__all__ = ["Command", "LoopReport", "NumpyMCA", "Policy", "PolicyFileError", "Supervisor", "SupervisorConfig", "run_loop"]

@@ -18,6 +18,7 @@ class LoopReport:
     missed_deadlines: int  # steps finished after their tick + dt (real-time runs only; else 0)
     command_limited: np.ndarray  # (T,) bool
     input_rejected: np.ndarray  # (T,) bool
+    supervised: np.ndarray  # (T,) bool: the supervisor took the step
 
 
 def run_loop(mca, f_ref, omega_ref, lag_steps: int | None = None, realtime: bool = False, progress: bool = False) -> LoopReport:
@@ -38,7 +39,7 @@ def run_loop(mca, f_ref, omega_ref, lag_steps: int | None = None, realtime: bool
     dt = mca.config.dt_s
     mca.reset()
     sent = [mca.command_q_rad]  # the start, then every command
-    felt, step_s, limited, rejected = [], [], [], []
+    felt, step_s, limited, rejected, supervised = [], [], [], [], []
     missed = 0
     start = time.perf_counter()
     for k in tqdm(range(len(f_ref)), desc="steps", unit="step", disable=not progress, mininterval=1.0):
@@ -57,4 +58,5 @@ def run_loop(mca, f_ref, omega_ref, lag_steps: int | None = None, realtime: bool
         step_s.append(t1 - t0)
         limited.append(command.command_limited)
         rejected.append(command.input_rejected)
-    return LoopReport(np.array(sent[1:]).reshape(-1, 6), np.array(felt).reshape(-1, 6), np.array(step_s) * 1e3, missed, np.array(limited), np.array(rejected))
+        supervised.append(command.supervised)
+    return LoopReport(np.array(sent[1:]).reshape(-1, 6), np.array(felt).reshape(-1, 6), np.array(step_s) * 1e3, missed, np.array(limited), np.array(rejected), np.array(supervised, dtype=bool))

@@ -33,6 +33,8 @@ class Command:
     input_rejected: bool
     command_limited: bool
     """The limits of the command stream changed the command: it lags the model (after a measured jump)."""
+    supervised: bool = False
+    """The supervisor took this step, not the MCA (``jaxmca.deploy.supervisor``)."""
 
 
 def _reference(name: str, value) -> np.ndarray:
@@ -54,6 +56,8 @@ class NumpyMCA:
         self.robot, self.config, self.metadata = policy.robot, policy.platform, policy.metadata
         self.preprocessing = policy.preprocessing
         """How this policy's references were pre-processed in training: apply it to a drive before stepping."""
+        self.supervisor = None
+        """A ``Supervisor`` (None: none): it takes over when the cockpit would leave its envelope."""
         self._delay = 0
         self.reset()
 
@@ -82,6 +86,8 @@ class NumpyMCA:
         self.head_origin_m = platform.initial_state(self.robot, self.config).head_pos_m
         self.command_q_rad, self.command_qd_rad_s = self.state.q_rad, np.zeros(6)
         self._sent = collections.deque([self.command_q_rad], maxlen=self._delay + 1)  # the last commands
+        if self.supervisor is not None:
+            self.supervisor.reset()
 
     def action(self, obs):
         """The deterministic policy (42,) -> (6,) (``Policy.action``)."""
@@ -105,7 +111,11 @@ class NumpyMCA:
         if measured_q is not None:
             self._resync(np.asarray(measured_q, dtype=np.float64))
         obs = cueing.observation(self.robot, self.head_origin_m, self.state, self.felt, f_ref, omega_ref)
-        self.state, self.felt = platform.step_jerk(self.robot, self.config, self.state, self.action(obs))
+        previous, action = self.state, self.action(obs)
+        self.state, self.felt = platform.step_jerk(self.robot, self.config, previous, action)
+        supervised = False
+        if self.supervisor is not None:
+            self.state, self.felt, supervised = self.supervisor.filter(previous, self.state, self.felt, bool(np.all(np.isfinite(action))))
         s, o = self.state, self.felt
         dt = self.config.dt_s
         q_cmd, self.command_qd_rad_s, _ = platform.limited_joint_step(
@@ -114,7 +124,7 @@ class NumpyMCA:
         self.command_q_rad = q_cmd
         self._sent.append(q_cmd)
         limited = bool(np.any(np.abs(q_cmd - s.q_rad) > 1e-9))
-        return Command(q_cmd, o.specific_force_m_s2, o.omega_rad_s, s.head_pos_m, s.head_rot, bool(o.input_rejected), limited)
+        return Command(q_cmd, o.specific_force_m_s2, o.omega_rad_s, s.head_pos_m, s.head_rot, bool(o.input_rejected), limited, supervised)
 
     def _resync(self, q):
         lim = self.robot.limits

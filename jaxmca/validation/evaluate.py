@@ -15,7 +15,7 @@ import os
 
 from jaxmca import metrics
 from jaxmca.baselines.zero_motion import zero_motion
-from jaxmca.deploy import NumpyMCA, PolicyFileError
+from jaxmca.deploy import NumpyMCA, PolicyFileError, Supervisor, run_loop
 from jaxmca.files import write_json
 from jaxmca.reference.cuelog import CueLog
 from jaxmca.reference.datasets import load_split, real_drive, simulate_split
@@ -39,8 +39,10 @@ def evaluate(mca: NumpyMCA, logs: list[CueLog], out_dir: str | None = None, prog
     rows = []
     for log in tqdm(logs, desc="drives", disable=not progress, leave=False):
         ref = log.cues
-        _, felt = mca.run_drive(ref[:, :3], ref[:, 3:])
-        row = {"drive": log.name, "J": float(metrics.objective(ref, felt)), "J_zero_motion": float(metrics.objective(ref, zero_motion(ref)))}
+        report = run_loop(mca, ref[:, :3], ref[:, 3:])
+        felt = report.felt
+        row = {"drive": log.name, "J": float(metrics.objective(ref, felt)), "J_zero_motion": float(metrics.objective(ref, zero_motion(ref))),
+               "supervised_steps": int(report.supervised.sum())}
         rows.append(row)
         if out_dir is not None:
             plot_cues(CueLog(log.time_s, felt[:, :3], felt[:, 3:], name="MCA"), os.path.join(out_dir, log.name.replace(".csv", ".png")), reference=log)
@@ -48,9 +50,9 @@ def evaluate(mca: NumpyMCA, logs: list[CueLog], out_dir: str | None = None, prog
 
 
 def table(rows: list[dict]) -> str:
-    lines = ["| drive | J (policy) | J (zero motion) | better |", "|---|---|---|---|"]
+    lines = ["| drive | J (policy) | J (zero motion) | better | steps the supervisor took |", "|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['drive']} | {r['J']:.3f} | {r['J_zero_motion']:.3f} | {'yes' if r['J'] < r['J_zero_motion'] else 'no'} |")
+        lines.append(f"| {r['drive']} | {r['J']:.3f} | {r['J_zero_motion']:.3f} | {'yes' if r['J'] < r['J_zero_motion'] else 'no'} | {r['supervised_steps']} |")
     return "\n".join(lines)
 
 
@@ -59,11 +61,14 @@ def main(argv=None) -> int:
     parser.add_argument("policy")
     parser.add_argument("--data", default=None, help="folder written by `python -m jaxmca.reference generate` (default: generate)")
     parser.add_argument("--out", default=None, help="folder for evaluation.json and plots")
+    parser.add_argument("--supervisor", action="store_true", help="with the supervisor (jaxmca.deploy.supervisor); default off: the policy alone")
     args = parser.parse_args(argv)
     try:
         mca = NumpyMCA.load(args.policy)
     except PolicyFileError as e:
         parser.error(str(e))
+    if args.supervisor:
+        mca.supervisor = Supervisor(mca.robot, mca.config)
     rows = evaluate(mca, drives(args.data, preprocessing=mca.preprocessing), args.out, progress=True)
     print(table(rows))
     if args.out is not None:

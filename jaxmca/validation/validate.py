@@ -11,7 +11,8 @@ platform model; each step is timed. Writes ``report.md`` and ``report.json``: J 
 means; per-axis RMSE, PCC and amplitude ratio (the least-squares gain of felt on reference cue: PCC is
 blind to scale); the same J on perceived cues (``vestibular``); the Wilcoxon signed-rank test of DRL
 against each other MCA; the compute time per 12 ms step; and PNGs per drive (cues of every MCA against
-the reference; head position and orientation; joints against their limits).
+the reference; head position and orientation; joints against their limits). With ``--supervisor`` every
+MCA runs with the supervisor (``jaxmca.deploy.supervisor``), and the steps it took are counted.
 """
 
 from __future__ import annotations
@@ -29,7 +30,7 @@ from jaxmca import envelope, kinematics, metrics
 from jaxmca.baselines import tune_washout
 from jaxmca.baselines.washout import WashoutMCA
 from jaxmca.baselines.zero_motion import ZeroMotionMCA
-from jaxmca.deploy import NumpyMCA, PolicyFileError, run_loop
+from jaxmca.deploy import NumpyMCA, PolicyFileError, Supervisor, run_loop
 from jaxmca.envelope import CockpitEnvelope
 from jaxmca.files import write_json, write_text
 from jaxmca.reference.cuelog import CUE_COLUMNS, LogError, read_csv, resample
@@ -111,7 +112,7 @@ def validate(mcas: dict, logs, out_dir: str | None = None, progress: bool = True
                 report = run_loop(mca, log.f_m_s2, log.omega_rad_s)
                 runs[name] = report
                 timing[name].append(report.step_ms)
-                row["mca"][name] = score(log.cues, report.felt) | envelope_check(mca.robot, report.q_rad, report.felt)
+                row["mca"][name] = score(log.cues, report.felt) | envelope_check(mca.robot, report.q_rad, report.felt) | {"supervised_steps": int(report.supervised.sum())}
                 bar.update()
             rows.append(row)
             if out_dir is not None:
@@ -176,10 +177,11 @@ def markdown(result) -> str:
         lines += ["", "## DRL against the other MCAs (Wilcoxon signed-rank test on J, two-sided)", "", "| against | DRL better on | p-value |", "|---|---|---|"]
         for other, w in s["wilcoxon"].items():
             lines.append(f"| {MCA_NAMES[other]} | {w['wins']} of {w['drives']} | {w['p_value']:.3g} |")
-    lines += ["", "## Cockpit envelope (`jaxmca.envelope`, defaults): steps outside / smallest relative margin", "",
+    lines += ["", "## Cockpit envelope (`jaxmca.envelope`, defaults): steps outside / smallest relative margin / steps the supervisor took", "",
               f"| drive | {head} |", "|---" * (len(names) + 1) + "|"]
     for r in rows:
-        lines.append(f"| {r['drive']} | " + " | ".join(f"{r['mca'][n]['envelope_exits']} / {r['mca'][n]['envelope_margin_min']:.2f}" for n in names) + " |")
+        lines.append(f"| {r['drive']} | " + " | ".join(
+            f"{r['mca'][n]['envelope_exits']} / {r['mca'][n]['envelope_margin_min']:.2f} / {r['mca'][n]['supervised_steps']}" for n in names) + " |")
     lines += ["", "## Per axis, mean over the drives: RMSE (m/s^2, deg/s) / PCC / amplitude ratio", "",
               "| MCA | " + " | ".join(CUE_COLUMNS) + " |", "|---" * 7 + "|"]
     for n in names:
@@ -259,6 +261,7 @@ def main(argv=None) -> int:
     parser.add_argument("--policy", default=None, help="policy file for drl (default: policies/kr500.npz)")
     parser.add_argument("--cw-params", default=None, help="tuned-washout JSON (default: the shipped one)")
     parser.add_argument("--data", nargs="+", default=["validation"], help="'validation', folders of CSV logs, or CSV files")
+    parser.add_argument("--supervisor", action="store_true", help="every MCA with the supervisor (jaxmca.deploy.supervisor); default off: the MCAs alone")
     parser.add_argument("--out", required=True, help="folder for report.md, report.json and the PNGs")
     args = parser.parse_args(argv)
     from jaxmca.platform import PlatformConfig
@@ -268,6 +271,9 @@ def main(argv=None) -> int:
     try:
         mcas = make_mcas(names, kr500(), PlatformConfig(), args.policy, args.cw_params)
         prep = mcas["drl"].preprocessing if "drl" in mcas else ReferencePreprocessing()
+        if args.supervisor:
+            for mca in mcas.values():
+                mca.supervisor = Supervisor(mca.robot, mca.config)
         logs = load_drives(args.data, prep)
     except (PolicyFileError, LogError, ValueError) as e:
         parser.error(str(e))
