@@ -1,5 +1,6 @@
-"""The NumPy platform model must run without importing JAX."""
+"""The deployment path (platform model, NumPy MCA, supervisor, baselines, validation) runs without importing JAX."""
 
+import os
 import subprocess
 import sys
 
@@ -10,16 +11,24 @@ from jaxmca import platform, cueing, metrics, evaluate, data
 from jaxmca import deploy, baselines, validation, reference, mlp, constants
 from jaxmca.deploy import cli, loop, mca, policy_file
 from jaxmca.reference import cuelog, datasets, plots, preprocessing
-from jaxmca.baselines import zero_motion
-from jaxmca.validation import evaluate
+from jaxmca.baselines import tune_washout, washout, zero_motion
+from jaxmca.validation import evaluate, validate, vestibular
+from jaxmca import envelope, filters, records
 from jaxmca.robot import kr500
 robot, config = kr500(), platform.PlatformConfig()
 state, out = platform.step_jerk(robot, config, platform.initial_state(robot, config), np.zeros(6))
+cw = washout.WashoutMCA(tune_washout.load_tuned(), robot, config)
+cw.supervisor = deploy.Supervisor(robot, config)
+cw.step(np.array([1.0, 0.0, 9.81]), np.zeros(3))
+drl = deploy.NumpyMCA.load("policies/kr500.npz")
+drl.supervisor = deploy.Supervisor(drl.robot, drl.config)
+drl.step(np.array([1.0, 0.0, 9.81]), np.zeros(3))
 loaded = sorted(m for m in sys.modules if m == "jax" or m.startswith(("jax.", "jaxlib", "flax", "brax")))
 print(",".join(loaded) or "none")
 """
 
 
 def test_deployment_modules_import_without_jax():
-    out = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True, timeout=120, check=True)
+    root = os.path.join(os.path.dirname(__file__), "..")
+    out = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True, timeout=120, check=True, cwd=root)
     assert out.stdout.strip().splitlines()[-1] == "none"
