@@ -47,6 +47,8 @@ class RewardWeights:
     f: float = 1.0
     omega: float = 5.0
     r: float = 1.0
+    envelope_exit: float = 100.0
+    """Paid once when the cockpit leaves its envelope (``jaxmca.envelope``), which ends the episode."""
 
     def replace(self, **changes) -> "RewardWeights":
         return dataclasses.replace(self, **changes)
@@ -93,12 +95,15 @@ def observation(robot: Robot, head_origin_m, state: PlatformState, felt: StepOut
     return raw / fixed_scale(robot, xp)
 
 
-def reward_terms(weights: RewardWeights, head_origin_m, state: PlatformState, felt: StepOutput, f_ref, omega_ref, xp=np):
-    """The three (negative) reward terms, by name; the reward is their sum."""
+def reward_terms(weights: RewardWeights, head_origin_m, state: PlatformState, felt: StepOutput, f_ref, omega_ref, xp=np,
+                 left_envelope=False):
+    """The (negative) reward terms, by name; the reward is their sum. ``left_envelope``: this step took
+    the cockpit out of its envelope (the termination penalty)."""
     return {
         "f": -weights.f * xp.abs(f_ref - felt.specific_force_m_s2).sum(axis=-1),
         "omega": -weights.omega * xp.abs(omega_ref - felt.omega_rad_s).sum(axis=-1),
         "r": -weights.r * xp.abs(state.head_pos_m - head_origin_m).sum(axis=-1),
+        "envelope": -weights.envelope_exit * xp.asarray(left_envelope, dtype=state.head_pos_m.dtype),
     }
 
 

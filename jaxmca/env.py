@@ -1,14 +1,18 @@
 """The training environment: a Brax ``Env`` over the platform model and a bank of reference drives.
 
-Each environment follows its own window of one reference drive (random drive, random start,
-``window_steps`` long). When a window ends, ``step`` itself draws the next window (drive and start
-from the RNG kept in the state) and puts the platform back at the neutral pose, and reports
-``done = 1`` with ``truncation = 1`` (a time limit: PPO bootstraps). So consecutive episodes of one
-env see different windows; Brax's AutoResetWrapper (which would restore the cached first state)
-is not used: ``wrap_for_training`` vmaps the env and keeps the episode metrics PPO logs.
+Each environment follows its own window of one reference drive (random drive, random start, a length
+drawn from ``min_window_steps``..``window_steps``). When a window ends, ``step`` itself draws the next
+window (drive, start and length from the RNG kept in the state), puts the platform back at rest (at
+the neutral pose, or with probability ``perturbed_start_fraction`` at a pose up to
+``perturbed_start_rad`` from it per joint, inside the cockpit envelope, so the policy learns to
+recover), and reports ``done = 1`` with ``truncation = 1`` (a time limit: PPO bootstraps). A step that
+takes the cockpit out of its envelope (``jaxmca.envelope``) ends the episode too, with ``truncation = 0``
+(PPO does not bootstrap through it) and the ``envelope_exit`` penalty of ``RewardWeights``. So
+consecutive episodes of one env see different windows; Brax's AutoResetWrapper (which would restore the
+cached first state) is not used: ``wrap_for_training`` vmaps the env and keeps the episode metrics PPO logs.
 
 Observation and reward: ``jaxmca.cueing`` (shared with the NumPy MCA); the reward terms are logged
-separately as ``reward/f``, ``reward/omega``, ``reward/r``.
+separately as ``reward/f``, ``reward/omega``, ``reward/r``, ``reward/envelope``.
 """
 
 from __future__ import annotations
@@ -22,8 +26,10 @@ from brax.envs.base import Env, State, Wrapper
 from brax.envs.wrappers.training import VmapWrapper
 
 from jaxmca import cueing
+from jaxmca import envelope as envelope_model
 from jaxmca import jax_backend as jb
 from jaxmca.cueing import RewardWeights
+from jaxmca.envelope import CockpitEnvelope
 from jaxmca.platform import PlatformConfig, PlatformState
 from jaxmca.robot import Robot, kr500
 
@@ -38,6 +44,7 @@ class EnvState:
     drive: jax.Array  # int32 index into the bank
     t: jax.Array  # int32 index of the reference to produce next
     window_step: jax.Array  # int32 steps taken in this window
+    window_len: jax.Array  # int32 steps of this window
     rng: jax.Array
 
 
@@ -51,8 +58,13 @@ class MotionCueingEnv(Env):
         platform_config: PlatformConfig | None = None,
         reward_weights: RewardWeights | None = None,
         window_steps: int = 1000,
+        min_window_steps: int | None = None,
+        cockpit: CockpitEnvelope | None = CockpitEnvelope(),
+        perturbed_start_fraction: float = 0.0,
+        perturbed_start_rad: float = 0.08,
     ):
-        """``references``: (drives, T, 6) cues on the 12 ms grid (f in m/s^2, then omega in rad/s)."""
+        """``references``: (drives, T, 6) cues on the 12 ms grid (f in m/s^2, then omega in rad/s).
+        ``cockpit``: the envelope whose exit ends an episode (None: only windows end episodes)."""
         references = np.asarray(references, dtype=np.float32)
         if references.ndim != 3 or references.shape[2] != 6:
             raise ValueError(f"references: expected shape (drives, T, 6), got {references.shape}")
@@ -65,9 +77,17 @@ class MotionCueingEnv(Env):
         self.platform_config = PlatformConfig() if platform_config is None else platform_config
         self.reward_weights = RewardWeights() if reward_weights is None else reward_weights
         self.window_steps = int(window_steps)
+        self.min_window_steps = self.window_steps if min_window_steps is None else int(min_window_steps)
+        if not 1 <= self.min_window_steps <= self.window_steps:
+            raise ValueError(f"min_window_steps: expected 1..{self.window_steps}, got {self.min_window_steps}")
+        if not 0.0 <= perturbed_start_fraction <= 1.0 or perturbed_start_rad < 0.0:
+            raise ValueError("perturbed_start_fraction must be in [0, 1] and perturbed_start_rad >= 0")
+        self.cockpit = cockpit
+        self.perturbed_start_fraction, self.perturbed_start_rad = float(perturbed_start_fraction), float(perturbed_start_rad)
         self._rest = jb.initial_state(self.robot, self.platform_config)
         self._rest_felt = cueing.rest_output(self.robot, self._rest, jnp)
         self.head_origin_m = self._rest.head_pos_m
+        self.head_rot0 = self._rest.head_rot
 
     @property
     def observation_size(self) -> int:
@@ -82,40 +102,62 @@ class MotionCueingEnv(Env):
         return "jax"
 
     def _draw_window(self, rng):
-        rng, k_drive, k_start = jax.random.split(rng, 3)
+        rng, k_drive, k_start, k_len = jax.random.split(rng, 4)
         n_drives, length, _ = self.references.shape
         drive = jax.random.randint(k_drive, (), 0, n_drives)
-        start = jax.random.randint(k_start, (), 0, length - self.window_steps)
-        return rng, drive, start
+        window_len = jax.random.randint(k_len, (), self.min_window_steps, self.window_steps + 1)
+        start = jax.random.randint(k_start, (), 0, length - window_len)
+        return rng, drive, start, window_len
+
+    def _start_state(self, rng):
+        """At rest at neutral, or (``perturbed_start_fraction`` of the time) at a perturbed pose."""
+        k_use, k_q = jax.random.split(rng)
+        offset = jax.random.uniform(k_q, (6,), minval=-self.perturbed_start_rad, maxval=self.perturbed_start_rad)
+        use = jax.random.uniform(k_use) < self.perturbed_start_fraction
+        q = self.robot.q_neutral_rad + jnp.where(use, offset, 0.0)
+        platform = jb.initial_state(self.robot, self.platform_config, q)
+        return platform, cueing.rest_output(self.robot, platform, jnp)
 
     def _observe(self, env_state: EnvState):
         ref = self.references[env_state.drive, env_state.t]
         return cueing.observation(self.robot, self.head_origin_m, env_state.platform, env_state.felt, ref[:3], ref[3:], jnp)
 
     def _fresh(self, rng) -> EnvState:
-        rng, drive, start = self._draw_window(rng)
-        return EnvState(self._rest, self._rest_felt, drive, start, jnp.zeros((), jnp.int32), rng)
+        rng, drive, start, window_len = self._draw_window(rng)
+        rng, k_start = jax.random.split(rng)
+        platform, felt = self._start_state(k_start)
+        return EnvState(platform, felt, drive, start, jnp.zeros((), jnp.int32), window_len, rng)
+
+    def left_envelope(self, platform, felt):
+        """Whether the cockpit is outside its envelope after a step (False without an envelope)."""
+        if self.cockpit is None:
+            return jnp.zeros(platform.q_rad.shape[:-1], bool)
+        return envelope_model.margin(self.cockpit, self.head_origin_m, self.head_rot0, platform.head_pos_m, platform.head_rot,
+                                     felt.specific_force_m_s2, jnp) < 0.0
 
     def reset(self, rng: jax.Array) -> State:
         env_state = self._fresh(rng)
         zero = jnp.zeros(())
-        metrics = {"reward/f": zero, "reward/omega": zero, "reward/r": zero, "limited": zero}
+        metrics = {"reward/f": zero, "reward/omega": zero, "reward/r": zero, "reward/envelope": zero, "limited": zero, "envelope_exit": zero}
         return State(env_state, self._observe(env_state), zero, zero, metrics, {"truncation": zero})
 
     def step(self, state: State, action: jax.Array) -> State:
         es: EnvState = state.pipeline_state
         ref = self.references[es.drive, es.t]
         platform, felt = jb.step_jerk(self.robot, self.platform_config, es.platform, action)
-        terms = cueing.reward_terms(self.reward_weights, self.head_origin_m, platform, felt, ref[:3], ref[3:], jnp)
-        stepped = EnvState(platform, felt, es.drive, es.t + 1, es.window_step + 1, es.rng)
-        done = stepped.window_step >= self.window_steps
+        exited = self.left_envelope(platform, felt)
+        terms = cueing.reward_terms(self.reward_weights, self.head_origin_m, platform, felt, ref[:3], ref[3:], jnp, exited)
+        stepped = EnvState(platform, felt, es.drive, es.t + 1, es.window_step + 1, es.window_len, es.rng)
+        truncated = jnp.logical_and(stepped.window_step >= es.window_len, jnp.logical_not(exited))
+        done = jnp.logical_or(truncated, exited)
         nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), self._fresh(es.rng), stepped)
         dtype = state.done.dtype  # float32 in training, float64 under jax_enable_x64
-        metrics = {f"reward/{k}": v.astype(dtype) for k, v in terms.items()} | {"limited": felt.joint_limited.any().astype(dtype)}
-        reward = (terms["f"] + terms["omega"] + terms["r"]).astype(dtype)
-        done_f = done.astype(dtype)
+        metrics = {f"reward/{k}": v.astype(dtype) for k, v in terms.items()}
+        metrics |= {"limited": felt.joint_limited.any().astype(dtype), "envelope_exit": exited.astype(dtype)}
+        reward = sum(terms.values()).astype(dtype)
         return state.replace(
-            pipeline_state=nxt, obs=self._observe(nxt), reward=reward, done=done_f, metrics=metrics, info={"truncation": done_f}
+            pipeline_state=nxt, obs=self._observe(nxt), reward=reward, done=done.astype(dtype), metrics=metrics,
+            info={"truncation": truncated.astype(dtype)},
         )
 
 
@@ -169,7 +211,7 @@ def rollout_drives(env: MotionCueingEnv, policy, references):
             lambda s, o, r: cueing.reward_terms(env.reward_weights, env.head_origin_m, s, o, r[:3], r[3:], jnp)
         )(platform, felt, ref)
         cues = jnp.concatenate([felt.specific_force_m_s2, felt.omega_rad_s], axis=-1)
-        return (platform, felt), (cues, platform.q_rad, terms["f"] + terms["omega"] + terms["r"])
+        return (platform, felt), (cues, platform.q_rad, sum(terms.values()))
 
     _, (cues, q, reward) = jax.lax.scan(body, start, jnp.swapaxes(references, 0, 1))
     return jnp.swapaxes(cues, 0, 1), jnp.swapaxes(q, 0, 1), jnp.swapaxes(reward, 0, 1)

@@ -41,5 +41,6 @@ class MotionCueingGymEnv(gym.Env):
         self._state = self._step(self._state, np.asarray(action, dtype=np.float32))
         info = {k: float(v) for k, v in self._state.metrics.items()}
         info |= {"drive": int(previous.drive), "t": int(previous.t)}
-        truncated = bool(self._state.done)
-        return np.asarray(self._state.obs, dtype=np.float32), float(self._state.reward), False, truncated, info
+        truncated = bool(self._state.info["truncation"])  # the window ended
+        terminated = bool(self._state.done) and not truncated  # the cockpit left its envelope
+        return np.asarray(self._state.obs, dtype=np.float32), float(self._state.reward), terminated, truncated, info

@@ -50,7 +50,11 @@ class PPOConfig:
     entries that barely vary early on (the platform at rest) from being blown up when they do."""
     num_evals: int = 20
     window_steps: int = 300
-    """Steps of one reference window (an episode), 3.6 s at the default."""
+    """Steps of the longest reference window (an episode), 3.6 s at the default."""
+    min_window_steps: int | None = None
+    """Steps of the shortest window (None: ``window_steps``); each episode draws its length in between."""
+    perturbed_start_fraction: float = 0.0
+    """Share of episodes that start at rest at a perturbed pose instead of at neutral (to learn to recover)."""
 
     def __post_init__(self):
         self._check_numbers()
@@ -59,6 +63,9 @@ class PPOConfig:
             raise ValueError(f"PPO config: num_envs ({self.num_envs}) must divide batch_size * num_minibatches ({per_update})")
         if self.distribution not in ("normal", "tanh_normal"):
             raise ValueError(f"PPO config 'distribution': {self.distribution!r} is neither 'normal' nor 'tanh_normal'")
+        if self.min_window_steps is not None and (isinstance(self.min_window_steps, bool) or not isinstance(self.min_window_steps, int)
+                                                  or not 1 <= self.min_window_steps <= self.window_steps):
+            raise ValueError(f"PPO config 'min_window_steps': must be null or an int in 1..window_steps ({self.window_steps}), got {self.min_window_steps!r}")
         if self.activation not in mlp.ACTIVATIONS:
             raise ValueError(f"PPO config 'activation': {self.activation!r} is not one of {sorted(mlp.ACTIVATIONS)}")
 
@@ -114,6 +121,7 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "reward_scaling": ("> 0", lambda v: v > 0),
     "init_noise_std": ("> 0", lambda v: v > 0),
     "obs_std_eps": (">= 0", lambda v: v >= 0),
+    "perturbed_start_fraction": ("in [0, 1]", lambda v: 0 <= v <= 1),
 }
 
 # The paper (Stable-Baselines3 names in brackets): n_steps 2^17 transitions per update
@@ -144,6 +152,9 @@ PRESETS["paper"] = dict(
 # What reached the best test J soonest on the 2-core CPU (comparison in BENCHMARKS.md): small updates
 # (8,192 transitions) on 256 envs learn far more per sample than 65,536-transition updates.
 PRESETS["default"] = dict()
+# The default with long-horizon episodes (3.6 to 51 s, the validation length) and a quarter of them
+# starting from a perturbed pose: for the robust-policy work (envelope exits end episodes in every preset).
+PRESETS["robust"] = dict(window_steps=4250, min_window_steps=300, perturbed_start_fraction=0.25)
 # Seconds, for CI: a few updates of tiny nets.
 PRESETS["smoke"] = dict(
     num_timesteps=6144,

@@ -107,7 +107,8 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
 
     train_refs, test_refs = load_references(run_config.data_dir, seed, run_config.preprocessing)
     env = MotionCueingEnv(train_refs, robot=run_config.robot, platform_config=run_config.platform,
-                          reward_weights=run_config.reward_weights, window_steps=config.window_steps)
+                          reward_weights=run_config.reward_weights, window_steps=config.window_steps,
+                          min_window_steps=config.min_window_steps, perturbed_start_fraction=config.perturbed_start_fraction)
     remaining = max(config.num_timesteps - done_steps, 1)
     bar = tqdm(total=config.num_timesteps, initial=done_steps, unit="step", disable=not progress, dynamic_ncols=True)
     clock = {"start": time.perf_counter(), "last_step": done_steps, "last_time": time.perf_counter()}

@@ -16,6 +16,7 @@ from safety import limit_violations
 
 from jaxmca import cueing, run_folder
 from jaxmca.baselines.zero_motion import zero_motion
+from jaxmca.cueing import RewardWeights
 from jaxmca.deploy import NumpyMCA, PolicyFileError
 from jaxmca.env import MotionCueingEnv, rollout_drives, wrap_for_training
 from jaxmca.reference.datasets import simulate_split
@@ -272,3 +273,43 @@ def test_numpy_mca_closed_loop_measured_joints(smoke_run, validation_refs):
     closed.step(ref[0, :3], ref[0, 3:], measured_q=measured)
     assert np.all(np.abs(closed.state.q_rad - measured) <= step_motion + 1e-12)  # continues from the measurement
     assert abs(closed.state.q_rad[0] - open_loop.state.q_rad[0]) > 3 * step_motion[0]  # which open loop does not
+
+
+def test_leaving_the_envelope_ends_the_episode_without_truncation_and_pays_the_penalty(validation_refs):
+    """Full action forever drives the cockpit out of its envelope before a window of 2000 steps ends:
+    that step is done, not truncated, and pays ``envelope_exit``."""
+    env = wrap_for_training(MotionCueingEnv(validation_refs, window_steps=2000))
+    state = jax.jit(env.reset)(jax.random.split(jax.random.PRNGKey(0), 2))
+    step = jax.jit(env.step)
+    for _ in range(1999):
+        state = step(state, jnp.ones((2, 6)))
+        if bool(np.asarray(state.done).any()):
+            break
+    exited = np.asarray(state.metrics["envelope_exit"]) > 0
+    assert exited.any()
+    np.testing.assert_array_equal(np.asarray(state.done)[exited], 1.0)
+    np.testing.assert_array_equal(np.asarray(state.info["truncation"])[exited], 0.0)
+    np.testing.assert_allclose(np.asarray(state.metrics["reward/envelope"])[exited], -RewardWeights().envelope_exit)
+    np.testing.assert_array_equal(np.asarray(state.pipeline_state.window_step)[exited], 0)  # a fresh window follows
+    total = sum(np.asarray(state.metrics[f"reward/{k}"]) for k in ("f", "omega", "r", "envelope"))
+    np.testing.assert_allclose(np.asarray(state.reward), total, rtol=1e-6)
+
+
+def test_windows_of_whole_drive_length_and_perturbed_starts_occur(validation_refs):
+    from jaxmca import envelope
+
+    env = MotionCueingEnv(validation_refs, window_steps=4000, min_window_steps=50, perturbed_start_fraction=0.5, perturbed_start_rad=0.08)
+    states = jax.jit(jax.vmap(env.reset))(jax.random.split(jax.random.PRNGKey(1), 400))
+    es = states.pipeline_state
+    lengths = np.asarray(es.window_len)
+    assert lengths.min() >= 50 and lengths.max() <= 4000 and (lengths > 3400).sum() >= 20  # up to 48 s of 51
+    assert np.all(np.asarray(es.t) + lengths < validation_refs.shape[1])
+    offsets = np.abs(np.asarray(es.platform.q_rad) - env.robot.q_neutral_rad)
+    perturbed = offsets.max(axis=1) > 0
+    assert 0.35 < perturbed.mean() < 0.65 and offsets.max() <= 0.08 + 1e-12
+    np.testing.assert_array_equal(np.asarray(es.platform.qd_rad_s), 0.0)  # at rest
+    margin = envelope.margin(env.cockpit, env.head_origin_m, env.head_rot0, np.asarray(es.platform.head_pos_m),
+                             np.asarray(es.platform.head_rot), np.asarray(es.felt.specific_force_m_s2))
+    assert margin.min() > 0.3  # inside the envelope, with room
+    with pytest.raises(ValueError, match="min_window_steps"):
+        MotionCueingEnv(validation_refs, window_steps=100, min_window_steps=200)
