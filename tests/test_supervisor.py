@@ -1,6 +1,8 @@
 """The supervisor keeps any MCA, however it behaves, inside the joint limits and the cockpit envelope,
 and hands back without a jump."""
 
+import os
+
 import numpy as np
 import pytest
 from safety import limit_violations
@@ -10,7 +12,7 @@ from jaxmca.baselines.washout import WashoutMCA, WashoutParams
 from jaxmca.deploy import NumpyMCA, Supervisor
 from jaxmca.deploy.supervisor import SupervisorConfig
 
-SHIPPED = "policies/kr500.npz"
+SHIPPED = os.path.join(os.path.dirname(__file__), "..", "policies", "kr500.npz")
 AT_REST = (np.array([0.0, 0.0, 9.81]), np.zeros(3))
 
 

@@ -203,25 +203,29 @@ def test_export_and_evaluate_refuse_bad_input_by_name(smoke_run, tmp_path, capsy
 
 def test_readme_main_chain_export_then_evaluate(smoke_run, tmp_path):
     """The README's main job after training, as a user runs it: export the run, evaluate the policy file
-    with --out; what it writes is checked against an independent computation of zero motion's J."""
+    with --out (on two validation drives written as a dataset folder, and comma2k19); what it writes is
+    checked against an independent computation of zero motion's J from the same files."""
     from jaxmca import metrics
-    from jaxmca.reference.datasets import VALIDATION_NAMES, real_drive
+    from jaxmca.reference.cuelog import read_csv, resample, write_csv
+    from jaxmca.reference.datasets import real_drive
     from jaxmca.reference.preprocessing import ReferencePreprocessing
     from jaxmca.validation import evaluate
 
+    data = tmp_path / "data"
+    for log in simulate_split("validation")[::7][:2]:
+        write_csv(data / "validation" / log.name, log)
     policy = tmp_path / "policy.npz"
     subprocess.run([sys.executable, "-m", "jaxmca.export", str(smoke_run), "--out", str(policy)], check=True, cwd=ROOT, timeout=300, capture_output=True)
     out = tmp_path / "validation"
-    result = subprocess.run([sys.executable, "-m", "jaxmca.evaluate", str(policy), "--out", str(out)], check=True, cwd=ROOT, timeout=600,
-                            capture_output=True, text=True)
+    result = subprocess.run([sys.executable, "-m", "jaxmca.evaluate", str(policy), "--data", str(data), "--out", str(out)], check=True, cwd=ROOT,
+                            timeout=600, capture_output=True, text=True)
     rows = json.loads((out / "evaluation.json").read_text())
     prep = ReferencePreprocessing()
-    logs = [prep.apply(log) for log in simulate_split("validation")] + [real_drive(prep)]
-    assert [r["drive"] for r in rows] == [f"{name}.csv" for name in VALIDATION_NAMES] + [logs[-1].name]
+    logs = [prep.apply(resample(read_csv(path))) for path in sorted((data / "validation").iterdir())] + [real_drive(prep)]
+    assert [r["drive"] for r in rows] == [log.name for log in logs]
     for row, log in zip(rows, logs):
-        assert np.isfinite(row["J"])
-        # rel 1e-4: the subprocess generates the drives in float32, this test session runs JAX in float64
-        assert row["J_zero_motion"] == pytest.approx(float(metrics.objective(log.cues, zero_motion(log.cues))), rel=1e-4)
+        assert np.isfinite(row["J"]) and row["supervised_steps"] == 0
+        assert row["J_zero_motion"] == pytest.approx(float(metrics.objective(log.cues, zero_motion(log.cues))))
         assert (out / log.name.replace(".csv", ".png")).stat().st_size > 5_000
         assert f"| {row['drive']} | {row['J']:.3f} |" in result.stdout
     assert evaluate.table(rows).count("\n") == len(rows) + 1
