@@ -20,14 +20,13 @@ import datetime
 import json
 import math
 import os
-import subprocess
 import sys
 import time
 
 import numpy as np
 
 from jaxmca.baselines.washout import WashoutParams
-from jaxmca.files import write_json
+from jaxmca.files import git_revision, write_json
 
 TUNED = os.path.join(os.path.dirname(__file__), "washout_tuned.json")
 """The shipped tuned parameters (``python -m jaxmca.baselines.tune_washout`` writes it)."""
@@ -138,13 +137,6 @@ def tune(references, robot, config, n: int = 64, local: int = 3, max_evals: int 
             "shgo_message": message}
 
 
-def _git_revision() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, cwd=os.path.dirname(__file__), timeout=10).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        return ""
-
-
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m jaxmca.baselines.tune_washout", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--window-s", type=float, default=20.0, help="length of each tuning window, s (default 20)")
@@ -164,7 +156,7 @@ def main(argv=None) -> int:
     from jaxmca.validation.evaluate import drives
 
     robot, config, prep = kr500(), PlatformConfig(), ReferencePreprocessing()
-    revision = _git_revision()  # of the code that runs, read before the long run
+    revision = git_revision()  # of the code that runs, read before the long run
     steps = int(round(args.window_s / config.dt_s))
     logs = [prep.apply(log) for log in simulate_split("train", args.seed)]
     length = min(len(log) for log in logs)

@@ -21,7 +21,6 @@ import argparse
 import datetime
 import os
 import platform as pyplatform
-import subprocess
 import sys
 
 import numpy as np
@@ -32,7 +31,7 @@ from jaxmca.baselines.washout import WashoutMCA
 from jaxmca.baselines.zero_motion import ZeroMotionMCA
 from jaxmca.deploy import NumpyMCA, PolicyFileError, Supervisor, run_loop
 from jaxmca.envelope import CockpitEnvelope
-from jaxmca.files import write_json, write_text
+from jaxmca.files import git_revision, write_json, write_text
 from jaxmca.reference.cuelog import CUE_COLUMNS, LogError, read_csv, resample
 from jaxmca.reference.datasets import real_drive, simulate_split
 from jaxmca.reference.preprocessing import ReferencePreprocessing
@@ -150,11 +149,7 @@ def timing_table(timing) -> dict:
 
 
 def provenance() -> dict:
-    try:
-        rev = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=10, cwd=os.path.dirname(__file__)).stdout.strip()
-    except (OSError, subprocess.SubprocessError):
-        rev = ""
-    return {"date": datetime.date.today().isoformat(), "git_revision": rev, "machine": f"{pyplatform.machine()}, {os.cpu_count()} cores, Python {pyplatform.python_version()}"}
+    return {"date": datetime.date.today().isoformat(), "git_revision": git_revision(), "machine": f"{pyplatform.machine()}, {os.cpu_count()} cores, Python {pyplatform.python_version()}"}
 
 
 def markdown(result) -> str:
