@@ -97,7 +97,7 @@ def test_numpy_and_jax_washouts_agree_and_keep_the_limits(robot, config, drive):
     mca = WashoutMCA(params, robot, config)
     out = [mca.step(ref[:3], ref[3:]) for ref in drive]
     q_np = np.array([c.q_rad for c in out])
-    tune_washout._register_pytree()
+    washout.register_jax_pytrees()
     felt_jax, q_jax = jax.jit(lambda r: washout.rollout(robot, config, params, r))(jnp.asarray(drive))
     np.testing.assert_allclose(np.asarray(q_jax), q_np, atol=1e-7)
     felt_np = np.array([np.concatenate([c.specific_force_m_s2, c.omega_rad_s]) for c in out])

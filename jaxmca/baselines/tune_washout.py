@@ -62,34 +62,31 @@ def load_tuned(path: str = TUNED) -> WashoutParams:
 
 
 def j_per_drive(robot, config, references):
-    """``J(params)`` of the washout on each drive (N, T, 6): a NumPy array (N,), compiled once."""
+    """``J(params)`` of the washout on each drive (N, T, 6): a NumPy array (N,), compiled once.
+
+    In float64 (``jax.enable_x64``), as the NumPy washout runs: the third-order high-pass has its poles
+    within 0.2 % of z = 1, where float32 coefficients misplace them and the filter leaks DC (the first
+    tuning, in float32, scored 1.20 on validation for parameters that score 0.23 in float64)."""
     import jax
     import jax.numpy as jnp
 
     from jaxmca import metrics
     from jaxmca.baselines import washout
 
-    _register_pytree()
-    refs = jnp.asarray(references)
+    washout.register_jax_pytrees()
+    with jax.enable_x64(True):
+        refs = jnp.asarray(np.asarray(references), jnp.float64)
 
     @jax.jit
     def per_drive(params, refs):
         felt, _ = jax.vmap(lambda r: washout.rollout(robot, config, params, r))(refs)
         return metrics.objective(refs, felt, jnp)
 
-    return lambda params: np.asarray(per_drive(jax.tree_util.tree_map(jnp.asarray, params), refs))
+    def evaluate(params):
+        with jax.enable_x64(True):
+            return np.asarray(per_drive(jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float64), params), refs))
 
-
-def _register_pytree() -> None:
-    import jax
-
-    from jaxmca.baselines.washout import WashoutState
-
-    for cls in (WashoutParams, WashoutState):
-        try:
-            jax.tree_util.register_dataclass(cls)
-        except ValueError:  # registered already
-            pass
+    return evaluate
 
 
 class _Budget(Exception):
@@ -179,6 +176,7 @@ def main(argv=None) -> int:
         "provenance": {
             "date": datetime.date.today().isoformat(), "git_revision": revision,
             "data": f"generated training split (seed {args.seed}), pre-processed: {args.windows} windows of {steps * config.dt_s:.0f} s from each of its {len(logs)} drives (starts {starts.tolist()} steps), each from rest",
+            "arithmetic": "float64 (jax.enable_x64), as the NumPy washout",
             "optimiser": f"scipy.optimize.shgo, sobol n={args.n}, iters=1, bounded Powell from the best {args.local}, at most {args.max_evals} evaluations",
             "evaluations": result["evaluations"], "wall_s": result["wall_s"], "shgo_message": result["shgo_message"],
         },

@@ -176,6 +176,17 @@ class WashoutMCA:
         return Command(s.q_rad, felt.specific_force_m_s2, felt.omega_rad_s, s.head_pos_m, s.head_rot, bool(felt.input_rejected), False, supervised)
 
 
+def register_jax_pytrees() -> None:
+    """Register ``WashoutParams`` and ``WashoutState`` as JAX pytrees (once; the NumPy path never needs it)."""
+    import jax
+
+    for cls in (WashoutParams, WashoutState):
+        try:
+            jax.tree_util.register_dataclass(cls)
+        except ValueError:  # registered already
+            pass
+
+
 def rollout(robot, config: platform.PlatformConfig, params: WashoutParams, references):
     """JAX: the felt cues (T, 6) and joints (T, 6) of the washout through the platform model over one
     drive (T, 6), as one ``lax.scan`` (vmap it over drives and parameter sets)."""
@@ -184,6 +195,7 @@ def rollout(robot, config: platform.PlatformConfig, params: WashoutParams, refer
 
     from jaxmca import jax_backend as jb
 
+    register_jax_pytrees()
     coeffs = coefficients(params, config.dt_s, jnp)
     start = jb.initial_state(robot, config)
     origin, rot0 = start.head_pos_m, start.head_rot
