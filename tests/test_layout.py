@@ -83,5 +83,5 @@ def test_imports_run_one_way():
     for name, edges in graph.items():
         if name in PLATFORM_MODEL:
             assert edges <= PLATFORM_MODEL, (name, edges - PLATFORM_MODEL)
-        if name.split(".")[1:2] in (["reference"], ["deploy"], ["baselines"], ["validation"]):
+        if name.split(".")[1:2] in (["reference"], ["deploy"], ["baselines"], ["validation"], ["serve"]):
             assert not edges & LEARNING, (name, edges & LEARNING)

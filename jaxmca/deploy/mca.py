@@ -83,7 +83,8 @@ class NumpyMCA:
         """Start at rest (default: the neutral pose)."""
         self.state = platform.initial_state(self.robot, self.config, q_rad)
         self.felt = cueing.rest_output(self.robot, self.state)
-        self.head_origin_m = platform.initial_state(self.robot, self.config).head_pos_m
+        neutral = platform.initial_state(self.robot, self.config)
+        self.head_origin_m, self.head_rot0 = neutral.head_pos_m, neutral.head_rot
         self.command_q_rad, self.command_qd_rad_s = self.state.q_rad, np.zeros(6)
         self._sent = collections.deque([self.command_q_rad], maxlen=self._delay + 1)  # the last commands
         if self.supervisor is not None:
@@ -116,6 +117,17 @@ class NumpyMCA:
         supervised = False
         if self.supervisor is not None:
             self.state, self.felt, supervised = self.supervisor.filter(previous, self.state, self.felt, bool(np.all(np.isfinite(action))))
+        return self._command(supervised)
+
+    def step_to_neutral(self) -> Command:
+        """One 12 ms step of a washout to the neutral pose at rest instead of the policy (no reference:
+        a watchdog's fallback): ``platform.step_pose`` towards neutral from the current state,
+        braking-aware, inside every limit, so it neither jumps in nor out; ``Command.supervised`` is set."""
+        self.state, self.felt = platform.step_pose(self.robot, self.config, self.state, self.head_origin_m, self.head_rot0)
+        return self._command(True)
+
+    def _command(self, supervised: bool) -> Command:
+        """The command of the model's new state, through the command-stream limiter."""
         s, o = self.state, self.felt
         dt = self.config.dt_s
         q_cmd, self.command_qd_rad_s, _ = platform.limited_joint_step(

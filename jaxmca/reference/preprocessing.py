@@ -28,7 +28,12 @@ class ReferencePreprocessing(NumberRecord):
     omega_limit_rad_s: tuple = (1.0, 1.0, 1.0)
 
     def apply(self, log: CueLog) -> CueLog:
-        g = np.array([0.0, 0.0, GRAVITY_M_S2])
-        f = g + np.clip(self.f_scale * (log.f_m_s2 - g), -np.asarray(self.f_limit_m_s2), np.asarray(self.f_limit_m_s2))
-        omega = np.clip(self.omega_scale * log.omega_rad_s, -np.asarray(self.omega_limit_rad_s), np.asarray(self.omega_limit_rad_s))
+        f, omega = self.apply_cues(log.f_m_s2, log.omega_rad_s)
         return dataclasses.replace(log, f_m_s2=f, omega_rad_s=omega)
+
+    def apply_cues(self, f_m_s2, omega_rad_s):
+        """The same on arrays (..., 3): one step's references (the UDP server) or a whole drive."""
+        g = np.array([0.0, 0.0, GRAVITY_M_S2])
+        f = g + np.clip(self.f_scale * (f_m_s2 - g), -np.asarray(self.f_limit_m_s2), np.asarray(self.f_limit_m_s2))
+        omega = np.clip(self.omega_scale * omega_rad_s, -np.asarray(self.omega_limit_rad_s), np.asarray(self.omega_limit_rad_s))
+        return f, omega

@@ -1,0 +1,64 @@
+"""Latency of the UDP MCA server on loopback with the shipped policy (its supervisor on, as the CLI runs).
+
+    python benchmarks/serve_latency.py                 # 10 minutes of references at 83.3 Hz
+    python benchmarks/serve_latency.py --seconds 60
+
+Starts ``python -m jaxmca.serve`` as its own process, plays the comma2k19 drive to it (looped to the
+length asked) in real time with ``jaxmca.serve.replay``, stops it with SIGTERM and prints: the server's
+compute time p50/p99/max and its deadline misses (compute over 12 ms), the round trip p50/p99 seen by
+the client, replies later than 12 ms, and lost replies.
+"""
+
+import argparse
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+
+import numpy as np
+
+from jaxmca.constants import DT_S
+from jaxmca.reference.cuelog import read_csv, resample
+from jaxmca.reference.datasets import REAL_DRIVE
+from jaxmca.serve import replay
+
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+
+
+def main() -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seconds", type=float, default=600.0)
+    parser.add_argument("--policy", default=os.path.join(ROOT, "policies", "kr500.npz"))
+    args = parser.parse_args()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as probe:
+        probe.bind(("127.0.0.1", 0))
+        port = probe.getsockname()[1]
+    server = subprocess.Popen([sys.executable, "-m", "jaxmca.serve", "--policy", args.policy, "--listen", f"127.0.0.1:{port}", "--stats-s", "60"],
+                              stdout=subprocess.PIPE, stderr=subprocess.DEVNULL, text=True)
+    try:
+        time.sleep(5.0)  # imports and the policy file
+        cues = resample(read_csv(REAL_DRIVE), DT_S).cues
+        steps = int(round(args.seconds / DT_S))
+        cues = np.concatenate([cues] * (steps // len(cues) + 1))[:steps]
+        rows = replay.replay(cues, ("127.0.0.1", port), fast=False, timeout_s=0.05)
+    finally:
+        server.send_signal(signal.SIGTERM)
+        out, _ = server.communicate(timeout=30)
+    stats = json.loads(out.strip().splitlines()[-1])
+    answered = ~np.isnan(rows[:, 2])
+    rtt = rows[answered, 10]
+    print(json.dumps({
+        "seconds": args.seconds, "references": len(rows), "lost": int((~answered).sum()),
+        "compute_us_p50": stats["compute_us_p50"], "compute_us_p99": stats["compute_us_p99"], "compute_us_max": stats["compute_us_max"],
+        "server_deadline_misses": stats["deadline_misses"],
+        "round_trip_us_p50": round(float(np.percentile(rtt, 50)), 1), "round_trip_us_p99": round(float(np.percentile(rtt, 99)), 1),
+        "replies_later_than_12_ms": int(np.sum(rtt > DT_S * 1e6)),
+    }, indent=1))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,207 @@
+"""The MCA server: one ``NumpyMCA`` step per reference packet, a watchdog for silence, closed loop on
+the robot's joints, and counters for everything it drops. NumPy and the standard library only.
+
+``MCAServer.handle`` (one datagram) and ``MCAServer.tick`` (the watchdog's clock) are the whole logic;
+``serve`` runs them on a UDP socket until stopped. Tests call ``handle`` and ``tick`` directly with
+their own clock.
+"""
+
+from __future__ import annotations
+
+import collections
+import dataclasses
+import logging
+import math
+import select
+import time
+
+import numpy as np
+
+from jaxmca.constants import DT_S
+from jaxmca.serve import protocol
+
+log = logging.getLogger("jaxmca.serve")
+
+
+@dataclasses.dataclass(frozen=True)
+class ServerConfig:
+    """Timing and access rules of the server."""
+
+    watchdog_s: float = 0.1
+    """Silence (no valid reference) after which the MCA washes out to neutral, one step per ``dt_s``."""
+    dt_s: float = DT_S
+    """The step period: the watchdog's tick, and the deadline a step's compute time is held to."""
+    allowed_peers: tuple = ()
+    """(host, port or None) pairs that may send; empty: anyone (the vehicle side locks on to the first
+    sender until a watchdog timeout, so a second source is dropped as 'peer')."""
+    robot: tuple | None = None
+    """(host, port) of the robot controller: it gets every command, and only it may send joints."""
+    stats_interval_s: float = 10.0
+
+    def __post_init__(self):
+        for name in ("watchdog_s", "dt_s", "stats_interval_s"):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"server config {name!r}: must be a finite number > 0, got {value!r}")
+
+
+DROP_REASONS = ("size", "magic", "version", "type", "nonfinite", "stale", "peer")
+"""Why a datagram is dropped: wrong size, magic, version or packet type; NaN or inf values (treated
+as missing); a sequence number not above the last one (duplicate or out of order); a sender that may
+not send this packet."""
+
+
+@dataclasses.dataclass
+class Stats:
+    """What the server did since it started."""
+
+    received: int = 0
+    references: int = 0
+    """Valid references, each answered by one command."""
+    joints: int = 0
+    watchdog_steps: int = 0
+    held_steps: int = 0
+    """Ticks that stepped on the last reference because the next one was late (robot configured)."""
+    deadline_misses: int = 0
+    """Steps whose compute time exceeded ``dt_s``."""
+    drops: dict = dataclasses.field(default_factory=lambda: {reason: 0 for reason in DROP_REASONS})
+    compute_us: collections.deque = dataclasses.field(default_factory=lambda: collections.deque(maxlen=1_000_000))
+
+    def summary(self) -> dict:
+        times = np.asarray(self.compute_us, dtype=float)
+        percentile = lambda p: round(float(np.percentile(times, p)), 1) if times.size else None  # noqa: E731
+        return {
+            "received": self.received, "references": self.references, "joints": self.joints,
+            "watchdog_steps": self.watchdog_steps, "held_steps": self.held_steps, "dropped": sum(self.drops.values()), "drops": dict(self.drops),
+            "compute_us_p50": percentile(50), "compute_us_p99": percentile(99),
+            "compute_us_max": round(float(times.max()), 1) if times.size else None, "deadline_misses": self.deadline_misses,
+        }
+
+
+class MCAServer:
+    """The protocol around one ``NumpyMCA`` (with or without its supervisor)."""
+
+    def __init__(self, mca, config: ServerConfig = ServerConfig()):
+        self.mca, self.config = mca, config
+        self.stats = Stats()
+        self.vehicle = None  # (host, port) of the reference source
+        self.last_seq = None
+        self.last_reference_at = None  # server clock, s
+        self.next_tick_at = math.inf  # server time of the next clock step when no reference comes
+        self.last_timestamp_s = 0.0
+        self.measured_q = None
+        self.last_reference = None  # (f_ref, omega_ref) pre-processed
+
+    def _silent_since(self, now: float) -> float:
+        return now - self.last_reference_at
+
+    def _allowed(self, addr) -> bool:
+        peers = self.config.allowed_peers
+        return not peers or any(addr[0] == host and (port is None or addr[1] == port) for host, port in peers)
+
+    def handle(self, data: bytes, addr, now: float) -> list:
+        """One datagram from ``addr`` at server time ``now`` (s): the (bytes, address) replies to send."""
+        self.stats.received += 1
+        try:
+            packet = protocol.decode(data)
+        except protocol.PacketError as e:
+            return self._drop(e.reason)
+        if not self._allowed(addr):
+            return self._drop("peer")
+        if packet.kind == protocol.JOINTS:
+            if self.config.robot is not None and tuple(addr) != tuple(self.config.robot):
+                return self._drop("peer")
+            self.stats.joints += 1
+            self.measured_q = packet.values
+            return []
+        silent = self.last_reference_at is None or self._silent_since(now) > self.config.watchdog_s
+        if not silent:
+            if tuple(addr) != self.vehicle:
+                return self._drop("peer")
+            if packet.seq <= self.last_seq:
+                return self._drop("stale")
+        # After a silence a new stream (another sender, or a restarted one counting from 0) is accepted.
+        self.vehicle, self.last_seq, self.last_reference_at = tuple(addr), packet.seq, now
+        self.last_timestamp_s = packet.timestamp_s
+        self.stats.references += 1
+        self.last_reference = self.mca.preprocessing.apply_cues(packet.values[:3], packet.values[3:])
+        measured = self._take_measured()
+        start = time.perf_counter()
+        command = self.mca.step(*self.last_reference, measured)
+        flags = protocol.FLAG_CLOSED_LOOP if measured is not None else 0
+        replies = self._reply(command, packet.seq, packet.timestamp_s, flags, start)
+        self.next_tick_at = now + 1.5 * self.config.dt_s  # a reference half a step late: the clock steps
+        return replies
+
+    def tick(self, now: float) -> list:
+        """The server's own clock, for the robot: when a reference is late by half a step, one step on
+        the last reference per ``dt_s`` (``FLAG_HELD``; only with a robot configured, whose command
+        stream must not stall); after ``watchdog_s`` of silence, one washout step towards neutral per
+        ``dt_s`` (``FLAG_WATCHDOG``, to the robot if one is configured; without one the model still
+        washes out, so the stream resumes from neutral)."""
+        if self.last_reference_at is None or now < self.next_tick_at:
+            return []
+        watchdog = self._silent_since(now) > self.config.watchdog_s
+        if not watchdog and self.config.robot is None:
+            return []
+        start = time.perf_counter()
+        if watchdog:
+            self.stats.watchdog_steps += 1
+            self.measured_q = None  # the washout runs on the model; the robot's joints rejoin with the references
+            command = self.mca.step_to_neutral()
+        else:
+            self.stats.held_steps += 1
+            command = self.mca.step(*self.last_reference, self._take_measured())
+        flag = protocol.FLAG_WATCHDOG if watchdog else protocol.FLAG_HELD
+        replies = self._reply(command, self.last_seq, self.last_timestamp_s, flag, start, to_vehicle=False)
+        self.next_tick_at += self.config.dt_s
+        return replies
+
+    def _take_measured(self):
+        measured, self.measured_q = self.measured_q, None
+        return measured
+
+    def _reply(self, command, seq, timestamp_s, flags, start, to_vehicle=True) -> list:
+        compute_us = (time.perf_counter() - start) * 1e6
+        self.stats.compute_us.append(compute_us)
+        if compute_us > self.config.dt_s * 1e6:
+            self.stats.deadline_misses += 1
+        flags |= (protocol.FLAG_SUPERVISED if command.supervised else 0) | (protocol.FLAG_INPUT_REJECTED if command.input_rejected else 0)
+        flags |= protocol.FLAG_COMMAND_LIMITED if command.command_limited else 0
+        data = protocol.encode_command(seq, timestamp_s, command.q_rad, flags, round(compute_us))
+        targets = ([self.vehicle] if to_vehicle else []) + ([tuple(self.config.robot)] if self.config.robot is not None else [])
+        return [(data, target) for target in dict.fromkeys(targets)]
+
+    def _drop(self, reason: str) -> list:
+        self.stats.drops[reason] += 1
+        return []
+
+
+def serve(server: MCAServer, sock, should_stop, clock=time.monotonic) -> None:
+    """Run ``server`` on a bound UDP socket until ``should_stop()``: every datagram through
+    ``handle``, the watchdog every ``dt_s``, statistics logged every ``stats_interval_s``."""
+    sock.setblocking(False)
+    next_stats = clock() + server.config.stats_interval_s
+    while not should_stop():
+        ready, _, _ = select.select([sock], [], [], server.config.dt_s / 4)
+        if ready:
+            while True:  # drain a burst
+                try:
+                    data, addr = sock.recvfrom(2048)
+                except (BlockingIOError, InterruptedError):
+                    break
+                except ConnectionResetError:  # an ICMP port-unreachable from a peer that went away (Windows)
+                    continue
+                _send(sock, server.handle(data, addr, clock()))
+        _send(sock, server.tick(clock()))
+        if clock() >= next_stats:
+            log.info("stats %s", server.stats.summary())
+            next_stats = clock() + server.config.stats_interval_s
+
+
+def _send(sock, replies) -> None:
+    for data, addr in replies:
+        try:
+            sock.sendto(data, addr)
+        except OSError as e:  # a peer that cannot be reached must not stop the server
+            log.warning("send to %s failed: %s", addr, e)
