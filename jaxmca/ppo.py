@@ -13,6 +13,8 @@ import math
 from jaxmca import mlp
 
 PRESETS: dict[str, dict] = {}
+WARM_START_TEACHERS = ("washout",)
+"""What ``PPOConfig.warm_start`` may name: the tuned classical washout (``baselines/washout_tuned.json``)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -55,6 +57,14 @@ class PPOConfig:
     """Steps of the shortest window (None: ``window_steps``); each episode draws its length in between."""
     perturbed_start_fraction: float = 0.0
     """Share of episodes that start at rest at a perturbed pose instead of at neutral (to learn to recover)."""
+    warm_start: str | None = None
+    """'washout': before PPO, clone the tuned classical washout into the policy and value networks
+    (``jaxmca.warm_start``); None: PPO from Brax's initialisation."""
+    warm_start_updates: int = 3000
+    """Adam updates of the behaviour cloning."""
+    warm_start_batch: int = 4096
+    """Transitions per behaviour-cloning update."""
+    warm_start_learning_rate: float = 1e-3
 
     def __post_init__(self):
         self._check_numbers()
@@ -66,6 +76,8 @@ class PPOConfig:
         if self.min_window_steps is not None and (isinstance(self.min_window_steps, bool) or not isinstance(self.min_window_steps, int)
                                                   or not 1 <= self.min_window_steps <= self.window_steps):
             raise ValueError(f"PPO config 'min_window_steps': must be null or an int in 1..window_steps ({self.window_steps}), got {self.min_window_steps!r}")
+        if self.warm_start is not None and self.warm_start not in WARM_START_TEACHERS:
+            raise ValueError(f"PPO config 'warm_start': {self.warm_start!r} is neither null nor one of {WARM_START_TEACHERS}")
         if self.activation not in mlp.ACTIVATIONS:
             raise ValueError(f"PPO config 'activation': {self.activation!r} is not one of {sorted(mlp.ACTIVATIONS)}")
 
@@ -108,7 +120,8 @@ class PPOConfig:
         return cls(**values)
 
 
-_COUNT_FIELDS = ("num_timesteps", "num_envs", "unroll_length", "batch_size", "num_minibatches", "num_updates_per_batch", "num_evals", "window_steps")
+_COUNT_FIELDS = ("num_timesteps", "num_envs", "unroll_length", "batch_size", "num_minibatches", "num_updates_per_batch", "num_evals", "window_steps",
+                 "warm_start_updates", "warm_start_batch")
 _NUMBER_RULES = {  # field: (the rule in words, the check)
     "learning_rate": ("> 0", lambda v: v > 0),
     "adaptive_kl": ("> 0 or null", lambda v: v > 0),
@@ -122,6 +135,7 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "init_noise_std": ("> 0", lambda v: v > 0),
     "obs_std_eps": (">= 0", lambda v: v >= 0),
     "perturbed_start_fraction": ("in [0, 1]", lambda v: 0 <= v <= 1),
+    "warm_start_learning_rate": ("> 0", lambda v: v > 0),
 }
 
 # The paper (Stable-Baselines3 names in brackets): n_steps 2^17 transitions per update
@@ -196,8 +210,10 @@ def network_factory(config: PPOConfig):
     )
 
 
-def train(env, config: PPOConfig, num_timesteps: int, seed: int, progress_fn, policy_params_fn, restore_checkpoint_path=None):
-    """Run ``brax.training.agents.ppo.train`` on ``env`` with this config; returns (make_policy, params, metrics)."""
+def train(env, config: PPOConfig, num_timesteps: int, seed: int, progress_fn, policy_params_fn, restore_checkpoint_path=None,
+          restore_params=None):
+    """Run ``brax.training.agents.ppo.train`` on ``env`` with this config; returns (make_policy, params, metrics).
+    ``restore_params``: (normaliser, policy, value) to start from (the warm start)."""
     from brax.training.agents.ppo import train as brax_ppo
 
     from jaxmca.env import wrap_for_training
@@ -232,4 +248,5 @@ def train(env, config: PPOConfig, num_timesteps: int, seed: int, progress_fn, po
         progress_fn=progress_fn,
         policy_params_fn=policy_params_fn,
         restore_checkpoint_path=restore_checkpoint_path,
+        restore_params=restore_params,
     )
