@@ -19,10 +19,10 @@ import numpy as np
 def measure(preset_name: str, updates: int) -> float:
     from jaxmca import ppo
     from jaxmca.env import MotionCueingEnv
-    from jaxmca.training import load_references
+    from jaxmca.reference.datasets import split_arrays
 
     config = ppo.preset(preset_name, num_evals=updates + 1)
-    train_refs, _ = load_references(None, 0)
+    train_refs, _ = split_arrays(None, 0)
     env = MotionCueingEnv(train_refs, window_steps=config.window_steps)
     sps = []
     steps = config.transitions_per_update * (updates + 1)

@@ -13,8 +13,8 @@ import math
 from jaxmca import mlp
 
 PRESETS: dict[str, dict] = {}
-WARM_START_TEACHERS = ("washout",)
-"""What ``PPOConfig.warm_start`` may name: the tuned classical washout (``baselines/washout_tuned.json``)."""
+WARM_START_TEACHERS = ("feedback_washout",)
+"""What ``PPOConfig.warm_start`` may name: the tuned feedback washout (``baselines/feedback_washout_tuned.json``)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -58,8 +58,10 @@ class PPOConfig:
     perturbed_start_fraction: float = 0.0
     """Share of episodes that start at rest at a perturbed pose instead of at neutral (to learn to recover)."""
     warm_start: str | None = None
-    """'washout': before PPO, clone the tuned classical washout into the policy and value networks
-    (``jaxmca.warm_start``); None: PPO from Brax's initialisation."""
+    """'feedback_washout': before PPO, clone the tuned feedback washout into the policy and value
+    networks (``jaxmca.warm_start``); None: PPO from Brax's initialisation."""
+    warm_start_noise: float = 0.0
+    """Std of the Gaussian noise added to the teacher's actions in its demonstrations (DART)."""
     warm_start_updates: int = 3000
     """Adam updates of the behaviour cloning."""
     warm_start_batch: int = 4096
@@ -136,6 +138,7 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "obs_std_eps": (">= 0", lambda v: v >= 0),
     "perturbed_start_fraction": ("in [0, 1]", lambda v: 0 <= v <= 1),
     "warm_start_learning_rate": ("> 0", lambda v: v > 0),
+    "warm_start_noise": (">= 0", lambda v: v >= 0),
 }
 
 # The paper (Stable-Baselines3 names in brackets): n_steps 2^17 transitions per update

@@ -28,6 +28,8 @@ TRAINING_METRICS = "training_metrics.jsonl"
 CHECKPOINTS = "checkpoints"
 BEST = "best.json"
 SUMMARY = "summary.json"
+WARM_START = "warm_start.json"
+"""What the warm start did (``jaxmca.warm_start``): the cloning's figures and the teacher."""
 POLICY = "policy.npz"
 
 

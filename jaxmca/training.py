@@ -18,25 +18,13 @@ from jaxmca.cueing import RewardWeights
 from jaxmca.files import write_json
 from jaxmca.platform import PlatformConfig
 from jaxmca.ppo import PPOConfig
+from jaxmca.reference import datasets
 from jaxmca.reference.preprocessing import ReferencePreprocessing
 from jaxmca.robot import Robot, kr500
 
 
 class RewardWeightsError(ValueError):
     """A reward-weight file that cannot be used; the message names the file and the weight."""
-
-
-def load_references(data_dir: str | None, seed: int, preprocessing: ReferencePreprocessing = ReferencePreprocessing()):
-    """(train (N, T, 6), test (M, T', 6)) cue arrays, pre-processed; generated in memory if no folder."""
-    from jaxmca.reference import datasets
-
-    if data_dir is None:
-        train = [preprocessing.apply(log) for log in datasets.simulate_split("train", seed)]
-        test = [preprocessing.apply(log) for log in datasets.simulate_split("test", seed)]
-    else:
-        train, test = datasets.load_split(data_dir, "train", preprocessing), datasets.load_split(data_dir, "test", preprocessing)
-    stack = lambda logs: np.stack([log.cues[: min(len(x) for x in logs)] for log in logs])  # noqa: E731
-    return stack(train), stack(test)
 
 
 def read_reward_weights(path: str) -> RewardWeights:
@@ -105,7 +93,7 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
         run_folder.write_config(run_dir, run_config)
     config, seed = run_config.ppo, run_config.seed
 
-    train_refs, test_refs = load_references(run_config.data_dir, seed, run_config.preprocessing)
+    train_refs, test_refs = datasets.split_arrays(run_config.data_dir, seed, run_config.preprocessing)
     env = MotionCueingEnv(train_refs, robot=run_config.robot, platform_config=run_config.platform,
                           reward_weights=run_config.reward_weights, window_steps=config.window_steps,
                           min_window_steps=config.min_window_steps, perturbed_start_fraction=config.perturbed_start_fraction)
@@ -155,7 +143,13 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
         keep = {k: round(float(v), 4) for k, v in training_metrics.items() if k.startswith("episode/")}
         run_folder.append_record(run_dir, run_folder.TRAINING_METRICS, {"step": done_steps + int(step)} | keep)
 
-    ppo.train(env, config, remaining, seed, progress_fn, policy_params_fn, restore_checkpoint_path=restore)
+    restore_params = None
+    if config.warm_start is not None and restore is None:
+        from jaxmca import warm_start
+
+        restore_params, figures = warm_start.warm_start_params(env, config, seed)
+        write_json(os.path.join(run_dir, run_folder.WARM_START), figures)
+    ppo.train(env, config, remaining, seed, progress_fn, policy_params_fn, restore_checkpoint_path=restore, restore_params=restore_params)
     bar.close()
     total_steps = run_folder.checkpoint_steps(run_dir)[-1]
     export.export_run(run_dir, step=best["step"], out=os.path.join(run_dir, run_folder.POLICY))

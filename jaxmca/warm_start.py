@@ -1,14 +1,18 @@
-"""A warm start for PPO: behaviour cloning of the tuned classical washout into the policy.
+"""A warm start for PPO: behaviour cloning of a washout into the policy.
 
 From scratch, PPO spends most of its budget with a policy that drifts into the joint limits. A washout
 needs only small actions, so the policy can represent one; this module gives PPO a washout to start
-from instead of a drifting random policy:
+from. The teacher is the feedback washout (``baselines.feedback_washout``), a washout written as state
+feedback on the policy's own observation: the classical washout's filter states are not observable to a
+memoryless policy, and its clone drifted (worse than zero motion, see the issue notes).
 
-1. ``washout_demonstrations``: the washout (``baselines.washout``) drives the platform through
-   ``step_pose`` over the training drives; at every step the policy's observation is recorded, and the
-   washout's motion is written as the DRL action that suggests the same head pose
-   (``platform.action_between``), with the env's reward.
-2. ``clone``: the observation normaliser is set from the demonstrations, the policy's mean is fitted to
+1. ``tune_teacher``: the feedback washout's gains by bounded Powell on J over windows of the training
+   drives (the policy's env, ``step_jerk``, float32), from ``FeedbackWashoutParams()``.
+2. ``demonstrations``: the teacher drives the platform over the training drives; at every step the
+   observation, the teacher's action and the env's reward are recorded. The platform takes the action
+   plus Gaussian noise (noise injection, as in DART): the demonstrations then visit states off the
+   teacher's path, from which it returns.
+3. ``clone``: the observation normaliser is set from the demonstrations, the policy's mean is fitted to
    the actions (mean squared error, Adam), and the value network to the demonstrations' discounted
    returns (scaled as Brax PPO scales rewards), so the first PPO updates see sensible advantages.
 
@@ -19,22 +23,40 @@ PPO stays the trainer: it improves the cloned washout on the env's reward.
 from __future__ import annotations
 
 import dataclasses
+import json
+import os
+import sys
 
 import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmca import cueing
-from jaxmca.arrays import matmul
-from jaxmca.so3 import log_map
+from jaxmca import cueing, metrics
 from jaxmca import jax_backend as jb
-from jaxmca.baselines import washout
+from jaxmca.baselines import feedback_washout
+from jaxmca.baselines.feedback_washout import FeedbackWashoutParams
 from jaxmca.ppo import PPOConfig
+
+TEACHER_BOUNDS = {
+    "k_f_xy": (0.0, 1.0),
+    "k_f_z": (0.0, 1.0),
+    "acc_rate_1_s": (1.0, 30.0),
+    "vel_gain_1_s2": (5.0, 80.0),
+    "pos_gain_1_s3": (10.0, 120.0),
+    "k_tilt": (0.0, 1.0),
+    "tilt_gain_1_s": (0.2, 10.0),
+    "tilt_rate_max_rad_s": (0.01, 0.2),
+    "k_omega": (0.0, 0.5),
+    "yaw_return_1_s": (0.5, 3.0),
+    "omega_rate_1_s": (1.0, 40.0),
+}
+"""Powell's box for the teacher's gains (units as in ``FeedbackWashoutParams``)."""
+
 
 @dataclasses.dataclass(frozen=True)
 class Demonstrations:
-    """The teacher's steps over drives (N, T): observations (N, T, 42), the actions (N, T, 6) that
-    reproduce its motion (unclipped), the env's reward per step (N, T), and its felt cues (N, T, 6)."""
+    """The teacher's steps over drives (N, T): observations (N, T, 42), its actions (N, T, 6), the env's
+    reward per step (N, T), and the felt cues (N, T, 6)."""
 
     observations: np.ndarray
     actions: np.ndarray
@@ -42,75 +64,88 @@ class Demonstrations:
     felt: np.ndarray
 
 
-TRACKING_RATE_RAD_S = 2.0
-"""Pole (rad/s, all poles equal) of the teacher's tracking of the washout's head trajectory: third
-order in position (jerk), second order in rotation (angular acceleration)."""
+def teacher_action(env, params: FeedbackWashoutParams, platform_state, felt, ref):
+    """The feedback washout's action from what the env's observation holds (JAX)."""
+    g = jnp.asarray(cueing.GRAVITY_C)
+    c = env.platform_config
+    return feedback_washout.action(
+        params, c.jerk_scale_m_s3, c.ang_acc_scale_rad_s2, ref[..., :3] - g, ref[..., 3:], platform_state.head_pos_m - env.head_origin_m,
+        platform_state.head_vel_m_s, platform_state.head_acc_m_s2, felt.euler_rad, felt.omega_rad_s, jnp)
 
 
-def tracking_action(config, plat, target_pos, target_vel, target_acc, target_jerk, target_rot, target_omega, target_ang_acc,
-                    rate: float = TRACKING_RATE_RAD_S, xp=np):
-    """The DRL action (..., 6) that follows a head trajectory (W; m, m/s, m/s^2, m/s^3; rotation, rad/s,
-    rad/s^2) from the platform's state: its jerk and angular acceleration plus critically damped feedback
-    on the errors, ``j = j* + 3k (a* - a) + 3k^2 (v* - v) + k^3 (p* - p)`` and
-    ``alpha = alpha* + 2k (w* - w) + k^2 log(R* R^T)``, in C per unit of the action scales (unclipped)."""
-    k = rate
-    target_jerk = xp.clip(target_jerk, -config.jerk_scale_m_s3, config.jerk_scale_m_s3)  # what one action can give
-    target_ang_acc = xp.clip(target_ang_acc, -config.ang_acc_scale_rad_s2, config.ang_acc_scale_rad_s2)
-    jerk = target_jerk + 3 * k * (target_acc - plat.head_acc_m_s2) + 3 * k * k * (target_vel - plat.head_vel_m_s) + k ** 3 * (target_pos - plat.head_pos_m)
-    rot_err = log_map(matmul(target_rot, plat.head_rot.mT, xp), xp)
-    ang_acc = target_ang_acc + 2 * k * (target_omega - plat.head_omega_rad_s) + k * k * rot_err
-    rates_w = xp.stack([jerk / config.jerk_scale_m_s3, ang_acc / config.ang_acc_scale_rad_s2], axis=-2)
-    return matmul(rates_w, plat.head_rot, xp).reshape(rates_w.shape[:-2] + (6,))
+def _rollout(env, params, refs, noise):
+    """One drive (T, 6) under the teacher, with action noise (T, 6): (obs, actions, rewards, felt cues)."""
+
+    def body(carry, inputs):
+        plat, felt = carry
+        ref, kick = inputs
+        obs = cueing.observation(env.robot, env.head_origin_m, plat, felt, ref[:3], ref[3:], jnp)
+        action = teacher_action(env, params, plat, felt, ref)
+        plat, felt = jb.step_jerk(env.robot, env.platform_config, plat, action + kick)
+        exited = env.left_envelope(plat, felt)
+        terms = cueing.reward_terms(env.reward_weights, env.head_origin_m, plat, felt, ref[:3], ref[3:], jnp, exited)
+        cues = jnp.concatenate([felt.specific_force_m_s2, felt.omega_rad_s])
+        return (plat, felt), (obs, action, sum(terms.values()), cues)
+
+    return jax.lax.scan(body, (env._rest, env._rest_felt), (refs, noise))[1]
 
 
-def washout_demonstrations(env, params: washout.WashoutParams, references, noise_std: float = 0.0, seed: int = 0) -> Demonstrations:
-    """The washout's actions over drives (N, T, 6) through ``env``'s platform model, as the env sees them.
+def _register() -> None:
+    try:
+        jax.tree_util.register_dataclass(FeedbackWashoutParams)
+    except ValueError:  # registered already
+        pass
 
-    The washout's filters give a head trajectory (position, velocity, acceleration, attitude, angular
-    velocity; jerk and angular acceleration as their differences); the teacher's action follows it from
-    wherever the platform is (``tracking_action``), through ``step_jerk`` as the policy acts. The
-    platform takes that action plus Gaussian noise of ``noise_std`` per entry (noise injection, as in
-    DART: the demonstrations then visit states off the teacher's path and show how it returns, which
-    behaviour cloning from the path alone never learns; 0: the teacher's own path).
 
-    Computed in float64 (``jax.enable_x64``): the washout's third-order high-pass has its poles within
-    0.2 % of z = 1, where float32 coefficients misplace them (the filter leaks DC and the head drifts out
-    of the envelope). Returned as float32, as the env trains.
-    """
-    washout.register_jax_pytrees()
-    robot, config = env.robot, env.platform_config
-    dt = config.dt_s
-    with jax.enable_x64(True):
-        references = jnp.asarray(np.asarray(references), jnp.float64)
-        coeffs = washout.coefficients(params, dt, jnp)
-        rest = jb.initial_state(robot, config)
-        rest_felt = cueing.rest_output(robot, rest, jnp)
-        origin, rot0 = rest.head_pos_m, rest.head_rot
-        zeros3 = jnp.zeros(3)
+def demonstrations(env, params: FeedbackWashoutParams, references, noise_std: float = 0.0, seed: int = 0) -> Demonstrations:
+    """The teacher over drives (N, T, 6) through ``env``'s platform model, as the env sees it."""
+    _register()
+    references = jnp.asarray(references)
+    noise = noise_std * jax.random.normal(jax.random.PRNGKey(seed), references.shape, references.dtype)
+    outputs = jax.jit(jax.vmap(lambda p, r, n: _rollout(env, p, r, n), in_axes=(None, 0, 0)))(params, references, noise)
+    return Demonstrations(*(np.asarray(x) for x in outputs))
 
-        def drive(refs, key):
-            def body(carry, inputs):
-                filters, plat, felt, acc_before, omega_before = carry
-                ref, noise = inputs
-                obs = cueing.observation(robot, origin, plat, felt, ref[:3], ref[3:], jnp)
-                vel_before = filters.head_offset_vel_m_s
-                filters, (offset, vel, attitude, omega_w) = washout.washout_step(params, coeffs, dt, filters, ref[:3], ref[3:], jnp)
-                acc = (vel - vel_before) / dt
-                action = tracking_action(config, plat, origin + offset, vel, acc, (acc - acc_before) / dt, attitude @ rot0, omega_w,
-                                         (omega_w - omega_before) / dt, xp=jnp)
-                plat, felt = jb.step_jerk(robot, config, plat, action + noise)
-                exited = env.left_envelope(plat, felt)
-                terms = cueing.reward_terms(env.reward_weights, origin, plat, felt, ref[:3], ref[3:], jnp, exited)
-                cues = jnp.concatenate([felt.specific_force_m_s2, felt.omega_rad_s])
-                return (filters, plat, felt, acc, omega_w), (obs, action, sum(terms.values()), cues)
 
-            noise = noise_std * jax.random.normal(key, refs.shape, jnp.float64)
-            start = (washout.initial_state(jnp, jnp.float64), rest, rest_felt, zeros3, zeros3)
-            return jax.lax.scan(body, start, (refs, noise))[1]
+def teacher_objective(env, references):
+    """``J(params)`` per drive (N,) of the teacher on drives (N, T, 6), compiled once."""
+    _register()
+    references = jnp.asarray(references)
 
-        keys = jax.random.split(jax.random.PRNGKey(seed), references.shape[0])
-        outputs = jax.jit(jax.vmap(drive))(references, keys)
-        return Demonstrations(*(np.asarray(x, np.float32) for x in outputs))
+    @jax.jit
+    def per_drive(params, refs):  # the drives as an argument: as a constant, XLA would fold them for minutes
+        felt = jax.vmap(lambda r: _rollout(env, params, r, jnp.zeros_like(r))[3])(refs)
+        return metrics.objective(refs, felt, jnp)
+
+    return lambda params: np.asarray(per_drive(jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float32), params), references))
+
+
+def tune_teacher(env, references, max_evals: int = 300, start: FeedbackWashoutParams = FeedbackWashoutParams(), progress: bool = True):
+    """Bounded Powell on the mean J over drives (N, T, 6): (tuned params, J before, J after, evaluations)."""
+    from scipy.optimize import minimize
+    from tqdm import tqdm
+
+    j_of = teacher_objective(env, references)
+    names = list(TEACHER_BOUNDS)
+    bounds = [TEACHER_BOUNDS[n] for n in names]
+    to_params = lambda x: start.replace(**{n: float(np.clip(v, *b)) for n, v, b in zip(names, x, bounds)})  # noqa: E731
+    bar = tqdm(desc="teacher J evaluations", total=max_evals, disable=not progress, mininterval=2.0)
+    best = {"J": float(np.mean(j_of(start))), "params": start, "evaluations": 0}
+    j_before = best["J"]
+
+    def f(x):
+        params = to_params(x)
+        j = float(np.mean(j_of(params)))
+        j = j if np.isfinite(j) else 1e6
+        best["evaluations"] += 1
+        if j < best["J"]:
+            best.update(J=j, params=params)
+        bar.update()
+        bar.set_postfix(best_J=f"{best['J']:.3f}")
+        return j
+
+    minimize(f, [getattr(start, n) for n in names], method="Powell", bounds=bounds, options={"maxfev": max_evals, "xtol": 1e-3, "ftol": 1e-4})
+    bar.close()
+    return best["params"], j_before, best["J"], best["evaluations"]
 
 
 def discounted_returns(rewards: np.ndarray, discount: float) -> np.ndarray:
@@ -144,7 +179,7 @@ def clone(env, config: PPOConfig, demonstrations: Demonstrations, seed: int = 0,
     returns = returns.reshape(-1).astype(np.float32)
 
     normalizer = running_statistics.init_state(specs.Array((env.observation_size,), jnp.dtype("float32")), std_eps=config.obs_std_eps)
-    normalizer = running_statistics.update(normalizer, jnp.asarray(obs))
+    normalizer = _weighted(running_statistics.update(normalizer, jnp.asarray(obs)), NORMALISER_WEIGHT)
     key_policy, key_value, key_batch = jax.random.split(jax.random.PRNGKey(seed), 3)
     params = {"policy": network.policy_network.init(key_policy), "value": _with_output_bias(network.value_network.init(key_value), returns[value_ok].mean())}
     optimiser = optax.adam(config.warm_start_learning_rate)
@@ -206,14 +241,78 @@ def _networks(env, config: PPOConfig):
     return ppo.network_factory(config)(env.observation_size, env.action_size, preprocess_observations_fn=running_statistics.normalize)
 
 
+TEACHER = os.path.join(os.path.dirname(os.path.abspath(__file__)), "baselines", "feedback_washout_tuned.json")
+"""The shipped tuned teacher (``python -m jaxmca.warm_start`` writes it)."""
+
+
+def load_teacher(path: str = TEACHER) -> FeedbackWashoutParams:
+    """The teacher's gains from a file this module wrote; ``ValueError`` naming the file if unusable."""
+    try:
+        with open(path) as f:
+            return FeedbackWashoutParams.from_dict(json.load(f)["params"])
+    except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
+        raise ValueError(f"{path}: not a tuned-teacher file ({type(e).__name__}: {e})") from None
+
+
 def warm_start_params(env, config: PPOConfig, seed: int = 0, progress=None):
     """The warm start ``config.warm_start`` names, for ``env``'s training drives: (params, figures)."""
-    from jaxmca.baselines import tune_washout
-
-    if config.warm_start != "washout":  # PPOConfig allows only the teachers below
+    if config.warm_start != "feedback_washout":  # PPOConfig allows only this teacher
         raise ValueError(f"no warm start: PPO config 'warm_start' is {config.warm_start!r}")
-    demonstrations = washout_demonstrations(env, tune_washout.load_tuned(), env.references)
-    return clone(env, config, demonstrations, seed, progress)
+    teacher = load_teacher()
+    demos = demonstrations(env, teacher, env.references, config.warm_start_noise, seed)
+    params, figures = clone(env, config, demos, seed, progress)
+    return params, figures | {"teacher_params": teacher.to_dict(), "noise_std": config.warm_start_noise}
+
+
+def main(argv=None) -> int:
+    """``python -m jaxmca.warm_start``: tune the teacher on whole training drives and write its file."""
+    import argparse
+    import datetime
+    import time
+
+    from jaxmca.files import git_revision, write_json
+    from jaxmca.reference.datasets import split_arrays
+
+    parser = argparse.ArgumentParser(prog="python -m jaxmca.warm_start", description=tune_teacher.__doc__)
+    parser.add_argument("--max-evals", type=int, default=200)
+    parser.add_argument("--seed", type=int, default=0, help="the generated datasets' seed")
+    parser.add_argument("--out", default=TEACHER)
+    args = parser.parse_args(argv)
+    from jaxmca.env import MotionCueingEnv
+
+    revision = git_revision()
+    train, test = split_arrays(None, args.seed)
+    env = MotionCueingEnv(train, window_steps=1000)
+    start = time.perf_counter()
+    params, j_before, j_after, evaluations = tune_teacher(env, train, args.max_evals)
+    j_test = teacher_objective(env, test)
+    record = {
+        "params": params.to_dict(), "bounds": {k: list(v) for k, v in TEACHER_BOUNDS.items()},
+        "provenance": {"date": datetime.date.today().isoformat(), "git_revision": revision,
+                       "data": f"the 28 whole drives of the generated training split (seed {args.seed}), pre-processed, each from rest",
+                       "optimiser": f"scipy.optimize.minimize Powell, bounded, at most {args.max_evals} evaluations",
+                       "evaluations": evaluations, "wall_s": round(time.perf_counter() - start, 1)},
+        "J_train": {"before": j_before, "after": j_after},
+        "J_test": {"before": float(np.mean(j_test(FeedbackWashoutParams()))), "after": float(np.mean(j_test(params)))},
+    }
+    write_json(args.out, record)
+    print(json.dumps(record, indent=1))
+    return 0
+
+
+NORMALISER_WEIGHT = 1e9
+"""Samples the demonstrations' observation statistics count for when PPO starts: Brax PPO keeps
+updating its running normaliser, and at their true count (420,000) the first million PPO steps moved
+it off the statistics the clone was fitted with (measured: test J 3.36 -> 38.5 after 1 M steps)."""
+
+
+def _weighted(normalizer, count: float):
+    """Running statistics with the same mean and std as ``normalizer`` but the weight of ``count`` samples."""
+    from brax.training.types import UInt64
+
+    factor = count / float(normalizer.count.to_numpy())
+    return normalizer.replace(count=UInt64(hi=0, lo=int(count)),  # below 2^32
+                              summed_variance=jax.tree_util.tree_map(lambda v: v * factor, normalizer.summed_variance))
 
 
 def _with_output_bias(value_params, bias: float):
@@ -231,3 +330,7 @@ def _mean(policy_output, action_dims: int):
     if isinstance(policy_output, tuple):
         return policy_output[0]
     return jnp.tanh(policy_output[..., :action_dims])
+
+
+if __name__ == "__main__":
+    sys.exit(main())

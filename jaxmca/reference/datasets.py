@@ -102,3 +102,15 @@ def coverage(logs: list[CueLog], standstill_speed_m_s: float = 0.05) -> dict:
         result["standstill_share"] = float(np.mean(np.concatenate(speeds) < standstill_speed_m_s))
     return result
 
+
+
+def split_arrays(data_dir: str | None, seed: int, preprocessing: ReferencePreprocessing = ReferencePreprocessing()):
+    """(train (N, T, 6), test (M, T', 6)) cue arrays, pre-processed, each split cut to its shortest
+    drive: from a folder ``generate`` wrote, or generated in memory from ``seed`` if ``data_dir`` is None."""
+    if data_dir is None:
+        train = [preprocessing.apply(log) for log in simulate_split("train", seed)]
+        test = [preprocessing.apply(log) for log in simulate_split("test", seed)]
+    else:
+        train, test = load_split(data_dir, "train", preprocessing), load_split(data_dir, "test", preprocessing)
+    stack = lambda logs: np.stack([log.cues[: min(len(x) for x in logs)] for log in logs])  # noqa: E731
+    return stack(train), stack(test)

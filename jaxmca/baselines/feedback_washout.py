@@ -1,0 +1,81 @@
+"""A washout written as state feedback in the policy's own action space (array code, numpy and jax.numpy).
+
+The classical washout (``washout.py``) is a filter with its own states, followed by a pose follower; a
+memoryless policy cannot reproduce it from what it observes, and cloned, it drifts (measured: the clone
+scored worse than zero motion). This washout is memoryless: its action (jerk and angular acceleration in
+C, per unit of the platform's action scales) is a function of the policy's observation alone:
+
+- translational, per axis in W: ``jerk = acc_rate (a* - a) - vel_gain v - pos_gain p`` with
+  ``a* = T (k_f (f_ref - g))``: the head's acceleration follows the scaled specific force with a lag,
+  and the velocity and position springs wash it out (the closed loop is a high-pass);
+- tilt coordination: the roll and pitch that align gravity with ``k_tilt (f_x, f_y)``
+  (``asin``, at most ``tilt_max_rad``), approached at ``tilt_gain_1_s`` per second of error, at most
+  ``tilt_rate_max_rad_s``;
+- rotational: ``k_omega omega_ref`` added to the tilt rates, yaw pulled back at ``yaw_return_1_s``;
+  the angular velocity follows that wanted rate, ``alpha = omega_rate_1_s (omega* - omega)``;
+- jerk and angular acceleration within ``jerk_max_m_s3`` and ``ang_acc_max_rad_s2``, which the arm
+  follows without its joint limiter acting.
+
+So a policy network can represent it exactly, behaviour cloning of it is exact up to the fit, and its
+clone corrects from any state as the teacher does: the warm start of ``jaxmca.warm_start``.
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import math
+
+import numpy as np
+
+from jaxmca.arrays import matvec
+from jaxmca.constants import GRAVITY_M_S2
+from jaxmca.records import NumberRecord
+from jaxmca.so3 import rot_zyx
+
+
+@dataclasses.dataclass(frozen=True)
+class FeedbackWashoutParams(NumberRecord):
+    """Gains of the feedback washout; f gains dimensionless, rates in 1/s (per s^2, s^3 as named)."""
+
+    record_name = "feedback washout parameters"
+
+    k_f_xy: float = 0.3
+    k_f_z: float = 0.3
+    acc_rate_1_s: float = 8.0
+    vel_gain_1_s2: float = 30.0
+    pos_gain_1_s3: float = 40.0
+    k_tilt: float = 0.3
+    tilt_gain_1_s: float = 2.0
+    tilt_rate_max_rad_s: float = math.radians(6.0)
+    tilt_max_rad: float = math.radians(20.0)
+    k_omega: float = 0.3
+    yaw_return_1_s: float = 1.0
+    omega_rate_1_s: float = 10.0
+    jerk_max_m_s3: float = 5.0
+    """Largest jerk per axis: what the arm follows without its joint limiter acting."""
+    ang_acc_max_rad_s2: float = 0.2
+    """Largest angular acceleration per axis (the wrist's A4 accelerates at 0.56 rad/s^2 at most, and a
+    rotation about the head moves the wrist)."""
+
+
+def action(params: FeedbackWashoutParams, jerk_scale_m_s3, ang_acc_scale_rad_s2, f_ref_minus_g, omega_ref, head_offset_m, head_vel_m_s,
+           head_acc_m_s2, euler_rad, omega_felt_rad_s, xp=np):
+    """The DRL action (..., 6) in [-1, 1]: the observation's parts (``cueing.OBSERVATION_FIELDS``, unscaled)
+    in, jerk and angular acceleration in C per unit of the platform's action scales out."""
+    p = params
+    rot = rot_zyx(euler_rad, xp)  # C to W (the neutral cockpit is aligned with W)
+    gain = xp.stack([p.k_f_xy, p.k_f_xy, p.k_f_z])
+    acc_wanted = matvec(rot, gain * f_ref_minus_g, xp)
+    jerk_w = p.acc_rate_1_s * (acc_wanted - head_acc_m_s2) - p.vel_gain_1_s2 * head_vel_m_s - p.pos_gain_1_s3 * head_offset_m
+    jerk_w = xp.clip(jerk_w, -p.jerk_max_m_s3, p.jerk_max_m_s3)
+    sin_max = xp.sin(p.tilt_max_rad)
+    roll = xp.arcsin(xp.clip(p.k_tilt * f_ref_minus_g[..., 1] / GRAVITY_M_S2, -sin_max, sin_max))
+    pitch = -xp.arcsin(xp.clip(p.k_tilt * f_ref_minus_g[..., 0] / GRAVITY_M_S2, -sin_max, sin_max))
+    tilt_error = xp.stack([roll - euler_rad[..., 0], pitch - euler_rad[..., 1]], axis=-1)
+    tilt_rate = xp.clip(p.tilt_gain_1_s * tilt_error, -p.tilt_rate_max_rad_s, p.tilt_rate_max_rad_s)
+    yaw_rate = -p.yaw_return_1_s * euler_rad[..., 2:3]
+    omega_wanted = p.k_omega * omega_ref + xp.concatenate([tilt_rate, yaw_rate], axis=-1)
+    ang_acc = xp.clip(p.omega_rate_1_s * (omega_wanted - omega_felt_rad_s), -p.ang_acc_max_rad_s2, p.ang_acc_max_rad_s2)
+    jerk_c = matvec(xp.swapaxes(rot, -1, -2), jerk_w, xp)
+    out = xp.concatenate([jerk_c / jerk_scale_m_s3, ang_acc / ang_acc_scale_rad_s2], axis=-1)
+    return xp.clip(out, -1.0, 1.0)

@@ -1,0 +1,51 @@
+"""The feedback washout (the warm start's teacher): analytic steady states through the platform model,
+rest at rest, NumPy/JAX parity."""
+
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxmca import cueing
+from jaxmca import platform as P
+from jaxmca.baselines import feedback_washout as F
+from jaxmca.so3 import rot_zyx
+
+G = np.array([0.0, 0.0, 9.81])
+
+
+def run(robot, config, params, f_ref, seconds):
+    state = P.initial_state(robot, config)
+    felt = cueing.rest_output(robot, state)
+    origin = state.head_pos_m.copy()
+    for _ in range(int(round(seconds / config.dt_s))):
+        action = F.action(params, config.jerk_scale_m_s3, config.ang_acc_scale_rad_s2, f_ref - G, np.zeros(3), state.head_pos_m - origin,
+                          state.head_vel_m_s, state.head_acc_m_s2, felt.euler_rad, felt.omega_rad_s)
+        state, felt = P.step_jerk(robot, config, state, action)
+    return state, felt, origin
+
+
+def test_at_rest_it_holds_still():
+    action = F.action(F.FeedbackWashoutParams(), 20.0, 1.0, np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3), np.zeros(3))
+    assert np.array_equal(action, np.zeros(6))
+
+
+def test_a_sustained_force_settles_to_the_tilt_and_offset_of_its_gains(robot, config):
+    """Constant f_x = 2 m/s^2: pitch -> -asin(k_tilt f / g) (gravity renders k_tilt f), and the head
+    rests where the position spring balances the wanted acceleration, p = acc_rate a* / pos_gain."""
+    params = F.FeedbackWashoutParams()
+    state, felt, origin = run(robot, config, params, G + [2.0, 0.0, 0.0], 25.0)
+    pitch = -np.arcsin(params.k_tilt * 2.0 / 9.81)
+    assert felt.euler_rad[1] == pytest.approx(pitch, abs=1e-3)
+    assert felt.specific_force_m_s2[0] == pytest.approx(params.k_tilt * 2.0, abs=0.01)
+    wanted_acc = rot_zyx(felt.euler_rad, np) @ (np.array([params.k_f_xy, params.k_f_xy, params.k_f_z]) * [2.0, 0.0, 0.0])
+    np.testing.assert_allclose(state.head_pos_m - origin, params.acc_rate_1_s * wanted_acc / params.pos_gain_1_s3, atol=2e-3)
+    assert np.abs(state.head_vel_m_s).max() < 1e-3
+
+
+def test_numpy_and_jax_agree(rng):
+    params = F.FeedbackWashoutParams()
+    parts = [rng.normal(size=(50, 3)) * s for s in (3.0, 0.3, 0.2, 0.3, 2.0, 0.2, 0.3)]
+    a_np = F.action(params, 20.0, 1.0, *parts)
+    a_jax = F.action(params, 20.0, 1.0, *(jnp.asarray(p) for p in parts), xp=jnp)
+    np.testing.assert_allclose(np.asarray(a_jax), a_np, atol=1e-9)
+    assert np.abs(a_np).max() <= 1.0

@@ -1,0 +1,66 @@
+"""The warm start: its teacher file, the cloning, and a training run that starts from the clone."""
+
+import json
+import os
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+
+from jaxmca import metrics, ppo, warm_start
+from jaxmca.env import MotionCueingEnv, objective_per_drive
+from jaxmca.reference.datasets import simulate_split
+
+ROOT = os.path.join(os.path.dirname(__file__), "..")
+
+
+@pytest.fixture(scope="module")
+def drives():
+    return np.stack([log.cues for log in simulate_split("validation")])[[0, 4, 8, 12, 1, 13]].astype(np.float32)
+
+
+def test_the_shipped_teacher_loads_within_its_bounds_and_a_bad_file_is_named(tmp_path):
+    teacher = warm_start.load_teacher()
+    for name, (lo, hi) in warm_start.TEACHER_BOUNDS.items():
+        assert lo <= getattr(teacher, name) <= hi
+    bad = tmp_path / "teacher.json"
+    bad.write_text('{"params": {"k_tilt": "steep"}}')
+    with pytest.raises(ValueError, match="teacher.json: not a tuned-teacher file"):
+        warm_start.load_teacher(str(bad))
+    with pytest.raises(ValueError, match="warm_start"):
+        ppo.preset("smoke", warm_start="washout")
+
+
+def test_the_clone_acts_and_drives_like_its_teacher(drives):
+    """Cloned from four drives (with DART noise), on two others: the same actions, and the same J in closed
+    loop through the platform model, far below zero motion's."""
+    train, test = drives[:4], drives[4:]
+    config = ppo.preset("smoke", policy_hidden=(256, 256), warm_start="feedback_washout", warm_start_updates=1500, warm_start_batch=1024,
+                        warm_start_noise=0.01)
+    env = MotionCueingEnv(train, window_steps=200)
+    teacher = warm_start.load_teacher()
+    params, figures = warm_start.clone(env, config, warm_start.demonstrations(env, teacher, train, config.warm_start_noise), seed=0)
+    assert figures["action_mse_after"] < 0.05 * figures["action_variance"]
+    network = warm_start._networks(env, config)
+    policy = lambda obs: jnp.clip(warm_start._mean(network.policy_network.apply(params[0], params[1], obs), 6), -1, 1)  # noqa: E731
+    clone_j, _ = jax.jit(lambda r: objective_per_drive(env, policy, r))(jnp.asarray(test))
+    teacher_j = warm_start.teacher_objective(env, test)(teacher)
+    zero_j, _ = objective_per_drive(env, lambda obs: jnp.zeros(obs.shape[:-1] + (6,)), jnp.asarray(test))
+    demo = warm_start.demonstrations(env, teacher, test)
+    assert np.allclose(metrics.objective(test, demo.felt, np), teacher_j, atol=1e-4)
+    assert np.all(np.abs(np.asarray(clone_j) - teacher_j) < 0.5), (clone_j, teacher_j)
+    assert np.all(teacher_j < np.asarray(zero_j) - 1.0), (teacher_j, zero_j)
+
+
+def test_a_run_with_the_warm_start_records_it_and_starts_from_the_clone(tmp_path):
+    out = tmp_path / "run"
+    cmd = [sys.executable, "-m", "jaxmca.train", "--preset", "smoke", "--out", str(out), "--no-progress",
+           "--set", 'warm_start="feedback_washout"', "--set", "warm_start_updates=50", "--set", "warm_start_batch=256"]
+    subprocess.run(cmd, check=True, cwd=ROOT, timeout=900, capture_output=True)
+    figures = json.loads((out / "warm_start.json").read_text())
+    assert figures["teacher"] == "feedback_washout" and figures["updates"] == 50
+    assert figures["action_mse_after"] < figures["action_mse_before"]
+    assert (out / "policy.npz").exists()
