@@ -15,8 +15,17 @@ import jax.numpy as jnp
 from jaxmca import kinematics, platform
 from jaxmca.robot import JointLimits, Robot
 
-for _cls in (JointLimits, Robot, platform.PlatformConfig, platform.PlatformState, platform.StepOutput):
-    jax.tree_util.register_dataclass(_cls)
+
+def register_dataclasses(*classes) -> None:
+    """Register dataclasses as JAX pytrees; one already registered is left as it is."""
+    for cls in classes:
+        try:
+            jax.tree_util.register_dataclass(cls)
+        except ValueError:  # registered already
+            pass
+
+
+register_dataclasses(JointLimits, Robot, platform.PlatformConfig, platform.PlatformState, platform.StepOutput)
 
 initial_state = functools.partial(platform.initial_state, xp=jnp)
 step_jerk = functools.partial(platform.step_jerk, xp=jnp)

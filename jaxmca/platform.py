@@ -217,18 +217,6 @@ def suggested_pose(config: PlatformConfig, state: PlatformState, action, xp=np):
     return pos, rot, xp.concatenate([vel * dt, rotation_step], axis=-1)
 
 
-def action_between(config: PlatformConfig, state: PlatformState, reached: PlatformState, xp=np):
-    """The DRL action (..., 6) whose suggested pose (``suggested_pose`` from ``state``) is the head pose
-    of ``reached``, before the [-1, 1] clip: the inverse of ``suggested_pose``. So a motion made by
-    another MCA (a washout through ``step_pose``) can be written as the actions ``step_jerk`` takes."""
-    dt = config.dt_s
-    jerk_w = (reached.head_acc_m_s2 - state.head_acc_m_s2) / (config.jerk_scale_m_s3 * dt)
-    rotation_step = log_map(matmul(reached.head_rot, state.head_rot.mT, xp), xp)  # in W
-    ang_acc_w = (rotation_step - state.head_omega_rad_s * dt) / (config.ang_acc_scale_rad_s2 * dt * dt)
-    rates_w = xp.stack([jerk_w, ang_acc_w], axis=-2)  # (..., 2, 3)
-    return matmul(rates_w, state.head_rot, xp).reshape(rates_w.shape[:-2] + (6,))  # into C: rows times T
-
-
 def step_jerk(robot: Robot, config: PlatformConfig, state: PlatformState, action, xp=np):
     """One step from a DRL action (..., 6) in [-1, 1]: jerk (0..2) and angular acceleration (3..5) in C."""
     input_ok = _all_finite(action, xp, -1)

@@ -147,7 +147,7 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
     if config.warm_start is not None and restore is None:
         from jaxmca import warm_start
 
-        restore_params, figures = warm_start.warm_start_params(env, config, seed)
+        restore_params, figures = warm_start.warm_start_params(env, config, seed, progress)
         write_json(os.path.join(run_dir, run_folder.WARM_START), figures)
     ppo.train(env, config, remaining, seed, progress_fn, policy_params_fn, restore_checkpoint_path=restore, restore_params=restore_params)
     bar.close()

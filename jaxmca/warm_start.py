@@ -6,8 +6,9 @@ from. The teacher is the feedback washout (``baselines.feedback_washout``), a wa
 feedback on the policy's own observation: the classical washout's filter states are not observable to a
 memoryless policy, and its clone drifted (worse than zero motion, see the issue notes).
 
-1. ``tune_teacher``: the feedback washout's gains by bounded Powell on J over windows of the training
-   drives (the policy's env, ``step_jerk``, float32), from ``FeedbackWashoutParams()``.
+1. ``tune_teacher``: the feedback washout's gains by bounded Powell on J over the whole training drives
+   (the policy's env, ``step_jerk``, float32), from ``FeedbackWashoutParams()``; ``python -m
+   jaxmca.warm_start`` writes the shipped result.
 2. ``demonstrations``: the teacher drives the platform over the training drives; at every step the
    observation, the teacher's action and the env's reward are recorded. The platform takes the action
    plus Gaussian noise (noise injection, as in DART): the demonstrations then visit states off the
@@ -36,6 +37,15 @@ from jaxmca import jax_backend as jb
 from jaxmca.baselines import feedback_washout
 from jaxmca.baselines.feedback_washout import FeedbackWashoutParams
 from jaxmca.ppo import PPOConfig
+
+TEACHER = os.path.join(os.path.dirname(os.path.abspath(__file__)), "baselines", "feedback_washout_tuned.json")
+"""The shipped tuned teacher (``python -m jaxmca.warm_start`` writes it)."""
+
+NORMALISER_WEIGHT = 1e9
+"""Samples the demonstrations' observation statistics count for when PPO starts: Brax PPO keeps
+updating its running normaliser, and this keeps it on the statistics the clone was fitted with. (It did
+not keep PPO from losing the clone: test J 3.36 -> 38.5 after 1 M steps at the true count, 36.6 with
+this weight; README, Training.)"""
 
 TEACHER_BOUNDS = {
     "k_f_xy": (0.0, 1.0),
@@ -90,16 +100,9 @@ def _rollout(env, params, refs, noise):
     return jax.lax.scan(body, (env._rest, env._rest_felt), (refs, noise))[1]
 
 
-def _register() -> None:
-    try:
-        jax.tree_util.register_dataclass(FeedbackWashoutParams)
-    except ValueError:  # registered already
-        pass
-
-
 def demonstrations(env, params: FeedbackWashoutParams, references, noise_std: float = 0.0, seed: int = 0) -> Demonstrations:
     """The teacher over drives (N, T, 6) through ``env``'s platform model, as the env sees it."""
-    _register()
+    jb.register_dataclasses(FeedbackWashoutParams)
     references = jnp.asarray(references)
     noise = noise_std * jax.random.normal(jax.random.PRNGKey(seed), references.shape, references.dtype)
     outputs = jax.jit(jax.vmap(lambda p, r, n: _rollout(env, p, r, n), in_axes=(None, 0, 0)))(params, references, noise)
@@ -108,7 +111,7 @@ def demonstrations(env, params: FeedbackWashoutParams, references, noise_std: fl
 
 def teacher_objective(env, references):
     """``J(params)`` per drive (N,) of the teacher on drives (N, T, 6), compiled once."""
-    _register()
+    jb.register_dataclasses(FeedbackWashoutParams)
     references = jnp.asarray(references)
 
     @jax.jit
@@ -159,20 +162,21 @@ def discounted_returns(rewards: np.ndarray, discount: float) -> np.ndarray:
     return np.asarray(jnp.moveaxis(returns, 0, -1))
 
 
-def clone(env, config: PPOConfig, demonstrations: Demonstrations, seed: int = 0, progress=None):
+def clone(env, config: PPOConfig, demonstrations: Demonstrations, seed: int = 0, progress: bool = False):
     """Brax PPO params ``(normaliser, policy, value)`` that imitate the demonstrations, and a dict of
-    figures (action MSE before/after, value MSE after, the share of clipped actions).
+    figures (action MSE before/after against the actions' variance, value MSE after against the returns').
 
     The last ``1 / (1 - discounting)`` steps of each drive are left out of the value fit (their returns
-    are cut short by the drive's end). ``progress(i, n)`` is called every 100 updates.
+    are cut short by the drive's end). ``progress``: a bar over the updates.
     """
     import optax
     from brax.training.acme import running_statistics, specs
+    from tqdm import tqdm
 
     network = _networks(env, config)
     n_drives, length = demonstrations.rewards.shape
     obs = demonstrations.observations.reshape(-1, env.observation_size).astype(np.float32)
-    actions = np.clip(demonstrations.actions, -1.0, 1.0).reshape(-1, env.action_size).astype(np.float32)
+    actions = demonstrations.actions.reshape(-1, env.action_size).astype(np.float32)  # inside [-1, 1]: the teacher clips
     returns = config.reward_scaling * discounted_returns(demonstrations.rewards, config.discounting)
     horizon = min(int(round(1.0 / (1.0 - config.discounting))), length // 2)
     value_ok = np.broadcast_to(np.arange(length) < length - horizon, (n_drives, length)).reshape(-1)
@@ -212,10 +216,8 @@ def clone(env, config: PPOConfig, demonstrations: Demonstrations, seed: int = 0,
 
     before = full_losses(params)
     opt_state = optimiser.init(params)
-    for i, key in enumerate(jax.random.split(key_batch, config.warm_start_updates)):
+    for key in tqdm(jax.random.split(key_batch, config.warm_start_updates), desc="behaviour cloning", disable=not progress, mininterval=2.0):
         params, opt_state = update(params, opt_state, key)
-        if progress is not None and (i + 1) % 100 == 0:
-            progress(i + 1, config.warm_start_updates)
     after = full_losses(params)
     figures = {
         "teacher": config.warm_start,
@@ -226,7 +228,6 @@ def clone(env, config: PPOConfig, demonstrations: Demonstrations, seed: int = 0,
         "action_variance": float(np.mean(np.var(actions, axis=0))),
         "value_mse_after": float(after[1]),
         "return_variance": float(np.var(returns[value_ok])),
-        "clipped_action_share": float(np.mean(np.abs(demonstrations.actions) > 1.0)),
         "teacher_mean_return": float(np.mean(demonstrations.rewards.sum(axis=1))),
     }
     return (normalizer, params["policy"], params["value"]), figures
@@ -241,10 +242,6 @@ def _networks(env, config: PPOConfig):
     return ppo.network_factory(config)(env.observation_size, env.action_size, preprocess_observations_fn=running_statistics.normalize)
 
 
-TEACHER = os.path.join(os.path.dirname(os.path.abspath(__file__)), "baselines", "feedback_washout_tuned.json")
-"""The shipped tuned teacher (``python -m jaxmca.warm_start`` writes it)."""
-
-
 def load_teacher(path: str = TEACHER) -> FeedbackWashoutParams:
     """The teacher's gains from a file this module wrote; ``ValueError`` naming the file if unusable."""
     try:
@@ -254,7 +251,7 @@ def load_teacher(path: str = TEACHER) -> FeedbackWashoutParams:
         raise ValueError(f"{path}: not a tuned-teacher file ({type(e).__name__}: {e})") from None
 
 
-def warm_start_params(env, config: PPOConfig, seed: int = 0, progress=None):
+def warm_start_params(env, config: PPOConfig, seed: int = 0, progress: bool = False):
     """The warm start ``config.warm_start`` names, for ``env``'s training drives: (params, figures)."""
     if config.warm_start != "feedback_washout":  # PPOConfig allows only this teacher
         raise ValueError(f"no warm start: PPO config 'warm_start' is {config.warm_start!r}")
@@ -298,12 +295,6 @@ def main(argv=None) -> int:
     write_json(args.out, record)
     print(json.dumps(record, indent=1))
     return 0
-
-
-NORMALISER_WEIGHT = 1e9
-"""Samples the demonstrations' observation statistics count for when PPO starts: Brax PPO keeps
-updating its running normaliser, and at their true count (420,000) the first million PPO steps moved
-it off the statistics the clone was fitted with (measured: test J 3.36 -> 38.5 after 1 M steps)."""
 
 
 def _weighted(normalizer, count: float):

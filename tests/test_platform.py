@@ -266,25 +266,3 @@ def test_cached_pseudo_inverse_follows_the_platform(robot, config, rng, iteratio
             assert np.linalg.norm(state.ik_pinv - fresh) < 0.05 * np.linalg.norm(fresh)
     assert np.linalg.norm(state.q_rad - robot.q_neutral_rad) > 0.01  # the platform moved
 
-
-def test_action_between_is_the_action_that_suggests_a_reached_pose(robot, config):
-    """Another MCA's motion (here ``step_pose`` along a smooth surge, heave and roll) written as DRL
-    actions: from the same state, ``step_jerk`` with that action reaches the same head pose (to the
-    two-iteration IK's accuracy), and a gentle motion needs small actions."""
-    state = P.initial_state(robot, config)
-    p0, r0 = state.head_pos_m.copy(), state.head_rot
-    worst_pos, worst_rot, largest = 0.0, 0.0, 0.0
-    for k in range(400):
-        t = (k + 1) * config.dt_s
-        shape = 0.5 - 0.5 * np.cos(np.pi * min(t / 4.0, 1.0))
-        target_pos = p0 + np.array([0.2, 0.0, 0.1]) * shape
-        target_rot = so3.rot_zyx(np.array([0.1 * shape, 0.0, 0.0]), np) @ r0
-        reached, _ = P.step_pose(robot, config, state, target_pos, target_rot)
-        action = P.action_between(config, state, reached)
-        replayed, _ = P.step_jerk(robot, config, state, action)
-        worst_pos = max(worst_pos, float(np.abs(replayed.head_pos_m - reached.head_pos_m).max()))
-        worst_rot = max(worst_rot, float(np.abs(so3.log_map(replayed.head_rot.T @ reached.head_rot, np)).max()))
-        largest = max(largest, float(np.abs(action).max()))
-        state = reached
-    assert worst_pos < 1e-5 and worst_rot < 1e-4
-    assert 0.0 < largest < 1.0

@@ -178,13 +178,9 @@ class WashoutMCA:
 
 def register_jax_pytrees() -> None:
     """Register ``WashoutParams`` and ``WashoutState`` as JAX pytrees (once; the NumPy path never needs it)."""
-    import jax
+    from jaxmca import jax_backend
 
-    for cls in (WashoutParams, WashoutState):
-        try:
-            jax.tree_util.register_dataclass(cls)
-        except ValueError:  # registered already
-            pass
+    jax_backend.register_dataclasses(WashoutParams, WashoutState)
 
 
 def rollout(robot, config: platform.PlatformConfig, params: WashoutParams, references):

@@ -92,8 +92,9 @@ class MCAServer:
         self.measured_q = None
         self.last_reference = None  # (f_ref, omega_ref) pre-processed
 
-    def _silent_since(self, now: float) -> float:
-        return now - self.last_reference_at
+    def _silent(self, now: float) -> bool:
+        """No valid reference for longer than the watchdog time (or none yet)."""
+        return self.last_reference_at is None or now - self.last_reference_at > self.config.watchdog_s
 
     def _allowed(self, addr) -> bool:
         peers = self.config.allowed_peers
@@ -114,8 +115,7 @@ class MCAServer:
             self.stats.joints += 1
             self.measured_q = packet.values
             return []
-        silent = self.last_reference_at is None or self._silent_since(now) > self.config.watchdog_s
-        if not silent:
+        if not self._silent(now):
             if tuple(addr) != self.vehicle:
                 return self._drop("peer")
             if packet.seq <= self.last_seq:
@@ -141,18 +141,19 @@ class MCAServer:
         washes out, so the stream resumes from neutral)."""
         if self.last_reference_at is None or now < self.next_tick_at:
             return []
-        watchdog = self._silent_since(now) > self.config.watchdog_s
+        watchdog = self._silent(now)
         if not watchdog and self.config.robot is None:
             return []
         start = time.perf_counter()
         if watchdog:
             self.stats.watchdog_steps += 1
             self.measured_q = None  # the washout runs on the model; the robot's joints rejoin with the references
-            command = self.mca.step_to_neutral()
+            command, flag = self.mca.step_to_neutral(), protocol.FLAG_WATCHDOG
         else:
             self.stats.held_steps += 1
-            command = self.mca.step(*self.last_reference, self._take_measured())
-        flag = protocol.FLAG_WATCHDOG if watchdog else protocol.FLAG_HELD
+            measured = self._take_measured()
+            command = self.mca.step(*self.last_reference, measured)
+            flag = protocol.FLAG_HELD | (protocol.FLAG_CLOSED_LOOP if measured is not None else 0)
         replies = self._reply(command, self.last_seq, self.last_timestamp_s, flag, start, to_vehicle=False)
         self.next_tick_at += self.config.dt_s
         return replies
