@@ -95,6 +95,16 @@ def observation(robot: Robot, head_origin_m, state: PlatformState, felt: StepOut
     return raw / fixed_scale(robot, xp)
 
 
+def observation_parts(robot: Robot, obs, xp=np) -> dict:
+    """The observation ``obs`` (..., 42) back in its units, by the names of ``OBSERVATION_FIELDS``."""
+    raw = obs * fixed_scale(robot, xp)
+    parts, start = {}, 0
+    for name, size in OBSERVATION_FIELDS:
+        parts[name] = raw[..., start:start + size]
+        start += size
+    return parts
+
+
 def reward_terms(weights: RewardWeights, head_origin_m, state: PlatformState, felt: StepOutput, f_ref, omega_ref, xp=np,
                  left_envelope=False):
     """The (negative) reward terms, by name; the reward is their sum. ``left_envelope``: this step took

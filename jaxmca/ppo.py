@@ -6,6 +6,7 @@ num_minibatches; a minibatch holds batch_size * unroll_length transitions.
 
 from __future__ import annotations
 
+import contextlib
 import dataclasses
 import functools
 import math
@@ -71,6 +72,11 @@ class PPOConfig:
     """Besides the whole training drives, demonstrations from the training env's own episodes (its
     windows, perturbed starts and envelope exits), ``warm_start_env_steps`` steps in each of
     ``num_envs`` envs (0: none)."""
+    imitation_coef: float = 0.0
+    """Weight of the imitation term added to PPO's loss (0: none): the squared distance of the policy's
+    mean action from the ``warm_start`` teacher's action at the states PPO visits, per action entry in
+    units of the policy's std, halved (as the mean's part of a KL to the teacher at the same std). It
+    keeps PPO near the washout it starts from while the return improves it; needs ``warm_start``."""
 
     def __post_init__(self):
         self._check_numbers()
@@ -84,6 +90,8 @@ class PPOConfig:
             raise ValueError(f"PPO config 'min_window_steps': must be null or an int in 1..window_steps ({self.window_steps}), got {self.min_window_steps!r}")
         if self.warm_start is not None and self.warm_start not in WARM_START_TEACHERS:
             raise ValueError(f"PPO config 'warm_start': {self.warm_start!r} is neither null nor one of {WARM_START_TEACHERS}")
+        if self.imitation_coef > 0 and self.warm_start is None:
+            raise ValueError("PPO config 'imitation_coef': > 0 needs a teacher, but 'warm_start' is null")
         if self.activation not in mlp.ACTIVATIONS:
             raise ValueError(f"PPO config 'activation': {self.activation!r} is not one of {sorted(mlp.ACTIVATIONS)}")
 
@@ -144,6 +152,7 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "perturbed_start_fraction": ("in [0, 1]", lambda v: 0 <= v <= 1),
     "warm_start_learning_rate": ("> 0", lambda v: v > 0),
     "warm_start_noise": (">= 0", lambda v: v >= 0),
+    "imitation_coef": (">= 0", lambda v: v >= 0),
 }
 
 # The paper (Stable-Baselines3 names in brackets): n_steps 2^17 transitions per update
@@ -219,42 +228,84 @@ def network_factory(config: PPOConfig):
 
 
 def train(env, config: PPOConfig, num_timesteps: int, seed: int, progress_fn, policy_params_fn, restore_checkpoint_path=None,
-          restore_params=None):
+          restore_params=None, teacher=None):
     """Run ``brax.training.agents.ppo.train`` on ``env`` with this config; returns (make_policy, params, metrics).
-    ``restore_params``: (normaliser, policy, value) to start from (the warm start)."""
+    ``restore_params``: (normaliser, policy, value) to start from (the warm start). ``teacher``: the
+    warm-start teacher's action as a function of the observation, for ``config.imitation_coef``."""
     from brax.training.agents.ppo import train as brax_ppo
 
     from jaxmca.env import wrap_for_training
 
-    return brax_ppo.train(
-        environment=env,
-        num_timesteps=num_timesteps,
-        wrap_env_fn=wrap_for_training,
-        episode_length=config.window_steps,
-        num_envs=config.num_envs,
-        unroll_length=config.unroll_length,
-        batch_size=config.batch_size,
-        num_minibatches=config.num_minibatches,
-        num_updates_per_batch=config.num_updates_per_batch,
-        learning_rate=config.learning_rate,
-        learning_rate_schedule=None if config.adaptive_kl is None else "ADAPTIVE_KL",
-        desired_kl=0.01 if config.adaptive_kl is None else config.adaptive_kl,
-        discounting=config.discounting,
-        gae_lambda=config.gae_lambda,
-        clipping_epsilon=config.clipping_epsilon,
-        entropy_cost=config.entropy_cost,
-        vf_loss_coefficient=config.vf_loss_coefficient,
-        max_grad_norm=config.max_grad_norm,
-        reward_scaling=config.reward_scaling,
-        normalize_observations=True,
-        normalize_observations_std_eps=config.obs_std_eps,
-        network_factory=network_factory(config),
-        num_evals=config.num_evals,
-        run_evals=False,
-        log_training_metrics=True,
-        seed=seed,
-        progress_fn=progress_fn,
-        policy_params_fn=policy_params_fn,
-        restore_checkpoint_path=restore_checkpoint_path,
-        restore_params=restore_params,
-    )
+    if config.imitation_coef > 0 and teacher is None:
+        raise ValueError("PPO config 'imitation_coef' > 0: train() needs the teacher")
+    with _imitation_in_loss(teacher, config.imitation_coef, config.distribution):
+        return brax_ppo.train(
+            environment=env,
+            num_timesteps=num_timesteps,
+            wrap_env_fn=wrap_for_training,
+            episode_length=config.window_steps,
+            num_envs=config.num_envs,
+            unroll_length=config.unroll_length,
+            batch_size=config.batch_size,
+            num_minibatches=config.num_minibatches,
+            num_updates_per_batch=config.num_updates_per_batch,
+            learning_rate=config.learning_rate,
+            learning_rate_schedule=None if config.adaptive_kl is None else "ADAPTIVE_KL",
+            desired_kl=0.01 if config.adaptive_kl is None else config.adaptive_kl,
+            discounting=config.discounting,
+            gae_lambda=config.gae_lambda,
+            clipping_epsilon=config.clipping_epsilon,
+            entropy_cost=config.entropy_cost,
+            vf_loss_coefficient=config.vf_loss_coefficient,
+            max_grad_norm=config.max_grad_norm,
+            reward_scaling=config.reward_scaling,
+            normalize_observations=True,
+            normalize_observations_std_eps=config.obs_std_eps,
+            network_factory=network_factory(config),
+            num_evals=config.num_evals,
+            run_evals=False,
+            log_training_metrics=True,
+            seed=seed,
+            progress_fn=progress_fn,
+            policy_params_fn=policy_params_fn,
+            restore_checkpoint_path=restore_checkpoint_path,
+            restore_params=restore_params,
+        )
+
+
+def imitation_loss(ppo_network, params, normalizer_params, observations, teacher, distribution: str):
+    """The imitation term before its weight: half the mean over states of the squared distance of the
+    policy's mean action from ``teacher(observations)``, per entry in units of the policy's std (the
+    std is held fixed here, so the term moves only the mean)."""
+    import jax
+    import jax.numpy as jnp
+
+    logits = ppo_network.policy_network.apply(normalizer_params, params.policy, observations)
+    dist = ppo_network.parametric_action_distribution.create_dist(logits)
+    mean = dist.loc if distribution == "normal" else jnp.tanh(dist.loc)
+    error = (mean - jax.lax.stop_gradient(teacher(observations))) / jax.lax.stop_gradient(dist.scale)
+    return 0.5 * jnp.mean(jnp.sum(error**2, axis=-1))
+
+
+@contextlib.contextmanager
+def _imitation_in_loss(teacher, coef: float, distribution: str):
+    """While open, Brax PPO's loss (``brax.training.agents.ppo.losses.compute_ppo_loss``, which its
+    ``train`` looks up when called) also carries ``coef * imitation_loss``, logged as
+    ``imitation_loss``. Brax has no hook for an extra loss term; with ``coef`` 0 nothing is changed."""
+    if coef == 0:
+        yield
+        return
+    from brax.training.agents.ppo import losses
+
+    brax_loss = losses.compute_ppo_loss
+
+    def loss_with_imitation(params, normalizer_params, data, rng, ppo_network, **settings):
+        total, metrics = brax_loss(params, normalizer_params, data, rng, ppo_network, **settings)
+        term = coef * imitation_loss(ppo_network, params, normalizer_params, data.observation, teacher, distribution)
+        return total + term, metrics | {"imitation_loss": term}
+
+    losses.compute_ppo_loss = loss_with_imitation
+    try:
+        yield
+    finally:
+        losses.compute_ppo_loss = brax_loss

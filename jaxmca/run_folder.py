@@ -2,7 +2,7 @@
 
     config.json              RunConfig: PPO settings, reward weights, seed, data, robot, platform, preprocessing
     metrics.jsonl            one line per evaluation: step, test J, test reward, wall time, steps/s
-    training_metrics.jsonl   Brax's training metrics (episode returns and reward terms) per evaluation
+    training_metrics.jsonl   Brax's training metrics (episode returns, reward terms, PPO losses) per evaluation
     checkpoints/<step>       orbax checkpoints, one per evaluation, numbered by the global step
     best.json                the evaluation with the lowest test J (how the paper picks its agent)
     summary.json             best step, test J, total steps, wall time

@@ -139,17 +139,20 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
             on_evaluation(global_step, test_j)
 
     def progress_fn(step, training_metrics):
-        """Brax's training metrics (episode returns and reward terms), one line per evaluation."""
-        keep = {k: round(float(v), 4) for k, v in training_metrics.items() if k.startswith("episode/")}
+        """Brax's training metrics (episode returns and reward terms; PPO's losses, KL, learning rate), one line per evaluation."""
+        keep = {k: float(f"{float(v):.6g}") for k, v in training_metrics.items() if k.startswith(("episode/", "training/"))}
         run_folder.append_record(run_dir, run_folder.TRAINING_METRICS, {"step": done_steps + int(step)} | keep)
 
-    restore_params = None
-    if config.warm_start is not None and restore is None:
+    restore_params, teacher = None, None
+    if config.warm_start is not None:
         from jaxmca import warm_start
 
-        restore_params, figures = warm_start.warm_start_params(env, config, seed, progress)
-        write_json(os.path.join(run_dir, run_folder.WARM_START), figures)
-    ppo.train(env, config, remaining, seed, progress_fn, policy_params_fn, restore_checkpoint_path=restore, restore_params=restore_params)
+        teacher = warm_start.teacher_from_observation(env, warm_start.load_teacher())
+        if restore is None:
+            restore_params, figures = warm_start.warm_start_params(env, config, seed, progress)
+            write_json(os.path.join(run_dir, run_folder.WARM_START), figures)
+    ppo.train(env, config, remaining, seed, progress_fn, policy_params_fn, restore_checkpoint_path=restore, restore_params=restore_params,
+              teacher=teacher)
     bar.close()
     total_steps = run_folder.checkpoint_steps(run_dir)[-1]
     export.export_run(run_dir, step=best["step"], out=os.path.join(run_dir, run_folder.POLICY))

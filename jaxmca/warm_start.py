@@ -78,23 +78,29 @@ class Demonstrations:
     truncated: np.ndarray | None = None
 
 
-def teacher_action(env, params: FeedbackWashoutParams, platform_state, felt, ref):
-    """The feedback washout's action from what the env's observation holds (JAX)."""
-    g = jnp.asarray(cueing.GRAVITY_C)
+def teacher_from_observation(env, params: FeedbackWashoutParams):
+    """The feedback washout's action as a function of the env's observation (..., 42) alone (JAX): what
+    the imitation term of PPO's loss (``PPOConfig.imitation_coef``) pulls the policy towards."""
     c = env.platform_config
-    return feedback_washout.action(
-        params, c.jerk_scale_m_s3, c.ang_acc_scale_rad_s2, ref[..., :3] - g, ref[..., 3:], platform_state.head_pos_m - env.head_origin_m,
-        platform_state.head_vel_m_s, platform_state.head_acc_m_s2, felt.euler_rad, felt.omega_rad_s, jnp)
+
+    def act(obs):
+        o = cueing.observation_parts(env.robot, obs, jnp)
+        return feedback_washout.action(params, c.jerk_scale_m_s3, c.ang_acc_scale_rad_s2, o["f_ref"], o["omega_ref"], o["head_offset"],
+                                       o["head_vel"], o["head_acc"], o["euler"], o["omega_felt"], jnp)
+
+    return act
 
 
 def _rollout(env, params, refs, noise):
     """One drive (T, 6) under the teacher, with action noise (T, 6): (obs, actions, rewards, felt cues)."""
 
+    teacher = teacher_from_observation(env, params)
+
     def body(carry, inputs):
         plat, felt = carry
         ref, kick = inputs
         obs = cueing.observation(env.robot, env.head_origin_m, plat, felt, ref[:3], ref[3:], jnp)
-        action = teacher_action(env, params, plat, felt, ref)
+        action = teacher(obs)
         plat, felt = jb.step_jerk(env.robot, env.platform_config, plat, action + kick)
         exited = env.left_envelope(plat, felt)
         terms = cueing.reward_terms(env.reward_weights, env.head_origin_m, plat, felt, ref[:3], ref[3:], jnp, exited)
@@ -118,11 +124,10 @@ def env_demonstrations(env, params: FeedbackWashoutParams, n_envs: int, steps: i
     windows, perturbed starts and envelope exits (each ends an episode; the env starts the next), with
     DART noise on the actions the env is given (the clean ones are recorded)."""
     jb.register_dataclasses(FeedbackWashoutParams)
+    teacher = teacher_from_observation(env, params)
 
     def body(state, key):
-        es = state.pipeline_state
-        ref = env.references[es.drive, es.t]
-        action = jax.vmap(lambda p, f, r: teacher_action(env, params, p, f, r))(es.platform, es.felt, ref)
+        action = teacher(state.obs)
         noisy = jnp.clip(action + noise_std * jax.random.normal(key, action.shape), -1.0, 1.0)
         following = jax.vmap(env.step)(state, noisy)
         cues = jnp.concatenate([following.pipeline_state.felt.specific_force_m_s2, following.pipeline_state.felt.omega_rad_s], axis=-1)

@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxmca import metrics, ppo, warm_start
+from jaxmca import cueing, metrics, ppo, warm_start
 from jaxmca.env import MotionCueingEnv, objective_per_drive
 from jaxmca.reference.datasets import simulate_split
 
@@ -80,9 +80,44 @@ def test_env_demonstrations_follow_the_envs_episodes(drives):
 def test_a_run_with_the_warm_start_records_it_and_starts_from_the_clone(tmp_path):
     out = tmp_path / "run"
     cmd = [sys.executable, "-m", "jaxmca.train", "--preset", "smoke", "--out", str(out), "--no-progress",
-           "--set", 'warm_start="feedback_washout"', "--set", "warm_start_updates=50", "--set", "warm_start_batch=256"]
+           "--set", 'warm_start="feedback_washout"', "--set", "warm_start_updates=50", "--set", "warm_start_batch=256",
+           "--set", "imitation_coef=0.5"]
     subprocess.run(cmd, check=True, cwd=ROOT, timeout=900, capture_output=True)
     figures = json.loads((out / "warm_start.json").read_text())
     assert figures["teacher"] == "feedback_washout" and figures["updates"] == 50
     assert figures["action_mse_after"] < figures["action_mse_before"]
     assert (out / "policy.npz").exists()
+    logged = [json.loads(line) for line in (out / "training_metrics.jsonl").read_text().splitlines()]
+    imitation = [row["training/imitation_loss"] for row in logged if "training/imitation_loss" in row]
+    assert imitation and all(np.isfinite(imitation)) and max(imitation) > 0
+
+
+def test_the_imitation_term_is_the_mean_part_of_a_kl_to_the_teacher(drives):
+    env = MotionCueingEnv(drives[:2], window_steps=100)
+    config = ppo.preset("smoke", init_noise_std=0.05, warm_start="feedback_washout")
+    network = warm_start._networks(env, config)
+    from brax.training.acme import running_statistics, specs
+    from brax.training.agents.ppo.losses import PPONetworkParams
+
+    normaliser = running_statistics.init_state(specs.Array((env.observation_size,), jnp.dtype("float32")))
+    params = PPONetworkParams(policy=network.policy_network.init(jax.random.PRNGKey(0)), value=None)
+    obs = jax.random.normal(jax.random.PRNGKey(1), (7, env.observation_size))
+    target = jnp.array([0.01, -0.02, 0.0, 0.03, 0.0, -0.05])
+    mean = network.policy_network.apply(normaliser, params.policy, obs)[0]  # near zero at initialisation
+    expected = 0.5 * np.mean(np.sum(((np.asarray(mean) - np.asarray(target)) / 0.05) ** 2, axis=-1))
+    got = ppo.imitation_loss(network, params, normaliser, obs, lambda o: jnp.broadcast_to(target, o.shape[:-1] + (6,)), "normal")
+    assert np.isclose(float(got), expected, rtol=1e-4)
+    assert float(ppo.imitation_loss(network, params, normaliser, obs, lambda o: mean, "normal")) < 1e-10
+    with pytest.raises(ValueError, match="imitation_coef"):
+        ppo.preset("smoke", imitation_coef=1.0)
+
+
+def test_the_teacher_acts_on_the_observation_alone(drives):
+    env = MotionCueingEnv(drives[:2], window_steps=100)
+    teacher = warm_start.load_teacher()
+    demo = warm_start.demonstrations(env, teacher, drives[:2, :300], noise_std=0.02, seed=3)
+    parts = cueing.observation_parts(env.robot, jnp.asarray(demo.observations), jnp)
+    assert np.allclose(parts["f_ref"], drives[:2, :300, :3] - np.array(cueing.GRAVITY_C), atol=1e-5)  # unscaled, as observed
+    assert np.allclose(parts["f_felt"][:, 1:] + np.array(cueing.GRAVITY_C), demo.felt[:, :-1, :3], atol=1e-4)  # felt on the last step
+    again = warm_start.teacher_from_observation(env, teacher)(jnp.asarray(demo.observations))
+    assert np.allclose(again, demo.actions, atol=1e-6) and np.abs(demo.actions).max() > 0.01
