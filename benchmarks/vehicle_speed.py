@@ -21,8 +21,8 @@ from jaxmca.reference import datasets, scenarios
 
 def main():
     start = time.perf_counter()
-    for offset, duration, kinds in datasets.SPLITS["train"]:
-        scenarios.drive(offset, duration, kinds)
+    for spec, seed in zip(datasets.SPLITS["train"], datasets.drive_seeds("train")):
+        scenarios.drive(seed, spec.duration_s, spec.kinds, ranges=spec.ranges)
     targets_s = time.perf_counter() - start
     runs = []
     for _ in range(2):

@@ -1,5 +1,6 @@
 """Datasets, scenarios and the log format: coverage, reproducibility, the reader's rejections, resampling."""
 
+import dataclasses
 import json
 import os
 import shutil
@@ -7,7 +8,7 @@ import shutil
 import numpy as np
 import pytest
 
-from jaxmca.reference import cli, datasets, scenarios
+from jaxmca.reference import cli, datasets, scenarios, vehicle
 from jaxmca.reference.cuelog import CueLog, LogError, read_csv, resample, write_csv
 from jaxmca.reference.datasets import REAL_DRIVE as REAL
 from jaxmca.reference.preprocessing import ReferencePreprocessing
@@ -26,6 +27,8 @@ def test_splits_have_the_papers_shape(generated):
     manifest = json.loads((generated / "manifest.json").read_text())
     assert manifest["splits"]["train"]["duration_s"] == pytest.approx(84 * 60)
     assert manifest["splits"]["test"]["duration_s"] == pytest.approx(5 * 60)
+    assert len(manifest["splits"]["bank"]["files"]) == 45 and len(manifest["splits"]["bank"]["vehicles"]) == 45
+    assert len(manifest["splits"]["train"]["vehicles"]) == 28 and "vehicles" not in manifest["splits"]["validation"]
     validation = manifest["splits"]["validation"]["files"]
     assert len(validation) == 15
     for name in validation:
@@ -43,7 +46,7 @@ def test_training_set_covers_the_scenarios(generated):
 
 def test_same_seed_gives_byte_identical_files(generated, tmp_path):
     datasets.generate(tmp_path, seed=0)
-    for split in ("train", "test", "validation"):
+    for split in ("train", "test", "validation", "bank"):
         for name in sorted(os.listdir(generated / split)):
             assert (generated / split / name).read_bytes() == (tmp_path / split / name).read_bytes(), name
     other = tmp_path / "other"
@@ -51,8 +54,69 @@ def test_same_seed_gives_byte_identical_files(generated, tmp_path):
     assert (other / "test" / "test_00.csv").read_bytes() != (generated / "test" / "test_00.csv").read_bytes()
 
 
+def test_the_bank_is_held_out_from_training_and_covers_every_kind():
+    for seed in range(4):
+        bank = set(datasets.drive_seeds("bank", seed))
+        for other in range(4):
+            for split in ("train", "test", "validation"):
+                assert not bank & set(datasets.drive_seeds(split, other)), (seed, split, other)
+    assert len(datasets.SPLITS["bank"]) >= 40
+    kinds = set()
+    for spec, seed in zip(datasets.SPLITS["bank"], datasets.drive_seeds("bank")):
+        kinds |= set(scenarios.drive(seed, spec.duration_s, spec.kinds, ranges=spec.ranges)[1])
+    assert kinds == set(scenarios.KINDS)
+    # partly outside the training ranges, never narrower
+    outside = 0
+    for field in dataclasses.fields(scenarios.Ranges):
+        if field.name == "kind_weights":
+            continue
+        (tlo, thi), (blo, bhi) = getattr(scenarios.TRAINING, field.name), getattr(scenarios.BANK, field.name)
+        assert blo <= tlo and bhi >= thi, field.name
+        outside += (blo, bhi) != (tlo, thi)
+    assert outside >= 8
+    for field in dataclasses.fields(vehicle.VehicleRanges):
+        (tlo, thi), (blo, bhi) = getattr(vehicle.TRAINING_VEHICLES, field.name), getattr(vehicle.BANK_VEHICLES, field.name)
+        assert blo <= tlo and bhi >= thi, field.name
+
+
+def test_cars_are_randomised_per_drive_within_their_ranges_and_reproducibly():
+    cars = datasets.split_vehicles("train", seed=0)
+    assert cars == datasets.split_vehicles("train", seed=0) and cars != datasets.split_vehicles("train", seed=1)
+    assert datasets.split_vehicles("validation") == [None] * 15 and datasets.split_vehicles("test") == [None]
+    masses = [car.mass_kg for car in cars]
+    assert len(set(masses)) == len(cars) and min(masses) < 1300 < 2000 < max(masses)  # small cars to SUVs
+    r = vehicle.TRAINING_VEHICLES
+    for car in cars:
+        assert r.mass_kg[0] <= car.mass_kg <= r.mass_kg[1] and r.friction_mu[0] <= car.friction_mu <= r.friction_mu[1]
+        roll_per_g = np.degrees(car.mass_kg * 9.81 * car.roll_arm_m / car.roll_stiffness_nm_rad)
+        assert r.roll_deg_per_g[0] - 1e-9 <= roll_per_g <= r.roll_deg_per_g[1] + 1e-9
+        assert r.wheelbase_m[0] <= car.wheelbase_m <= r.wheelbase_m[1]
+    # the default car comes out of the same formulas at its own values
+    base = vehicle.VehicleParams()
+    assert np.isclose(base.roll_damping_nms_rad, 2 * vehicle.DAMPING_RATIO * np.sqrt(base.roll_stiffness_nm_rad * base.roll_inertia_kg_m2), rtol=0.01)
+
+
+def test_training_ranges_reach_past_the_standard_ones():
+    draws = {kind: [] for kind in scenarios.KINDS}
+    for seed in range(200):
+        for kind, _ in scenarios.TRAINING.kind_weights:
+            rng = np.random.default_rng(seed)
+            draws[kind].append(scenarios.KINDS[kind](rng, 10.0, scenarios.TRAINING))
+    slalom_speeds = [seg.speed_m_s[-1] for seg in draws["slalom"]]
+    assert min(slalom_speeds) < 8.0 and max(slalom_speeds) > 18.0
+    braking_speeds = [seg.speed_m_s[0] for seg in draws["harsh_braking"]]
+    assert min(braking_speeds) < 15.0 and max(braking_speeds) > 35.0
+    lane_peaks = [np.abs(seg.curvature_1_m).max() * seg.speed_m_s[-1] ** 2 for seg in draws["lane_change"]]
+    assert max(lane_peaks) / min(lane_peaks) > 5  # lane changes of several sizes
+    assert all(seg.throttle_override.max() == 1.0 and seg.speed_m_s[0] >= scenarios.TRAINING.kickdown_speed_m_s[0] for seg in draws["kickdown"])
+    with pytest.raises(ValueError, match="drifting"):
+        scenarios.drive(0, 10.0, ("drifting",))
+
+
 def test_mixed_drive_targets_join_without_jumps():
     targets, kinds = scenarios.drive(7, 600.0)
+    assert set(kinds) == set(scenarios.STANDARD.weights())
+    targets, kinds = scenarios.drive(7, 600.0, ranges=scenarios.TRAINING)
     assert set(kinds) == set(scenarios.KINDS)
     free = (targets["throttle_override"][1:] < 0) & (targets["brake_override"][1:] < 0)
     free &= (targets["throttle_override"][:-1] < 0) & (targets["brake_override"][:-1] < 0)

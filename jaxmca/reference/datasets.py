@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import dataclasses
 import importlib.resources
 import os
 
@@ -9,6 +10,7 @@ import numpy as np
 
 from jaxmca.constants import DT_S
 from jaxmca.files import write_json
+from jaxmca.reference import scenarios
 from jaxmca.reference.cuelog import CUE_COLUMNS, CueLog, LogError, read_csv, resample, write_csv
 from jaxmca.reference.preprocessing import ReferencePreprocessing
 
@@ -22,6 +24,20 @@ def real_drive(preprocessing: ReferencePreprocessing | None = ReferencePreproces
     return log if preprocessing is None else preprocessing.apply(log)
 
 
+@dataclasses.dataclass(frozen=True)
+class DriveSpec:
+    """One generated drive: its seed offset (the scenario seed is ``seed * 1000 + offset``), length,
+    scenario kinds (None: a mix of all that ``ranges`` weighs), ranges, and the car (None: the default
+    ``VehicleParams()``; else drawn per drive from ``vehicle.VEHICLE_RANGES[vehicles]``)."""
+
+    offset: int
+    duration_s: float
+    kinds: tuple | None = None
+    ranges: scenarios.Ranges = scenarios.STANDARD
+    vehicles: str | None = None
+    name: str | None = None  # the file's stem (default: "<split>_<index>")
+
+
 VALIDATION_GROUPS = (
     # (name, first seed offset, scenario kinds, drives): the paper's 15 validation drives of 51 s
     ("normal", 600, ("normal",), 4),
@@ -31,33 +47,70 @@ VALIDATION_GROUPS = (
 )
 VALIDATION_DURATION_S = 51.0
 VALIDATION_NAMES = [f"{name}_{i}" for name, _, _, n in VALIDATION_GROUPS for i in range(n)]
+BANK_GROUPS = (
+    # (name, first seed offset, scenario kinds or None for a mix): the robustness bank, 5 drives of 51 s each
+    ("normal", 700, ("normal",)),
+    ("harsh_braking", 710, ("harsh_braking",)),
+    ("full_acceleration", 720, ("full_acceleration", "kickdown")),
+    ("circle", 730, ("circle",)),
+    ("slalom", 740, ("slalom",)),
+    ("lane_change", 750, ("lane_change",)),
+    ("stop_and_go", 760, ("stop_and_go", "standstill")),
+    ("braking_acceleration", 770, ("harsh_braking", "full_acceleration", "kickdown")),
+    ("mixed", 780, None),
+)
+BANK_DRIVES_PER_GROUP = 5
 SPLITS = {
-    # name: list of (seed offset, duration_s, scenario kinds or None for all)
-    "train": [(i, 180.0, None) for i in range(28)],  # 84 min
-    "test": [(500, 300.0, None)],  # 5 min
-    "validation": [(first + i, VALIDATION_DURATION_S, kinds) for _, first, kinds, n in VALIDATION_GROUPS for i in range(n)],
+    # name: its drives. Test and validation keep the standard ranges and car (the figures were measured
+    # on them); training and the bank draw wider manoeuvres and a car per drive; the bank's seeds,
+    # ranges and cars are never trained on (``drive_seeds``).
+    "train": [DriveSpec(i, 180.0, None, scenarios.TRAINING, "training") for i in range(28)],  # 84 min
+    "test": [DriveSpec(500, 300.0)],  # 5 min
+    "validation": [DriveSpec(first + i, VALIDATION_DURATION_S, kinds, name=f"{name}_{i}") for name, first, kinds, n in VALIDATION_GROUPS
+                   for i in range(n)],
+    "bank": [DriveSpec(first + i, VALIDATION_DURATION_S, kinds, scenarios.BANK, "bank", name=f"{name}_{i}")
+             for name, first, kinds in BANK_GROUPS for i in range(BANK_DRIVES_PER_GROUP)],
 }
+VEHICLE_STREAM = 7
+"""A drive's car is drawn from ``numpy.random.default_rng((scenario seed, VEHICLE_STREAM))``."""
+
+
+def drive_seeds(split: str, seed: int = 0) -> list[int]:
+    """The scenario seeds of a split's drives (their cars' generators derive from them)."""
+    return [seed * 1000 + spec.offset for spec in SPLITS[split]]
+
+
+def split_vehicles(split: str, seed: int = 0) -> list:
+    """The car (``VehicleParams``) of each drive of a split (None: the default car)."""
+    from jaxmca.reference.vehicle import VEHICLE_RANGES, random_vehicle
+
+    return [None if spec.vehicles is None else random_vehicle(np.random.default_rng((s, VEHICLE_STREAM)), VEHICLE_RANGES[spec.vehicles])
+            for spec, s in zip(SPLITS[split], drive_seeds(split, seed))]
 
 
 def simulate_split(split: str, seed: int = 0, params=None) -> list[CueLog]:
-    """Generate one split's drives (vmapped vehicle simulation) as logs on the 12 ms grid."""
+    """Generate one split's drives (vmapped vehicle simulation) as logs on the 12 ms grid. ``params``:
+    one car for every drive (default: each drive's own, ``split_vehicles``)."""
     import jax
     import jax.numpy as jnp
 
-    from jaxmca.reference import scenarios
     from jaxmca.reference.vehicle import DriverTargets, VehicleParams, simulate
 
-    params = VehicleParams() if params is None else params
     specs = SPLITS[split]
-    targets, kinds = zip(*(scenarios.drive(seed * 1000 + off, dur, k) for off, dur, k in specs))
+    targets, kinds = zip(*(scenarios.drive(s, spec.duration_s, spec.kinds, ranges=spec.ranges) for spec, s in zip(specs, drive_seeds(split, seed))))
+    cars = [params] * len(specs) if params is not None else split_vehicles(split, seed)
     logs = []
     for length in sorted({len(k) for k in kinds}):
         idx = [i for i, k in enumerate(kinds) if len(k) == length]
         batch = DriverTargets(**{f: jnp.asarray(np.stack([targets[i][f] for i in idx])) for f in targets[0]})
-        out = jax.jit(jax.vmap(simulate, in_axes=(None, 0)))(params, batch)
+        if all(cars[i] is None for i in idx) or params is not None:  # one car: as a constant
+            out = jax.jit(jax.vmap(simulate, in_axes=(None, 0)))(VehicleParams() if params is None else params, batch)
+        else:
+            stacked = jax.tree_util.tree_map(lambda *v: jnp.stack(v), *(cars[i] or VehicleParams() for i in idx))
+            out = jax.jit(jax.vmap(simulate))(stacked, batch)
         out = {k: np.asarray(v, dtype=np.float64) for k, v in out.items()}
         for j, i in enumerate(idx):
-            name = VALIDATION_NAMES[i] if split == "validation" else f"{split}_{i:02d}"
+            name = specs[i].name or f"{split}_{i:02d}"
             extras = {"speed_m_s": out["speed"][j]}
             t = np.arange(length) * DT_S
             logs.append((i, CueLog(t, out["f"][j], out["omega"][j], extras, name + ".csv")))
@@ -65,7 +118,8 @@ def simulate_split(split: str, seed: int = 0, params=None) -> list[CueLog]:
 
 
 def generate(out_dir, seed: int = 0, params=None, progress: bool = False) -> dict:
-    """Write train/, test/ and validation/ CSVs and a manifest under out_dir; returns the manifest."""
+    """Write train/, test/, validation/ and bank/ CSVs and a manifest (with each randomised drive's car)
+    under out_dir; returns the manifest."""
     from tqdm import tqdm
 
     manifest = {"seed": seed, "dt_s": DT_S, "splits": {}}
@@ -77,6 +131,8 @@ def generate(out_dir, seed: int = 0, params=None, progress: bool = False) -> dic
             "files": [log.name for log in logs],
             "duration_s": float(sum(len(log) * DT_S for log in logs)),
         }
+        if params is None and any(spec.vehicles for spec in SPLITS[split]):
+            manifest["splits"][split]["vehicles"] = {log.name: dataclasses.asdict(car) for log, car in zip(logs, split_vehicles(split, seed))}
     write_json(os.path.join(out_dir, "manifest.json"), manifest)
     return manifest
 

@@ -69,6 +69,77 @@ class VehicleParams:
         return dataclasses.replace(self, **changes)
 
 
+@dataclasses.dataclass(frozen=True)
+class VehicleRanges:
+    """Ranges ``(low, high)`` of a randomised car, drawn uniformly by ``random_vehicle``: from a small car
+    through a sports car (light, powerful, low CG, stiff) to a heavy SUV (high CG, soft)."""
+
+    mass_kg: tuple = (1000.0, 2500.0)
+    yaw_radius_of_gyration_m: tuple = (1.1, 1.4)  # yaw inertia = mass * this^2 (the default car: 1.24 m)
+    wheelbase_m: tuple = (2.4, 3.0)
+    front_axle_share: tuple = (0.38, 0.5)  # CG-to-front-axle distance over the wheelbase (default 0.42)
+    friction_mu: tuple = (0.85, 1.05)  # worn tyres to sports tyres, dry road
+    pacejka_b: tuple = (8.0, 12.0)  # tyre stiffness factor (1/rad)
+    engine_power_w: tuple = (60e3, 300e3)
+    launch_acc_m_s2: tuple = (3.5, 7.0)  # traction-limited launch: max drive force = mass * this
+    roll_arm_m: tuple = (0.35, 0.7)  # CG above the roll axis (the pitch arm is 0.1 m longer): CG height
+    roll_deg_per_g: tuple = (2.5, 6.5)  # body roll per g of lateral acceleration
+    pitch_deg_per_g: tuple = (1.5, 3.5)
+    head_above_cg_m: tuple = (0.5, 0.8)
+    drag_area_m2: tuple = (0.6, 1.1)
+
+    def replace(self, **changes) -> "VehicleRanges":
+        return dataclasses.replace(self, **changes)
+
+
+TRAINING_VEHICLES = VehicleRanges()
+"""The cars of the training split."""
+BANK_VEHICLES = VehicleRanges(
+    mass_kg=(850.0, 2800.0), friction_mu=(0.75, 1.15), pacejka_b=(7.0, 13.0), engine_power_w=(45e3, 400e3), launch_acc_m_s2=(3.0, 8.0),
+    roll_arm_m=(0.3, 0.8), roll_deg_per_g=(2.0, 7.5), head_above_cg_m=(0.45, 0.9),
+)
+"""The robustness bank's cars: the training ranges stretched past them."""
+VEHICLE_RANGES = {"training": TRAINING_VEHICLES, "bank": BANK_VEHICLES}
+"""What ``datasets.DriveSpec.vehicles`` names."""
+DAMPING_RATIO = 0.5
+"""Of the body's roll and pitch modes in a randomised car (the default car's, about)."""
+
+
+def random_vehicle(rng, ranges: VehicleRanges = TRAINING_VEHICLES) -> VehicleParams:
+    """A car drawn from ``ranges`` with ``rng`` (a NumPy Generator); the rest as ``VehicleParams()``.
+    Roll and pitch inertia scale with the mass as in the default car; stiffness gives the drawn angle
+    per g, damping the ratio ``DAMPING_RATIO``."""
+    import numpy as np
+
+    base = VehicleParams()
+    draw = {f.name: float(rng.uniform(*getattr(ranges, f.name))) for f in dataclasses.fields(ranges)}
+    m, wheelbase = draw["mass_kg"], draw["wheelbase_m"]
+    roll_arm, pitch_arm = draw["roll_arm_m"], draw["roll_arm_m"] + 0.1
+    roll_inertia, pitch_inertia = base.roll_inertia_kg_m2 / base.mass_kg * m, base.pitch_inertia_kg_m2 / base.mass_kg * m
+    roll_stiffness = float(m * GRAVITY_M_S2 * roll_arm / np.radians(draw["roll_deg_per_g"]))
+    pitch_stiffness = float(m * GRAVITY_M_S2 * pitch_arm / np.radians(draw["pitch_deg_per_g"]))
+    return base.replace(
+        mass_kg=m,
+        yaw_inertia_kg_m2=m * draw["yaw_radius_of_gyration_m"] ** 2,
+        cg_to_front_axle_m=draw["front_axle_share"] * wheelbase,
+        cg_to_rear_axle_m=(1.0 - draw["front_axle_share"]) * wheelbase,
+        friction_mu=draw["friction_mu"],
+        pacejka_b=draw["pacejka_b"],
+        max_drive_force_n=m * draw["launch_acc_m_s2"],
+        engine_power_w=draw["engine_power_w"],
+        drag_area_m2=draw["drag_area_m2"],
+        roll_inertia_kg_m2=roll_inertia,
+        roll_stiffness_nm_rad=roll_stiffness,
+        roll_damping_nms_rad=2.0 * DAMPING_RATIO * float(np.sqrt(roll_stiffness * roll_inertia)),
+        roll_arm_m=roll_arm,
+        pitch_inertia_kg_m2=pitch_inertia,
+        pitch_stiffness_nm_rad=pitch_stiffness,
+        pitch_damping_nms_rad=2.0 * DAMPING_RATIO * float(np.sqrt(pitch_stiffness * pitch_inertia)),
+        pitch_arm_m=pitch_arm,
+        head_from_cg_m=(base.head_from_cg_m[0], base.head_from_cg_m[1], draw["head_above_cg_m"]),
+    )
+
+
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class VehicleState:
