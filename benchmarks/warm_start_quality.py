@@ -31,8 +31,8 @@ def main() -> None:
     params, figures = warm_start.warm_start_params(env, config, seed=0, progress=True)
     network = warm_start._networks(env, config)
     policy = lambda obs: jnp.clip(warm_start._mean(network.policy_network.apply(params[0], params[1], obs), 6), -1, 1)  # noqa: E731
-    clone_j, _ = jax.jit(lambda r: objective_per_drive(env, policy, r))(jnp.asarray(test))
-    zero_j, _ = objective_per_drive(env, lambda obs: jnp.zeros(obs.shape[:-1] + (6,)), jnp.asarray(test))
+    clone_j, _, _ = jax.jit(lambda r: objective_per_drive(env, policy, r))(jnp.asarray(test))
+    zero_j, _, _ = objective_per_drive(env, lambda obs: jnp.zeros(obs.shape[:-1] + (6,)), jnp.asarray(test))
     teacher_j = warm_start.teacher_objective(env, test)(warm_start.load_teacher())
     print(json.dumps({"hidden": args.hidden, "noise": args.noise, "updates": args.updates, "wall_s": round(time.perf_counter() - start, 1),
                       "test_J_teacher": float(teacher_j.mean()), "test_J_clone": float(clone_j.mean()), "test_J_zero_motion": float(zero_j.mean()),

@@ -193,7 +193,8 @@ def wrap_for_training(env: Env, episode_length=None, action_repeat=1, randomizat
 def rollout_drives(env: MotionCueingEnv, policy, references):
     """Run a deterministic policy through whole drives (N, T, 6), all at once (vmap) and step by step (scan).
 
-    ``policy(obs (N, 42)) -> actions (N, 6)``. Returns felt cues (N, T, 6), joints (N, T, 6) and rewards (N, T).
+    ``policy(obs (N, 42)) -> actions (N, 6)``. Returns felt cues (N, T, 6), joints (N, T, 6), rewards (N, T)
+    and whether the cockpit was outside its envelope after each step (N, T) (the drive goes on regardless).
     """
     references = jnp.asarray(references)
     n = references.shape[0]
@@ -211,16 +212,17 @@ def rollout_drives(env: MotionCueingEnv, policy, references):
             lambda s, o, r: cueing.reward_terms(env.reward_weights, env.head_origin_m, s, o, r[:3], r[3:], jnp)
         )(platform, felt, ref)
         cues = jnp.concatenate([felt.specific_force_m_s2, felt.omega_rad_s], axis=-1)
-        return (platform, felt), (cues, platform.q_rad, sum(terms.values()))
+        return (platform, felt), (cues, platform.q_rad, sum(terms.values()), jax.vmap(env.left_envelope)(platform, felt))
 
-    _, (cues, q, reward) = jax.lax.scan(body, start, jnp.swapaxes(references, 0, 1))
-    return jnp.swapaxes(cues, 0, 1), jnp.swapaxes(q, 0, 1), jnp.swapaxes(reward, 0, 1)
+    _, outputs = jax.lax.scan(body, start, jnp.swapaxes(references, 0, 1))
+    return tuple(jnp.swapaxes(x, 0, 1) for x in outputs)
 
 
 def objective_per_drive(env: MotionCueingEnv, policy, references):
-    """J of a deterministic policy on each of the drives (N, T, 6), all at once: (N,) and the returns (N,)."""
+    """A deterministic policy on each of the drives (N, T, 6), all at once: J (N,), the returns (N,), and
+    whether the cockpit left its envelope on the drive (N,)."""
     from jaxmca import metrics
 
     references = jnp.asarray(references)
-    felt, _, reward = rollout_drives(env, policy, references)
-    return metrics.objective(references, felt, jnp), jnp.sum(reward, axis=1)
+    felt, _, reward, outside = rollout_drives(env, policy, references)
+    return metrics.objective(references, felt, jnp), jnp.sum(reward, axis=1), jnp.any(outside, axis=1)

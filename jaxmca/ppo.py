@@ -72,6 +72,9 @@ class PPOConfig:
     """Besides the whole training drives, demonstrations from the training env's own episodes (its
     windows, perturbed starts and envelope exits), ``warm_start_env_steps`` steps in each of
     ``num_envs`` envs (0: none)."""
+    bank_every: int = 1
+    """Model selection scores every ``bank_every``-th drive of the robustness bank (``datasets.SPLITS["bank"]``)
+    besides the test drive (0: the test drive alone)."""
     imitation_coef: float = 0.0
     """Weight of the imitation term added to PPO's loss (0: none): the squared distance of the policy's
     mean action from the ``warm_start`` teacher's action at the states PPO visits, per action entry in
@@ -136,7 +139,7 @@ class PPOConfig:
 
 _COUNT_FIELDS = ("num_timesteps", "num_envs", "unroll_length", "batch_size", "num_minibatches", "num_updates_per_batch", "num_evals", "window_steps",
                  "warm_start_updates", "warm_start_batch")
-_NONNEGATIVE_COUNTS = ("warm_start_env_steps",)
+_NONNEGATIVE_COUNTS = ("warm_start_env_steps", "bank_every")
 _NUMBER_RULES = {  # field: (the rule in words, the check)
     "learning_rate": ("> 0", lambda v: v > 0),
     "adaptive_kl": ("> 0 or null", lambda v: v > 0),
@@ -198,6 +201,7 @@ PRESETS["smoke"] = dict(
     value_hidden=(32, 32),
     num_evals=3,
     window_steps=200,
+    bank_every=15,
 )
 
 

@@ -1,11 +1,11 @@
 """The layout of a training run's folder, in one place (``training.run`` writes it, ``export`` reads it).
 
     config.json              RunConfig: PPO settings, reward weights, seed, data, robot, platform, preprocessing
-    metrics.jsonl            one line per evaluation: step, test J, test reward, wall time, steps/s
+    metrics.jsonl            one line per evaluation: step, test J and reward, bank J, selection J, envelope exits, wall time, steps/s
     training_metrics.jsonl   Brax's training metrics (episode returns, reward terms, PPO losses) per evaluation
     checkpoints/<step>       orbax checkpoints, one per evaluation, numbered by the global step
-    best.json                the evaluation with the lowest test J (how the paper picks its agent)
-    summary.json             best step, test J, total steps, wall time
+    best.json                the best evaluation by ``training.selection_key`` (exits, then test and bank J)
+    summary.json             the best evaluation's record, total steps, wall time
     policy.npz               the best checkpoint exported for ``jaxmca.deploy``
 """
 
@@ -108,7 +108,7 @@ def checkpoint_path(run_dir: str, step: int) -> str:
 
 
 def read_best(run_dir: str) -> dict | None:
-    """``{"step", "test_J"}`` of the best evaluation so far, or None."""
+    """The best evaluation's record so far (``step``, ``test_J``, ``selection_J``, ...), or None."""
     path = os.path.join(run_dir, BEST)
     if not os.path.exists(path):
         return None

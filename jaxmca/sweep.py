@@ -7,8 +7,9 @@
 The TOML config holds the search space (log-uniform ranges), the per-trial preset and budget, the
 training seeds, the sampler seed and the pruner; the command line overrides trials, workers, study,
 storage, preset, steps. Each trial trains an agent with its weights once per training seed
-(``jaxmca.training.run``, the same code path as training), reports the test J at every evaluation (so
-the pruner can stop bad trials early) and returns the mean over the seeds of the best test J. A
+(``jaxmca.training.run``, the same code path as training), reports the selection J (the test drive and
+the robustness bank, ``training.selection_key``) at every evaluation (so the pruner can stop bad trials
+early) and returns the mean over the seeds of the best checkpoint's selection J. A
 diverging trial (non-finite parameters) is recorded as failed with the reason; the study goes on.
 
 Storage: an SQLite file in the sweep folder by default, any Optuna RDB URL (``--storage``: PostgreSQL,
@@ -62,7 +63,7 @@ class SweepConfig:
     ``search_space`` maps a reward weight (``f``, ``omega``, ``r``) or a numeric PPOConfig field to a
     log-uniform ``(low, high)`` range; ``training`` holds PPOConfig overrides of ``preset`` (the per-trial
     budget, e.g. ``num_timesteps``). ``seed`` seeds the workers' TPE samplers (see ``sampler_seed``).
-    Each trial trains once per entry of ``training_seeds`` and scores the mean of their best test J
+    Each trial trains once per entry of ``training_seeds`` and scores the mean of their best checkpoints' selection J
     (PPO on this task is seed-sensitive: one run may find washout where another drifts into the limits). ``pruner`` is ``{"kind": "median" | "hyperband" | "none", ...its options}``.
     """
 
@@ -204,10 +205,10 @@ def objective(trial, config: SweepConfig, out_dir: str) -> float:
     except ValueError as e:  # a sampled PPO config that is invalid
         fail(e)
 
-    def report(run_index, step, test_j):
-        trial.report(test_j, run_index * ppo_config.num_timesteps + step)  # the seeds' runs, one after another
+    def report(run_index, step, selection_j):
+        trial.report(selection_j, run_index * ppo_config.num_timesteps + step)  # the seeds' runs, one after another
         if trial.should_prune():
-            raise optuna.TrialPruned(f"test J {test_j:.3f} at step {step} of training seed {config.training_seeds[run_index]}")
+            raise optuna.TrialPruned(f"selection J {selection_j:.3f} at step {step} of training seed {config.training_seeds[run_index]}")
 
     trial_dir = os.path.join(out_dir, "trials", f"{trial.number:04d}")
     trial.set_user_attr("run_dir", trial_dir)
@@ -218,8 +219,8 @@ def objective(trial, config: SweepConfig, out_dir: str) -> float:
                                 on_evaluation=functools.partial(report, run_index))
         except FloatingPointError as e:  # diverged
             fail(e)
-        best_js.append(float(summary["test_J"]))
-        trial.set_user_attr("test_J_per_seed", best_js)
+        best_js.append(float(summary["selection_J"]))
+        trial.set_user_attr("selection_J_per_seed", best_js)
     return float(np.mean(best_js))
 
 
@@ -277,15 +278,15 @@ def write_results(config: SweepConfig, out_dir: str) -> dict:
 
     study = open_study(config, out_dir)
     best = study.best_trial
-    result = {"trial": best.number, "test_J": best.value, "params": best.params,
+    result = {"trial": best.number, "selection_J": best.value, "params": best.params,
               "reward_weights": dataclasses.asdict(reward_weights(best.params))}
     write_json(os.path.join(out_dir, "best_reward_weights.json"), result)
     names = list(config.search_space)
-    lines = ["| trial | state | test J | " + " | ".join(names) + " | note |", "|---" * (len(names) + 4) + "|"]
+    lines = ["| trial | state | selection J | " + " | ".join(names) + " | note |", "|---" * (len(names) + 4) + "|"]
     for t in study.trials:
         value = "" if t.value is None or not math.isfinite(t.value) else f"{t.value:.3f}"
         params = " | ".join(f"{t.params[n]:.3g}" if n in t.params else "" for n in names)
-        per_seed = t.user_attrs.get("test_J_per_seed", [])
+        per_seed = t.user_attrs.get("selection_J_per_seed", [])
         note = t.user_attrs.get("fail_reason", "") or (f"per seed: {', '.join(f'{j:.3f}' for j in per_seed)}" if len(per_seed) > 1 else "")
         lines.append(f"| {t.number} | {t.state.name} | {value} | {params} | {note} |")
     write_text(os.path.join(out_dir, "trials.md"), "\n".join(lines) + "\n")
@@ -314,7 +315,7 @@ def write_best_validation(best, path: str) -> None:
     if not policies:
         return
     logs = evaluate.drives(None)
-    sections = [f"# Trial {best.number} (mean best test J {best.value:.3f}) on the validation drives\n"]
+    sections = [f"# Trial {best.number} (mean best selection J {best.value:.3f}) on the validation drives\n"]
     for policy in policies:
         rows = evaluate.evaluate(NumpyMCA.load(policy), logs)
         better = sum(r["J"] < r["J_zero_motion"] for r in rows)

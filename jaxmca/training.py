@@ -55,6 +55,13 @@ def parameters_finite(params) -> bool:
     return all(bool(np.isfinite(np.asarray(leaf)).all()) for leaf in jax.tree_util.tree_leaves(params))
 
 
+def selection_key(scores: dict) -> tuple:
+    """How checkpoints are ranked (lower is better): first the number of whole drives (test and bank)
+    on which the cockpit left its envelope, then ``selection_J``, the mean of the test drive's J and the
+    bank's mean J. A record without them (a run from before the bank) ranks by its test J alone."""
+    return scores.get("envelope_exits", 0), scores.get("selection_J", scores["test_J"])
+
+
 def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, data_dir: str | None = None,
         resume: bool = False, progress: bool = True, on_evaluation=None, robot: Robot | None = None,
         platform_config: PlatformConfig | None = None, preprocessing: ReferencePreprocessing | None = None) -> dict:
@@ -63,7 +70,7 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
     ``robot``, ``platform_config``, ``preprocessing``: the platform and the reference pre-processing
     (defaults: ``kr500()``, ``PlatformConfig()``, ``ReferencePreprocessing()``), recorded in the run's
     config so that export rebuilds the same MCA. With ``resume`` everything comes from the run's config.
-    ``on_evaluation(step, test_J)`` is called after every evaluation (the sweep reports to Optuna there;
+    ``on_evaluation(step, selection_J)`` is called after every evaluation (the sweep reports to Optuna there;
     an exception it raises, such as ``optuna.TrialPruned``, ends the run).
     """
     import jax
@@ -100,22 +107,34 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
     remaining = max(config.num_timesteps - done_steps, 1)
     bar = tqdm(total=config.num_timesteps, initial=done_steps, unit="step", disable=not progress, dynamic_ncols=True)
     clock = {"start": time.perf_counter(), "last_step": done_steps, "last_time": time.perf_counter()}
-    best = (run_folder.read_best(run_dir) if resume else None) or {"step": None, "test_J": float("inf")}
+    bank_refs = datasets.bank_array(run_config.data_dir, seed, run_config.preprocessing, config.bank_every) if config.bank_every else None
+    nothing_yet = {"step": None, "test_J": float("inf"), "selection_J": float("inf"), "envelope_exits": float("inf")}  # ranks last
+    best = (run_folder.read_best(run_dir) if resume else None) or nothing_yet
     ckpt_config = brax_checkpoint.network_config(env.observation_size, env.action_size, True, ppo.network_factory(config))
     compiled = {}
 
-    def evaluate(make_policy, params):
-        """Mean test J and test return of the deterministic policy over the whole test drive(s)."""
-        if "rollout" not in compiled:  # make_policy is the same function at every evaluation
+    def evaluate(make_policy, params) -> dict:
+        """The deterministic policy over whole drives: the test drive(s) and the bank (``selection_key``)."""
+        if "scores" not in compiled:  # make_policy is the same function at every evaluation
 
-            def test_rollout(p, refs):
+            def scores(p, refs):
                 policy = make_policy(p, deterministic=True)
-                j, returns = objective_per_drive(env, lambda obs: policy(obs, jax.random.PRNGKey(0))[0], refs)
-                return jnp.mean(j), jnp.mean(returns)
+                return objective_per_drive(env, lambda obs: policy(obs, jax.random.PRNGKey(0))[0], refs)
 
-            compiled["rollout"] = jax.jit(test_rollout)
-        test_j, test_reward = compiled["rollout"](params, jnp.asarray(test_refs))
-        return float(test_j), float(test_reward)
+            compiled["scores"] = jax.jit(scores)
+            if bank_refs is not None:
+                zero = lambda obs: jnp.zeros(obs.shape[:-1] + (env.action_size,))  # noqa: E731
+                compiled["bank_zero_J"] = np.asarray(jax.jit(lambda r: objective_per_drive(env, zero, r)[0])(jnp.asarray(bank_refs)))
+        test_j, test_return, test_exit = (np.asarray(x) for x in compiled["scores"](params, jnp.asarray(test_refs)))
+        record = {"test_J": float(test_j.mean()), "test_reward": float(test_return.mean())}
+        exits, selection = int(test_exit.sum()), [record["test_J"]]
+        if bank_refs is not None:
+            bank_j, _, bank_exit = (np.asarray(x) for x in compiled["scores"](params, jnp.asarray(bank_refs)))
+            record |= {"bank_J": float(bank_j.mean()), "bank_worst_ratio": float(np.max(bank_j / compiled["bank_zero_J"])),
+                       "bank_beats_zero": int(np.sum(bank_j < compiled["bank_zero_J"])), "bank_drives": len(bank_j)}
+            exits += int(bank_exit.sum())
+            selection.append(record["bank_J"])
+        return record | {"selection_J": float(np.mean(selection)), "envelope_exits": exits}
 
     def policy_params_fn(step, make_policy, params):
         global_step = done_steps + int(step)
@@ -123,20 +142,22 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
             return  # the restored checkpoint was evaluated and saved by the run that wrote it
         if not parameters_finite(params):  # checked here: the platform brakes on NaN actions, so test J stays finite
             raise FloatingPointError(f"training diverged: non-finite network or normaliser parameters at step {global_step}")
-        test_j, test_reward = evaluate(make_policy, params)
+        scores = evaluate(make_policy, params)
         brax_checkpoint.save(os.path.join(run_dir, run_folder.CHECKPOINTS), global_step, params, ckpt_config)
         now = time.perf_counter()
         sps = (global_step - clock["last_step"]) / max(now - clock["last_time"], 1e-9)
         clock.update(last_step=global_step, last_time=now)
-        record = {"step": global_step, "test_J": test_j, "test_reward": test_reward, "wall_s": round(now - clock["start"], 2), "steps_per_s": round(sps, 1)}
+        record = {"step": global_step} | scores | {"wall_s": round(now - clock["start"], 2), "steps_per_s": round(sps, 1)}
         run_folder.append_record(run_dir, run_folder.METRICS, record)
-        if test_j < best["test_J"]:
-            best.update(step=global_step, test_J=test_j)
+        if selection_key(scores) < selection_key(best):
+            best.clear()
+            best.update({"step": global_step} | scores | {"wall_s": record["wall_s"]})
             run_folder.write_best(run_dir, best)
         bar.update(global_step - bar.n)
-        bar.set_postfix(sps=f"{sps:,.0f}", test_J=f"{test_j:.3f}", test_reward=f"{test_reward:.0f}", best_J=f"{best['test_J']:.3f}")
+        bar.set_postfix(sps=f"{sps:,.0f}", test_J=f"{scores['test_J']:.3f}", selection_J=f"{scores['selection_J']:.3f}",
+                        exits=scores["envelope_exits"], best=f"{selection_key(best)[1]:.3f}")
         if on_evaluation is not None:
-            on_evaluation(global_step, test_j)
+            on_evaluation(global_step, scores["selection_J"])
 
     def progress_fn(step, training_metrics):
         """Brax's training metrics (episode returns and reward terms; PPO's losses, KL, learning rate), one line per evaluation."""

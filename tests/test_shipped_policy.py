@@ -44,7 +44,7 @@ def test_numpy_mca_and_jax_env_agree_on_the_shipped_policy(mca, drives):
 
     refs = drives[0].cues[None, :1000]
     env = MotionCueingEnv(np.concatenate([refs] * 2, axis=1), window_steps=50)
-    _, q_jax, _ = jax.jit(lambda r: rollout_drives(env, jax_policy, r))(jnp.asarray(refs))
+    _, q_jax, _, _ = jax.jit(lambda r: rollout_drives(env, jax_policy, r))(jnp.asarray(refs))
     q_np, _ = mca.run_drive(refs[0, :, :3], refs[0, :, 3:])
     assert np.abs(np.asarray(q_jax[0]) - q_np).max() <= 1e-4
     assert np.ptp(q_np, axis=0).max() > 0.01

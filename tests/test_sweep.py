@@ -73,7 +73,7 @@ def test_search_space_may_hold_ppo_knobs(tmp_path, monkeypatch):
     def fake_run(run_dir, config, weights, seed, **kwargs):
         seen.update(config=config, weights=weights)
         seen.setdefault("seeds", []).append(seed)
-        return {"test_J": float(seed)}
+        return {"selection_J": float(seed)}
 
     monkeypatch.setattr(training, "run", fake_run)
     config = sweep.SweepConfig(preset="smoke", training={"num_timesteps": 1234}, training_seeds=[3, 8],
@@ -196,7 +196,7 @@ def test_smoke_sweep_with_two_workers_on_postgresql(tmp_path, postgres_url):
     assert [t.state for t in trials] == [optuna.trial.TrialState.COMPLETE] * 4
     assert len({tuple(sorted(t.params.items())) for t in trials}) == 4
     best = json.loads((tmp_path / "pg" / "best_reward_weights.json").read_text())
-    assert best["test_J"] == min(t.value for t in trials)
+    assert best["selection_J"] == min(t.value for t in trials)
 
 
 def test_a_diverging_trial_is_recorded_as_failed_and_the_study_goes_on(tmp_path, monkeypatch):
@@ -208,7 +208,7 @@ def test_a_diverging_trial_is_recorded_as_failed_and_the_study_goes_on(tmp_path,
         calls.append(run_dir)
         if len(calls) == 1:
             raise FloatingPointError("training diverged: non-finite network or normaliser parameters at step 3072")
-        return {"test_J": 1.0}
+        return {"selection_J": 1.0}
 
     monkeypatch.setattr(training, "run", run_diverging_first)
     config = sweep.SweepConfig(study_name="diverging", trials=2, preset="smoke", training_seeds=[0]).checked()

@@ -54,12 +54,15 @@ def test_zero_policy_holds_still_and_scores_the_zero_motion_j(validation_refs):
 
     env = MotionCueingEnv(validation_refs, window_steps=50)
     zero = lambda obs: jnp.zeros((obs.shape[0], 6))  # noqa: E731
-    felt, q, _ = rollout_drives(env, zero, validation_refs[:2, :500])
+    felt, q, _, _ = rollout_drives(env, zero, validation_refs[:2, :500])
     np.testing.assert_allclose(np.asarray(q), np.broadcast_to(env.robot.q_neutral_rad, q.shape), atol=1e-12)
     np.testing.assert_allclose(np.asarray(felt)[..., :3], np.broadcast_to([0, 0, 9.81], felt[..., :3].shape), atol=1e-9)
-    j, _ = objective_per_drive(env, zero, validation_refs)  # all 15 validation drives at once
+    j, _, exited = objective_per_drive(env, zero, validation_refs)  # all 15 validation drives at once
     expected = [float(metrics.objective(r, zero_motion(r))) for r in validation_refs]
     np.testing.assert_allclose(np.asarray(j), expected, atol=1e-6)
+    assert not np.any(exited)  # holding still never leaves the envelope
+    _, _, _, outside = rollout_drives(env, lambda obs: jnp.ones((obs.shape[0], 6)), validation_refs[:2, :800])
+    assert np.all(np.asarray(outside)[:, -1]) and not np.any(np.asarray(outside)[:, 0])  # full jerk for 9.6 s: out
 
 
 def train_cmd(out, *extra):
@@ -78,8 +81,9 @@ def test_smoke_training_writes_run_folder_and_policy(smoke_run):
     assert summary["total_steps"] >= 6144
     records = [json.loads(line) for line in (smoke_run / "metrics.jsonl").read_text().splitlines()]
     assert [r["step"] for r in records] == sorted({r["step"] for r in records}) and len(records) >= 3
-    assert all(np.isfinite(r["test_J"]) for r in records)
-    assert summary["test_J"] == min(r["test_J"] for r in records)
+    assert all(np.isfinite(r["test_J"]) and np.isfinite(r["bank_J"]) for r in records)
+    assert all(r["bank_drives"] == 3 and r["selection_J"] == pytest.approx((r["test_J"] + r["bank_J"]) / 2) for r in records)
+    assert (summary["envelope_exits"], summary["selection_J"]) == min((r["envelope_exits"], r["selection_J"]) for r in records)
     mca = NumpyMCA.load(smoke_run / "policy.npz")
     assert mca.metadata["step"] == summary["step"]
 
@@ -98,7 +102,7 @@ def test_numpy_mca_matches_the_jax_policy_rollout(smoke_run, validation_refs):
     policy = brax_checkpoint.load_policy(run_folder.checkpoint_path(str(smoke_run), step), ppo.network_factory(config.ppo))
     refs = validation_refs[:1, :200]
     env = MotionCueingEnv(validation_refs, window_steps=50)
-    _, q_jax, _ = rollout_drives(env, lambda obs: policy(obs, jax.random.PRNGKey(0))[0], refs)
+    _, q_jax, _, _ = rollout_drives(env, lambda obs: policy(obs, jax.random.PRNGKey(0))[0], refs)
     mca = NumpyMCA.load(smoke_run / "policy.npz")
     q_np, _ = mca.run_drive(refs[0, :, :3], refs[0, :, 3:])
     assert np.abs(np.asarray(q_jax[0]) - q_np).max() <= 1e-4
@@ -318,3 +322,14 @@ def test_windows_of_whole_drive_length_and_perturbed_starts_occur(validation_ref
     assert margin.min() > 0.3  # inside the envelope, with room
     with pytest.raises(ValueError, match="min_window_steps"):
         MotionCueingEnv(validation_refs, window_steps=100, min_window_steps=200)
+
+
+def test_checkpoints_rank_by_envelope_exits_then_selection_j():
+    from jaxmca.training import selection_key
+
+    safe_worse = {"test_J": 3.0, "selection_J": 3.0, "envelope_exits": 0}
+    unsafe_better = {"test_J": 1.0, "selection_J": 1.0, "envelope_exits": 2}
+    safe_better = {"test_J": 2.5, "selection_J": 2.0, "envelope_exits": 0}
+    assert sorted([unsafe_better, safe_worse, safe_better], key=selection_key) == [safe_better, safe_worse, unsafe_better]
+    assert selection_key({"step": 5, "test_J": 4.0}) == (0, 4.0)  # a best.json from before the bank
+

@@ -46,9 +46,9 @@ def test_the_clone_acts_and_drives_like_its_teacher(drives):
     assert figures["action_mse_after"] < 0.05 * figures["action_variance"]
     network = warm_start._networks(env, config)
     policy = lambda obs: jnp.clip(warm_start._mean(network.policy_network.apply(params[0], params[1], obs), 6), -1, 1)  # noqa: E731
-    clone_j, _ = jax.jit(lambda r: objective_per_drive(env, policy, r))(jnp.asarray(test))
+    clone_j, _, _ = jax.jit(lambda r: objective_per_drive(env, policy, r))(jnp.asarray(test))
     teacher_j = warm_start.teacher_objective(env, test)(teacher)
-    zero_j, _ = objective_per_drive(env, lambda obs: jnp.zeros(obs.shape[:-1] + (6,)), jnp.asarray(test))
+    zero_j, _, _ = objective_per_drive(env, lambda obs: jnp.zeros(obs.shape[:-1] + (6,)), jnp.asarray(test))
     demo = warm_start.demonstrations(env, teacher, test)
     assert np.allclose(metrics.objective(test, demo.felt, np), teacher_j, atol=1e-4)
     assert np.all(np.abs(np.asarray(clone_j) - teacher_j) < 0.5), (clone_j, teacher_j)

@@ -88,17 +88,20 @@ def split_vehicles(split: str, seed: int = 0) -> list:
             for spec, s in zip(SPLITS[split], drive_seeds(split, seed))]
 
 
-def simulate_split(split: str, seed: int = 0, params=None) -> list[CueLog]:
+def simulate_split(split: str, seed: int = 0, params=None, every: int = 1) -> list[CueLog]:
     """Generate one split's drives (vmapped vehicle simulation) as logs on the 12 ms grid. ``params``:
-    one car for every drive (default: each drive's own, ``split_vehicles``)."""
+    one car for every drive (default: each drive's own, ``split_vehicles``); ``every``: only every
+    ``every``-th drive of the split."""
     import jax
     import jax.numpy as jnp
 
     from jaxmca.reference.vehicle import DriverTargets, VehicleParams, simulate
 
-    specs = SPLITS[split]
-    targets, kinds = zip(*(scenarios.drive(s, spec.duration_s, spec.kinds, ranges=spec.ranges) for spec, s in zip(specs, drive_seeds(split, seed))))
-    cars = [params] * len(specs) if params is not None else split_vehicles(split, seed)
+    chosen = range(0, len(SPLITS[split]), every)
+    specs = [SPLITS[split][i] for i in chosen]
+    seeds = [drive_seeds(split, seed)[i] for i in chosen]
+    targets, kinds = zip(*(scenarios.drive(s, spec.duration_s, spec.kinds, ranges=spec.ranges) for spec, s in zip(specs, seeds)))
+    cars = [params] * len(specs) if params is not None else [split_vehicles(split, seed)[i] for i in chosen]
     logs = []
     for length in sorted({len(k) for k in kinds}):
         idx = [i for i, k in enumerate(kinds) if len(k) == length]
@@ -170,3 +173,16 @@ def split_arrays(data_dir: str | None, seed: int, preprocessing: ReferencePrepro
         train, test = load_split(data_dir, "train", preprocessing), load_split(data_dir, "test", preprocessing)
     stack = lambda logs: np.stack([log.cues[: min(len(x) for x in logs)] for log in logs])  # noqa: E731
     return stack(train), stack(test)
+
+
+def bank_array(data_dir: str | None, seed: int, preprocessing: ReferencePreprocessing = ReferencePreprocessing(), every: int = 1) -> np.ndarray:
+    """Every ``every``-th drive of the robustness bank (45 drives), cues (N, T, 6), pre-processed: from
+    ``data_dir/bank`` when ``generate`` wrote one there, else generated in memory from ``seed`` (the bank
+    does not depend on the training data)."""
+    folder = None if data_dir is None else os.path.join(data_dir, "bank")
+    if folder and os.path.isdir(folder):
+        logs = load_split(data_dir, "bank", preprocessing)[::every]
+    else:
+        logs = [preprocessing.apply(log) for log in simulate_split("bank", seed, every=every)]
+    return np.stack([log.cues[: min(len(x) for x in logs)] for log in logs])
+
