@@ -69,3 +69,15 @@ def scales(envelope: CockpitEnvelope) -> np.ndarray:
 def margin(envelope: CockpitEnvelope, head_origin_m, head_rot0, head_pos_m, head_rot, f_m_s2, xp=np):
     """The smallest relative margin (...,): 1 at neutral and at rest, 0 on the edge, negative outside."""
     return xp.min(margins(envelope, head_origin_m, head_rot0, head_pos_m, head_rot, f_m_s2, xp) / scales(envelope), axis=-1)
+
+
+def run_check(robot, q_rad, felt, cockpit: CockpitEnvelope = CockpitEnvelope()) -> dict:
+    """Over a run of joint positions (T, 6) and felt cues (T, 6) (NumPy): the steps outside the cockpit
+    envelope and the smallest relative ``margin``."""
+    from jaxmca import kinematics
+
+    pos, rot = kinematics.head_pose(robot, q_rad)
+    pos0, rot0 = kinematics.head_pose(robot, robot.q_neutral_rad)
+    m = margin(cockpit, pos0, rot0, pos, rot, felt[:, :3])
+    return {"envelope_exits": int(np.sum(m < 0.0)), "envelope_margin_min": float(m.min())}
+

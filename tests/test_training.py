@@ -229,11 +229,20 @@ def test_readme_main_chain_export_then_evaluate(smoke_run, tmp_path):
     logs = [prep.apply(resample(read_csv(path))) for path in sorted((data / "validation").iterdir())] + [real_drive(prep)]
     assert [r["drive"] for r in rows] == [log.name for log in logs]
     for row, log in zip(rows, logs):
-        assert np.isfinite(row["J"]) and row["supervised_steps"] == 0
+        assert np.isfinite(row["J"]) and row["supervised_steps"] == 0 and row["envelope_exits"] >= 0
         assert row["J_zero_motion"] == pytest.approx(float(metrics.objective(log.cues, zero_motion(log.cues))))
         assert (out / log.name.replace(".csv", ".png")).stat().st_size > 5_000
         assert f"| {row['drive']} | {row['J']:.3f} |" in result.stdout
-    assert evaluate.table(rows).count("\n") == len(rows) + 1
+    assert evaluate.table(rows).count("\n") == len(rows) + 3
+    exited = sum(r["envelope_exits"] > 0 for r in rows)
+    assert f"the cockpit left its envelope on {exited}." in result.stdout
+
+
+def test_evaluate_adds_the_robustness_bank_after_the_validation_drives():
+    from jaxmca.validation import evaluate
+
+    names = [log.name for log in evaluate.drives(None, bank=True)]
+    assert len(names) == 15 + 1 + 45 and names[16] == "bank/normal_0.csv" and names[-1] == "bank/mixed_4.csv"
 
 
 def test_observation_matches_its_declared_layout(rng):

@@ -1,19 +1,21 @@
 """Evaluate a deployed policy (``.npz``) on the validation drives and the real comma2k19 drive.
 
-    python -m jaxmca.evaluate policies/kr500.npz [--data data/generated] [--out results/]
+    python -m jaxmca.evaluate policies/kr500.npz [--data data/generated] [--bank] [--supervisor] [--out results/]
 
 Runs the NumPy MCA (the deployment path) through each drive from rest and prints a Markdown table of
 the objective J per drive, next to the zero-motion MCA (the platform held at the neutral pose, so the
-driver feels (0, 0, 9.81) and no rotation). With --out, writes ``evaluation.json`` and one PNG per drive
-(felt against reference cues).
+driver feels (0, 0, 9.81) and no rotation), with the steps outside the cockpit envelope and those the
+supervisor took. ``--bank`` adds the robustness bank's 45 drives. With --out, writes
+``evaluation.json`` and one PNG per drive (felt against reference cues).
 """
 
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import os
 
-from jaxmca import metrics
+from jaxmca import envelope, metrics
 from jaxmca.baselines.zero_motion import zero_motion
 from jaxmca.deploy import NumpyMCA, PolicyFileError, Supervisor, run_loop
 from jaxmca.files import write_json
@@ -23,13 +25,18 @@ from jaxmca.reference.plots import plot_cues
 from jaxmca.reference.preprocessing import ReferencePreprocessing
 
 
-def drives(data_dir: str | None, seed: int = 0, preprocessing: ReferencePreprocessing = ReferencePreprocessing()) -> list[CueLog]:
-    """The validation drives (generated in memory without a folder) and the real drive, pre-processed."""
-    if data_dir is None:
-        validation = [preprocessing.apply(log) for log in simulate_split("validation", seed)]
-    else:
-        validation = load_split(data_dir, "validation", preprocessing)
-    return validation + [real_drive(preprocessing)]
+def drives(data_dir: str | None, seed: int = 0, preprocessing: ReferencePreprocessing = ReferencePreprocessing(), bank: bool = False) -> list[CueLog]:
+    """The validation drives (generated in memory without a folder) and the real drive, pre-processed;
+    with ``bank``, the robustness bank's drives after them (named ``bank/<drive>``)."""
+    splits = ["validation"] + (["bank"] if bank else [])
+    logs = {}
+    for split in splits:
+        if data_dir is None or not os.path.isdir(os.path.join(data_dir, split)):
+            logs[split] = [preprocessing.apply(log) for log in simulate_split(split, seed)]
+        else:
+            logs[split] = load_split(data_dir, split, preprocessing)
+    named = [dataclasses.replace(log, name=f"bank/{log.name}") for log in logs.get("bank", [])]
+    return logs["validation"] + [real_drive(preprocessing)] + named
 
 
 def evaluate(mca: NumpyMCA, logs: list[CueLog], out_dir: str | None = None, progress: bool = False) -> list[dict]:
@@ -42,17 +49,22 @@ def evaluate(mca: NumpyMCA, logs: list[CueLog], out_dir: str | None = None, prog
         report = run_loop(mca, ref[:, :3], ref[:, 3:])
         felt = report.felt
         row = {"drive": log.name, "J": float(metrics.objective(ref, felt)), "J_zero_motion": float(metrics.objective(ref, zero_motion(ref))),
-               "supervised_steps": int(report.supervised.sum())}
+               "supervised_steps": int(report.supervised.sum())} | envelope.run_check(mca.robot, report.q_rad, felt)
         rows.append(row)
         if out_dir is not None:
-            plot_cues(CueLog(log.time_s, felt[:, :3], felt[:, 3:], name="MCA"), os.path.join(out_dir, log.name.replace(".csv", ".png")), reference=log)
+            plot_cues(CueLog(log.time_s, felt[:, :3], felt[:, 3:], name="MCA"), os.path.join(out_dir, log.name.replace("/", "_").replace(".csv", ".png")),
+                      reference=log)
     return rows
 
 
 def table(rows: list[dict]) -> str:
-    lines = ["| drive | J (policy) | J (zero motion) | better | steps the supervisor took |", "|---|---|---|---|---|"]
+    lines = ["| drive | J (policy) | J (zero motion) | better | steps outside the envelope | steps the supervisor took |", "|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['drive']} | {r['J']:.3f} | {r['J_zero_motion']:.3f} | {'yes' if r['J'] < r['J_zero_motion'] else 'no'} | {r['supervised_steps']} |")
+        lines.append(f"| {r['drive']} | {r['J']:.3f} | {r['J_zero_motion']:.3f} | {'yes' if r['J'] < r['J_zero_motion'] else 'no'} | {r['envelope_exits']} | "
+                     f"{r['supervised_steps']} |")
+    better = sum(r["J"] < r["J_zero_motion"] for r in rows)
+    lines.append(f"\nBetter than zero motion on {better} of {len(rows)} drives; the cockpit left its envelope on "
+                 f"{sum(r['envelope_exits'] > 0 for r in rows)}.")
     return "\n".join(lines)
 
 
@@ -62,6 +74,7 @@ def main(argv=None) -> int:
     parser.add_argument("--data", default=None, help="folder written by `python -m jaxmca.reference generate` (default: generate)")
     parser.add_argument("--out", default=None, help="folder for evaluation.json and plots")
     parser.add_argument("--supervisor", action="store_true", help="with the supervisor (jaxmca.deploy.supervisor); default off: the policy alone")
+    parser.add_argument("--bank", action="store_true", help="also the robustness bank's 45 drives (from --data/bank, else generated)")
     args = parser.parse_args(argv)
     try:
         mca = NumpyMCA.load(args.policy)
@@ -69,7 +82,7 @@ def main(argv=None) -> int:
         parser.error(str(e))
     if args.supervisor:
         mca.supervisor = Supervisor(mca.robot, mca.config)
-    rows = evaluate(mca, drives(args.data, preprocessing=mca.preprocessing), args.out, progress=True)
+    rows = evaluate(mca, drives(args.data, preprocessing=mca.preprocessing, bank=args.bank), args.out, progress=True)
     print(table(rows))
     if args.out is not None:
         write_json(os.path.join(args.out, "evaluation.json"), rows)

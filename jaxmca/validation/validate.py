@@ -37,7 +37,6 @@ from jaxmca.baselines.nmpc import SOLVERS, NMPCConfig
 from jaxmca.baselines.washout import WashoutMCA
 from jaxmca.baselines.zero_motion import ZeroMotionMCA
 from jaxmca.deploy import NumpyMCA, PolicyFileError, Supervisor, run_loop
-from jaxmca.envelope import CockpitEnvelope
 from jaxmca.files import git_revision, write_json, write_text
 from jaxmca.reference.cuelog import CUE_COLUMNS, LogError, read_csv, resample
 from jaxmca.reference.datasets import real_drive, simulate_split
@@ -53,12 +52,15 @@ CHOICES = ("drl", "cw", "nmpc", "zero")
 
 
 def load_drives(sources: list[str], preprocessing: ReferencePreprocessing, seed: int = 0):
-    """Drives from ``validation`` (the generated validation split, plus the real comma2k19 minute), a
-    folder of CSV logs or CSV files, on the 12 ms grid and pre-processed."""
+    """Drives from ``validation`` (the generated validation split, plus the real comma2k19 minute),
+    ``bank`` (the generated robustness bank), a folder of CSV logs or CSV files, on the 12 ms grid and
+    pre-processed."""
     logs = []
     for source in sources:
         if source == "validation":
             logs += [preprocessing.apply(log) for log in simulate_split("validation", seed)] + [real_drive(preprocessing)]
+        elif source == "bank":
+            logs += [preprocessing.apply(log) for log in simulate_split("bank", seed)]
         elif os.path.isdir(source):
             names = sorted(n for n in os.listdir(source) if n.endswith(".csv"))
             if not names:
@@ -105,14 +107,6 @@ def replies_mcas(paths: list[str], logs, robot, config) -> list:
     return playbacks
 
 
-def envelope_check(robot, q_rad, felt, cockpit: CockpitEnvelope = CockpitEnvelope()) -> dict:
-    """Steps outside the cockpit envelope and the smallest relative margin over a run."""
-    pos, rot = kinematics.head_pose(robot, q_rad)
-    pos0, rot0 = kinematics.head_pose(robot, robot.q_neutral_rad)
-    m = envelope.margin(cockpit, pos0, rot0, pos, rot, felt[:, :3])
-    return {"envelope_exits": int(np.sum(m < 0.0)), "envelope_margin_min": float(m.min())}
-
-
 def score(ref, felt) -> dict:
     rmse, pcc = metrics.objective_terms(ref, felt)
     return {
@@ -151,7 +145,7 @@ def validate(mcas: dict, logs, out_dir: str | None = None, progress: bool = True
                     bar.update()
                 runs[name] = report
                 timing[name].append(report.step_ms if getattr(mca, "compute_ms", None) is None else mca.compute_ms[~np.isnan(mca.compute_ms)])
-                row["mca"][name] = score(log.cues, report.felt) | envelope_check(mca.robot, report.q_rad, report.felt) | {"supervised_steps": int(report.supervised.sum())}
+                row["mca"][name] = score(log.cues, report.felt) | envelope.run_check(mca.robot, report.q_rad, report.felt) | {"supervised_steps": int(report.supervised.sum())}
                 if isinstance(mca, CommandPlayback):
                     row["mca"][name]["lost_replies"] = mca.lost
                 if solves is not None:
@@ -306,7 +300,7 @@ def main(argv=None) -> int:
     parser.add_argument("--mca", default="drl,cw,zero", help="comma-separated: drl, cw, nmpc, zero (default drl,cw,zero)")
     parser.add_argument("--policy", default=None, help="policy file for drl (default: policies/kr500.npz)")
     parser.add_argument("--cw-params", default=None, help="tuned-washout JSON (default: the shipped one)")
-    parser.add_argument("--data", nargs="+", default=["validation"], help="'validation', folders of CSV logs, or CSV files")
+    parser.add_argument("--data", nargs="+", default=["validation"], help="'validation', 'bank' (the robustness bank), folders of CSV logs, or CSV files")
     parser.add_argument("--supervisor", action="store_true", help="every MCA with the supervisor (jaxmca.deploy.supervisor); default off: the MCAs alone")
     parser.add_argument("--replies", nargs="+", default=None,
                         help="replies CSVs of python -m jaxmca.serve.replay, one per drive of --data in order: scored as the MCA 'replies'")
