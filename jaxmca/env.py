@@ -62,9 +62,12 @@ class MotionCueingEnv(Env):
         cockpit: CockpitEnvelope | None = CockpitEnvelope(),
         perturbed_start_fraction: float = 0.0,
         perturbed_start_rad: float = 0.08,
+        interface_dtype=jnp.float32,
     ):
         """``references``: (drives, T, 6) cues on the 12 ms grid (f in m/s^2, then omega in rad/s).
-        ``cockpit``: the envelope whose exit ends an episode (None: only windows end episodes)."""
+        ``cockpit``: the envelope whose exit ends an episode (None: only windows end episodes).
+        ``interface_dtype``: of what the learner sees (observation, reward, done, metrics); the platform
+        runs at JAX's default precision (float64 under ``jax_enable_x64``, as training runs it)."""
         references = np.asarray(references, dtype=np.float32)
         if references.ndim != 3 or references.shape[2] != 6:
             raise ValueError(f"references: expected shape (drives, T, 6), got {references.shape}")
@@ -73,6 +76,7 @@ class MotionCueingEnv(Env):
         if not np.all(np.isfinite(references)):
             raise ValueError("references: contain NaN or inf")
         self.references = jnp.asarray(references)
+        self.interface_dtype = interface_dtype
         self.robot = kr500() if robot is None else robot
         self.platform_config = PlatformConfig() if platform_config is None else platform_config
         self.reward_weights = RewardWeights() if reward_weights is None else reward_weights
@@ -137,9 +141,9 @@ class MotionCueingEnv(Env):
 
     def reset(self, rng: jax.Array) -> State:
         env_state = self._fresh(rng)
-        zero = jnp.zeros(())
+        zero = jnp.zeros((), self.interface_dtype)
         metrics = {"reward/f": zero, "reward/omega": zero, "reward/r": zero, "reward/envelope": zero, "limited": zero, "envelope_exit": zero}
-        return State(env_state, self._observe(env_state), zero, zero, metrics, {"truncation": zero})
+        return State(env_state, self._observe(env_state).astype(self.interface_dtype), zero, zero, metrics, {"truncation": zero})
 
     def step(self, state: State, action: jax.Array) -> State:
         es: EnvState = state.pipeline_state
@@ -151,12 +155,12 @@ class MotionCueingEnv(Env):
         truncated = jnp.logical_and(stepped.window_step >= es.window_len, jnp.logical_not(exited))
         done = jnp.logical_or(truncated, exited)
         nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), self._fresh(es.rng), stepped)
-        dtype = state.done.dtype  # float32 in training, float64 under jax_enable_x64
+        dtype = self.interface_dtype
         metrics = {f"reward/{k}": v.astype(dtype) for k, v in terms.items()}
         metrics |= {"limited": felt.joint_limited.any().astype(dtype), "envelope_exit": exited.astype(dtype)}
         reward = sum(terms.values()).astype(dtype)
         return state.replace(
-            pipeline_state=nxt, obs=self._observe(nxt), reward=reward, done=done.astype(dtype), metrics=metrics,
+            pipeline_state=nxt, obs=self._observe(nxt).astype(dtype), reward=reward, done=done.astype(dtype), metrics=metrics,
             info={"truncation": truncated.astype(dtype)},
         )
 
@@ -166,7 +170,7 @@ class EpisodeMetricsWrapper(Wrapper):
 
     def reset(self, rng: jax.Array) -> State:
         state = self.env.reset(rng)
-        zeros = jnp.zeros(rng.shape[:-1])
+        zeros = jnp.zeros(rng.shape[:-1], state.reward.dtype)
         state.info["episode_done"] = zeros
         state.info["episode_metrics"] = {"sum_reward": zeros, "length": zeros} | {k: zeros for k in state.metrics}
         return state
