@@ -177,6 +177,6 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
     bar.close()
     total_steps = run_folder.checkpoint_steps(run_dir)[-1]
     export.export_run(run_dir, step=best["step"], out=os.path.join(run_dir, run_folder.POLICY))
-    summary = best | {"total_steps": total_steps, "wall_s": round(time.perf_counter() - clock["start"], 2)}
+    summary = best | {"wall_s_best": best.get("wall_s"), "total_steps": total_steps, "wall_s": round(time.perf_counter() - clock["start"], 2)}
     write_json(os.path.join(run_dir, run_folder.SUMMARY), summary)
     return summary

@@ -1,0 +1,97 @@
+"""A training recipe over several seeds: how good, how safe and how fast each seed's policy is.
+
+    python benchmarks/policy_quality.py --seeds 0,1,2,3,4 --out runs/quality -- --preset robust --set 'warm_start="feedback_washout"'
+
+Everything after ``--`` goes to ``python -m jaxmca.train`` (the recipe; ``--seed``, ``--out`` and
+``--no-progress`` are added per seed). Each seed trains into ``OUT/seed<N>`` (a seed whose run folder
+already has ``summary.json`` is not trained again, so the job can be resumed seed by seed across
+sessions), then ``python -m jaxmca.evaluate OUT/seed<N>/policy.npz --bank`` scores its policy with the
+supervisor OFF on the 15 validation drives, the comma2k19 minute and the 45 robustness-bank drives.
+
+Per seed (``OUT/quality.json``, ``OUT/quality.md``, rewritten after every seed): validation mean J
+(zero motion's beside it), drives better than zero motion, the worst J / zero-motion ratio over all
+61 drives, drives on which the cockpit left its envelope, and the training time to the chosen
+checkpoint and in all.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import subprocess
+import sys
+
+import numpy as np
+
+from jaxmca.reference.datasets import VALIDATION_NAMES
+
+ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+
+
+def seed_figures(run_dir: str) -> dict:
+    """The figures of one seed's finished run folder and its evaluation."""
+    with open(os.path.join(run_dir, "summary.json")) as f:
+        summary = json.load(f)
+    with open(os.path.join(run_dir, "evaluation", "evaluation.json")) as f:
+        rows = json.load(f)
+    validation = [r for r in rows if r["drive"] in {name + ".csv" for name in VALIDATION_NAMES}]
+    ratios = [r["J"] / r["J_zero_motion"] for r in rows]
+    return {
+        "validation_mean_J": float(np.mean([r["J"] for r in validation])),
+        "validation_mean_J_zero_motion": float(np.mean([r["J_zero_motion"] for r in validation])),
+        "drives": len(rows),
+        "better_than_zero_motion": int(sum(r["J"] < r["J_zero_motion"] for r in rows)),
+        "worst_ratio_to_zero_motion": float(max(ratios)),
+        "worst_drive": rows[int(np.argmax(ratios))]["drive"],
+        "drives_leaving_envelope": int(sum(r["envelope_exits"] > 0 for r in rows)),
+        "best_step": summary["step"],
+        "seconds_to_best": summary.get("wall_s_best", None),
+        "seconds_total": summary["wall_s"],
+    }
+
+
+def table(figures: dict) -> str:
+    lines = ["| seed | validation mean J (zero motion) | better than zero motion | worst J / zero motion (drive) | drives leaving the envelope | "
+             "best step | s to best / total |", "|---|---|---|---|---|---|---|"]
+    for seed, f in figures.items():
+        to_best = "?" if f["seconds_to_best"] is None else f"{f['seconds_to_best']:.0f}"
+        lines.append(f"| {seed} | {f['validation_mean_J']:.3f} ({f['validation_mean_J_zero_motion']:.3f}) | {f['better_than_zero_motion']} of {f['drives']} | "
+                     f"{f['worst_ratio_to_zero_motion']:.2f} ({f['worst_drive']}) | {f['drives_leaving_envelope']} | {f['best_step']} | "
+                     f"{to_best} / {f['seconds_total']:.0f} |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    recipe = argv[argv.index("--") + 1:] if "--" in argv else []
+    own = argv[: argv.index("--")] if "--" in argv else argv
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("--seeds", default="0,1,2,3,4", help="comma-separated training seeds (default 0,1,2,3,4)")
+    parser.add_argument("--out", required=True, help="folder for the seeds' run folders and the tables")
+    args = parser.parse_args(own)
+    if any(a in ("--seed", "--out") for a in recipe):
+        parser.error("the recipe after -- must not set --seed or --out (this script sets them per seed)")
+    os.makedirs(args.out, exist_ok=True)
+    figures = {}
+    for seed in [int(s) for s in args.seeds.split(",")]:
+        run_dir = os.path.join(args.out, f"seed{seed}")
+        if not os.path.exists(os.path.join(run_dir, "summary.json")):
+            resume = ["--resume"] if os.path.exists(os.path.join(run_dir, "config.json")) else []
+            subprocess.run([sys.executable, "-m", "jaxmca.train", *recipe, "--seed", str(seed), "--out", run_dir, "--no-progress", *resume],
+                           cwd=ROOT, check=True)
+        if not os.path.exists(os.path.join(run_dir, "evaluation", "evaluation.json")):
+            subprocess.run([sys.executable, "-m", "jaxmca.evaluate", os.path.join(run_dir, "policy.npz"), "--bank", "--out",
+                            os.path.join(run_dir, "evaluation")], cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
+        figures[seed] = seed_figures(run_dir)
+        with open(os.path.join(args.out, "quality.json"), "w") as f:
+            json.dump({"recipe": recipe, "seeds": figures}, f, indent=1)
+        with open(os.path.join(args.out, "quality.md"), "w") as f:
+            f.write(f"Recipe: `python -m jaxmca.train {' '.join(recipe)}`\n\n" + table(figures))
+        print(table({seed: figures[seed]}), flush=True)
+    print(table(figures))
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
