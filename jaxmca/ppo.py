@@ -72,6 +72,10 @@ class PPOConfig:
     """Besides the whole training drives, demonstrations from the training env's own episodes (its
     windows, perturbed starts and envelope exits), ``warm_start_env_steps`` steps in each of
     ``num_envs`` envs (0: none)."""
+    float64_platform: bool = False
+    """Run the platform model in float64 (``jax_enable_x64``; the networks stay float32), as the deployed
+    NumPy MCA runs: in float32 zero actions drift the cockpit 0.5 m in 6 s (``benchmarks/float32_drift.py``).
+    Needs a fixed learning rate (``adaptive_kl`` null): Brax's adaptive-KL optimiser fails under x64."""
     bank_every: int = 1
     """Model selection scores every ``bank_every``-th drive of the robustness bank (``datasets.SPLITS["bank"]``)
     besides the test drive (0: the test drive alone)."""
@@ -93,6 +97,10 @@ class PPOConfig:
             raise ValueError(f"PPO config 'min_window_steps': must be null or an int in 1..window_steps ({self.window_steps}), got {self.min_window_steps!r}")
         if self.warm_start is not None and self.warm_start not in WARM_START_TEACHERS:
             raise ValueError(f"PPO config 'warm_start': {self.warm_start!r} is neither null nor one of {WARM_START_TEACHERS}")
+        if not isinstance(self.float64_platform, bool):
+            raise ValueError(f"PPO config 'float64_platform': must be true or false, got {self.float64_platform!r}")
+        if self.float64_platform and self.adaptive_kl is not None:
+            raise ValueError("PPO config 'float64_platform': needs 'adaptive_kl' null (Brax's adaptive-KL optimiser fails under float64)")
         if self.imitation_coef > 0 and self.warm_start is None:
             raise ValueError("PPO config 'imitation_coef': > 0 needs a teacher, but 'warm_start' is null")
         if self.activation not in mlp.ACTIVATIONS:

@@ -99,6 +99,8 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
         )
         run_folder.write_config(run_dir, run_config)
     config, seed = run_config.ppo, run_config.seed
+    if config.float64_platform:
+        jax.config.update("jax_enable_x64", True)  # before any array of this run is made
 
     train_refs, test_refs = datasets.split_arrays(run_config.data_dir, seed, run_config.preprocessing)
     env = MotionCueingEnv(train_refs, robot=run_config.robot, platform_config=run_config.platform,

@@ -342,3 +342,16 @@ def test_checkpoints_rank_by_envelope_exits_then_selection_j():
     assert sorted([unsafe_better, safe_worse, safe_better], key=selection_key) == [safe_better, safe_worse, unsafe_better]
     assert selection_key({"step": 5, "test_J": 4.0}) == (0, 4.0)  # a best.json from before the bank
 
+
+
+def test_a_float64_platform_run_trains_and_needs_a_fixed_learning_rate(tmp_path):
+    from jaxmca import ppo
+
+    with pytest.raises(ValueError, match="float64_platform"):
+        ppo.preset("smoke", float64_platform=True)
+    assert ppo.preset("smoke", float64_platform=True, adaptive_kl=None).float64_platform
+    out = tmp_path / "run64"
+    subprocess.run(train_cmd(out, "--set", "float64_platform=true", "--set", "adaptive_kl=null", "--set", "bank_every=45"), check=True, cwd=ROOT,
+                   timeout=900, capture_output=True)
+    records = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert len(records) >= 3 and all(np.isfinite(r["test_J"]) for r in records) and (out / "policy.npz").exists()
