@@ -97,11 +97,9 @@ def simulate_split(split: str, seed: int = 0, params=None, every: int = 1) -> li
 
     from jaxmca.reference.vehicle import DriverTargets, VehicleParams, simulate
 
-    chosen = range(0, len(SPLITS[split]), every)
-    specs = [SPLITS[split][i] for i in chosen]
-    seeds = [drive_seeds(split, seed)[i] for i in chosen]
+    specs, seeds = SPLITS[split][::every], drive_seeds(split, seed)[::every]
     targets, kinds = zip(*(scenarios.drive(s, spec.duration_s, spec.kinds, ranges=spec.ranges) for spec, s in zip(specs, seeds)))
-    cars = [params] * len(specs) if params is not None else [split_vehicles(split, seed)[i] for i in chosen]
+    cars = [params] * len(specs) if params is not None else split_vehicles(split, seed)[::every]
     logs = []
     for length in sorted({len(k) for k in kinds}):
         idx = [i for i, k in enumerate(kinds) if len(k) == length]
@@ -113,7 +111,7 @@ def simulate_split(split: str, seed: int = 0, params=None, every: int = 1) -> li
             out = jax.jit(jax.vmap(simulate))(stacked, batch)
         out = {k: np.asarray(v, dtype=np.float64) for k, v in out.items()}
         for j, i in enumerate(idx):
-            name = specs[i].name or f"{split}_{i:02d}"
+            name = specs[i].name or f"{split}_{i * every:02d}"
             extras = {"speed_m_s": out["speed"][j]}
             t = np.arange(length) * DT_S
             logs.append((i, CueLog(t, out["f"][j], out["omega"][j], extras, name + ".csv")))
@@ -171,8 +169,12 @@ def split_arrays(data_dir: str | None, seed: int, preprocessing: ReferencePrepro
         test = [preprocessing.apply(log) for log in simulate_split("test", seed)]
     else:
         train, test = load_split(data_dir, "train", preprocessing), load_split(data_dir, "test", preprocessing)
-    stack = lambda logs: np.stack([log.cues[: min(len(x) for x in logs)] for log in logs])  # noqa: E731
-    return stack(train), stack(test)
+    return _stacked(train), _stacked(test)
+
+
+def _stacked(logs: list[CueLog]) -> np.ndarray:
+    """The logs' cues (N, T, 6), each cut to the shortest log."""
+    return np.stack([log.cues[: min(len(x) for x in logs)] for log in logs])
 
 
 def bank_array(data_dir: str | None, seed: int, preprocessing: ReferencePreprocessing = ReferencePreprocessing(), every: int = 1) -> np.ndarray:
@@ -184,5 +186,5 @@ def bank_array(data_dir: str | None, seed: int, preprocessing: ReferencePreproce
         logs = load_split(data_dir, "bank", preprocessing)[::every]
     else:
         logs = [preprocessing.apply(log) for log in simulate_split("bank", seed, every=every)]
-    return np.stack([log.cues[: min(len(x) for x in logs)] for log in logs])
+    return _stacked(logs)
 
