@@ -59,8 +59,35 @@ TEACHER_BOUNDS = {
     "k_omega": (0.0, 0.5),
     "yaw_return_1_s": (0.5, 3.0),
     "omega_rate_1_s": (1.0, 40.0),
+    "tilt_max_rad": (0.05, 0.45),
+    "jerk_max_m_s3": (0.5, 10.0),
+    "ang_acc_max_rad_s2": (0.01, 0.3),
 }
 """Powell's box for the teacher's gains (units as in ``FeedbackWashoutParams``)."""
+
+
+@dataclasses.dataclass(frozen=True)
+class TeacherTuning:
+    """What ``tune_teacher`` minimises: the mean J over the training drives, plus penalties that keep the
+    teacher safe on drives harsher than those (the bank's are, and it is never tuned on).
+
+    A teacher that drives a joint into its limiter loses the cockpit: the arm no longer follows its
+    commands and the feedback winds up (measured on the bank: the first teacher's A4 hit its 0.56 rad/s^2
+    limit 4-5 s before the cockpit turned over, on 8 of 45 drives)."""
+
+    exit_penalty: float = 10.0
+    """Added per unit fraction of drives on which the cockpit leaves its envelope (J units)."""
+    limited_penalty: float = 5.0
+    """Added per unit fraction of steps on which the joint limiter acts (J units)."""
+    stress_scale: float = 1.3
+    """The penalties are also counted on the training drives with ``f - g`` and omega scaled by this
+    (harsher manoeuvres than any training drive; 1 leaves them out)."""
+
+
+def stressed(references, scale: float):
+    """Drives (..., 6) with the specific force's deviation from rest and the angular velocity scaled."""
+    rest = np.concatenate([cueing.GRAVITY_C, np.zeros(3)])
+    return rest + scale * (np.asarray(references) - rest)
 
 
 @dataclasses.dataclass(frozen=True)
@@ -92,7 +119,8 @@ def teacher_from_observation(env, params: FeedbackWashoutParams):
 
 
 def _rollout(env, params, refs, noise):
-    """One drive (T, 6) under the teacher, with action noise (T, 6): (obs, actions, rewards, felt cues)."""
+    """One drive (T, 6) under the teacher, with action noise (T, 6): (obs, actions, rewards, felt cues,
+    outside the envelope, joint limiter acting) per step."""
 
     teacher = teacher_from_observation(env, params)
 
@@ -105,7 +133,7 @@ def _rollout(env, params, refs, noise):
         exited = env.left_envelope(plat, felt)
         terms = cueing.reward_terms(env.reward_weights, env.head_origin_m, plat, felt, ref[:3], ref[3:], jnp, exited)
         cues = jnp.concatenate([felt.specific_force_m_s2, felt.omega_rad_s])
-        return (plat, felt), (obs, action, sum(terms.values()), cues)
+        return (plat, felt), (obs, action, sum(terms.values()), cues, exited, felt.joint_limited.any())
 
     return jax.lax.scan(body, (env._rest, env._rest_felt), (refs, noise))[1]
 
@@ -115,7 +143,7 @@ def demonstrations(env, params: FeedbackWashoutParams, references, noise_std: fl
     jb.register_dataclasses(FeedbackWashoutParams)
     references = jnp.asarray(references)
     noise = noise_std * jax.random.normal(jax.random.PRNGKey(seed), references.shape, references.dtype)
-    outputs = jax.jit(jax.vmap(lambda p, r, n: _rollout(env, p, r, n), in_axes=(None, 0, 0)))(params, references, noise)
+    outputs = jax.jit(jax.vmap(lambda p, r, n: _rollout(env, p, r, n)[:4], in_axes=(None, 0, 0)))(params, references, noise)
     return Demonstrations(*(np.asarray(x) for x in outputs))
 
 
@@ -144,46 +172,79 @@ def env_demonstrations(env, params: FeedbackWashoutParams, n_envs: int, steps: i
     return Demonstrations(obs, actions, rewards, felt, done > 0.5, truncated > 0.5)
 
 
-def teacher_objective(env, references):
-    """``J(params)`` per drive (N,) of the teacher on drives (N, T, 6), compiled once."""
+def teacher_scores(env, references):
+    """``scores(params) -> (J (N,), left the envelope (N,) bool, fraction of steps limited (N,))`` of the
+    teacher on drives (N, T, 6), compiled once."""
     jb.register_dataclasses(FeedbackWashoutParams)
     references = jnp.asarray(references)
 
     @jax.jit
     def per_drive(params, refs):  # the drives as an argument: as a constant, XLA would fold them for minutes
-        felt = jax.vmap(lambda r: _rollout(env, params, r, jnp.zeros_like(r))[3])(refs)
-        return metrics.objective(refs, felt, jnp)
+        _, _, _, felt, exited, limited = jax.vmap(lambda r: _rollout(env, params, r, jnp.zeros_like(r)))(refs)
+        return metrics.objective(refs, felt, jnp), jnp.any(exited, axis=1), jnp.mean(limited, axis=1)
 
-    return lambda params: np.asarray(per_drive(jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float32), params), references))
+    def scores(params):
+        params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, references.dtype), params)
+        return tuple(np.asarray(x) for x in per_drive(params, references))
+
+    return scores
 
 
-def tune_teacher(env, references, max_evals: int = 300, start: FeedbackWashoutParams = FeedbackWashoutParams(), progress: bool = True):
-    """Bounded Powell on the mean J over drives (N, T, 6): (tuned params, J before, J after, evaluations)."""
+def teacher_objective(env, references):
+    """``J(params)`` per drive (N,) of the teacher on drives (N, T, 6), compiled once."""
+    scores = teacher_scores(env, references)
+    return lambda params: scores(params)[0]
+
+
+def tuning_objective(env, references, tuning: TeacherTuning = TeacherTuning()):
+    """``objective(params) -> (value, figures)``: ``tuning``'s objective on drives (N, T, 6), and per set
+    of drives (the drives, and their stressed copies) the mean J, the exits and the limited fraction."""
+    sets = {"drives": teacher_scores(env, references)}
+    if tuning.stress_scale != 1.0:
+        sets["stressed"] = teacher_scores(env, stressed(references, tuning.stress_scale))
+
+    def objective(params):
+        figures, value = {}, 0.0
+        for name, scores in sets.items():
+            j, exited, limited = scores(params)
+            figures[name] = {"J": float(np.mean(j)), "exits": int(np.sum(exited)), "limited_fraction": float(np.mean(limited))}
+            value += tuning.exit_penalty * float(np.mean(exited)) + tuning.limited_penalty * float(np.mean(limited))
+        value += figures["drives"]["J"]
+        return (value if np.isfinite(value) else 1e6), figures
+
+    return objective
+
+
+def tune_teacher(env, references, max_evals: int = 300, start: FeedbackWashoutParams = FeedbackWashoutParams(),
+                 tuning: TeacherTuning = TeacherTuning(), progress: bool = True):
+    """Bounded Powell on ``tuning``'s objective over drives (N, T, 6) (``tuning_objective``): (tuned params,
+    objective before, objective after, evaluations, the best's figures)."""
     from scipy.optimize import minimize
     from tqdm import tqdm
 
-    j_of = teacher_objective(env, references)
+    objective = tuning_objective(env, references, tuning)
     names = list(TEACHER_BOUNDS)
     bounds = [TEACHER_BOUNDS[n] for n in names]
     to_params = lambda x: start.replace(**{n: float(np.clip(v, *b)) for n, v, b in zip(names, x, bounds)})  # noqa: E731
-    bar = tqdm(desc="teacher J evaluations", total=max_evals, disable=not progress, mininterval=2.0)
-    best = {"J": float(np.mean(j_of(start))), "params": start, "evaluations": 0}
-    j_before = best["J"]
+
+    bar = tqdm(desc="teacher objective evaluations", total=max_evals, disable=not progress, mininterval=2.0)
+    value, figures = objective(start)
+    best = {"value": value, "params": start, "figures": figures, "evaluations": 0}
+    before = value
 
     def f(x):
         params = to_params(x)
-        j = float(np.mean(j_of(params)))
-        j = j if np.isfinite(j) else 1e6
+        value, figures = objective(params)
         best["evaluations"] += 1
-        if j < best["J"]:
-            best.update(J=j, params=params)
+        if value < best["value"]:
+            best.update(value=value, params=params, figures=figures)
         bar.update()
-        bar.set_postfix(best_J=f"{best['J']:.3f}")
-        return j
+        bar.set_postfix(best=f"{best['value']:.3f}", J=f"{best['figures']['drives']['J']:.3f}")
+        return value
 
     minimize(f, [getattr(start, n) for n in names], method="Powell", bounds=bounds, options={"maxfev": max_evals, "xtol": 1e-3, "ftol": 1e-4})
     bar.close()
-    return best["params"], j_before, best["J"], best["evaluations"]
+    return best["params"], before, best["value"], best["evaluations"], best["figures"]
 
 
 def discounted_returns(rewards: np.ndarray, discount: float, done: np.ndarray | None = None) -> np.ndarray:
@@ -329,26 +390,38 @@ def main(argv=None) -> int:
     from jaxmca.reference.datasets import split_arrays
 
     parser = argparse.ArgumentParser(prog="python -m jaxmca.warm_start", description=tune_teacher.__doc__)
-    parser.add_argument("--max-evals", type=int, default=200)
+    parser.add_argument("--max-evals", type=int, default=300)
     parser.add_argument("--seed", type=int, default=0, help="the generated datasets' seed")
+    parser.add_argument("--start", default=None, help="a teacher file to start from (default: FeedbackWashoutParams())")
+    parser.add_argument("--float32", action="store_true", help="the platform in float32 (default float64, as deployed)")
+    for field in dataclasses.fields(TeacherTuning):
+        parser.add_argument(f"--{field.name.replace('_', '-')}", type=float, default=field.default)
     parser.add_argument("--out", default=TEACHER)
     args = parser.parse_args(argv)
+    if not args.float32:
+        jax.config.update("jax_enable_x64", True)  # before any array is made
     from jaxmca.env import MotionCueingEnv
 
+    tuning = TeacherTuning(**{f.name: getattr(args, f.name) for f in dataclasses.fields(TeacherTuning)})
+    start_params = load_teacher(args.start) if args.start else FeedbackWashoutParams()
     revision = git_revision()
     train, test = split_arrays(None, args.seed)
     env = MotionCueingEnv(train, window_steps=1000)
     start = time.perf_counter()
-    params, j_before, j_after, evaluations = tune_teacher(env, train, args.max_evals)
+    params, before, after, evaluations, figures = tune_teacher(env, train, args.max_evals, start_params, tuning)
     j_test = teacher_objective(env, test)
     record = {
         "params": params.to_dict(), "bounds": {k: list(v) for k, v in TEACHER_BOUNDS.items()},
+        "tuning": dataclasses.asdict(tuning),
         "provenance": {"date": datetime.date.today().isoformat(), "git_revision": revision,
-                       "data": f"the 28 whole drives of the generated training split (seed {args.seed}), pre-processed, each from rest",
-                       "optimiser": f"scipy.optimize.minimize Powell, bounded, at most {args.max_evals} evaluations",
+                       "data": f"the {len(train)} whole drives of the generated training split (seed {args.seed}), pre-processed, each from rest",
+                       "platform": "float32" if args.float32 else "float64",
+                       "optimiser": f"scipy.optimize.minimize Powell, bounded, at most {args.max_evals} evaluations, from "
+                                    + (args.start or "FeedbackWashoutParams()"),
                        "evaluations": evaluations, "wall_s": round(time.perf_counter() - start, 1)},
-        "J_train": {"before": j_before, "after": j_after},
-        "J_test": {"before": float(np.mean(j_test(FeedbackWashoutParams()))), "after": float(np.mean(j_test(params)))},
+        "objective": {"before": before, "after": after},
+        "train": figures,
+        "J_test": {"start": float(np.mean(j_test(start_params))), "after": float(np.mean(j_test(params)))},
     }
     write_json(args.out, record)
     print(json.dumps(record, indent=1))

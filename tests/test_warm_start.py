@@ -121,3 +121,32 @@ def test_the_teacher_acts_on_the_observation_alone(drives):
     assert np.allclose(parts["f_felt"][:, 1:] + np.array(cueing.GRAVITY_C), demo.felt[:, :-1, :3], atol=1e-4)  # felt on the last step
     again = warm_start.teacher_from_observation(env, teacher)(jnp.asarray(demo.observations))
     assert np.allclose(again, demo.actions, atol=1e-6) and np.abs(demo.actions).max() > 0.01
+
+
+def test_stressed_drives_scale_the_deviation_from_rest_and_keep_rest():
+    rest = np.array([0.0, 0.0, 9.81, 0.0, 0.0, 0.0])
+    drive = np.stack([rest, rest + [1.0, -2.0, 0.5, 0.1, 0.0, -0.2]])
+    out = warm_start.stressed(drive, 1.5)
+    np.testing.assert_allclose(out[0], rest)
+    np.testing.assert_allclose(out[1], rest + 1.5 * np.array([1.0, -2.0, 0.5, 0.1, 0.0, -0.2]))
+
+
+def test_teacher_scores_agree_with_the_env_rollout_and_the_penalties_count_exits(drives):
+    """J and envelope exits from ``teacher_scores`` are the env rollout's; a teacher that tilts at 0.45 rad
+    (past the envelope's 30 deg) is penalised for it in ``tune_teacher``'s objective."""
+    env = MotionCueingEnv(drives[:2], window_steps=100)
+    teacher = warm_start.load_teacher()
+    j, exited, limited = warm_start.teacher_scores(env, drives[:3, :1500])(teacher)
+    policy = warm_start.teacher_from_observation(env, teacher)
+    j_env, _, exited_env = objective_per_drive(env, policy, jnp.asarray(drives[:3, :1500]))
+    np.testing.assert_allclose(j, j_env, atol=1e-4)
+    np.testing.assert_array_equal(exited, exited_env)
+    assert np.all((limited >= 0) & (limited <= 1))
+    tilting = teacher.replace(k_tilt=1.0, tilt_max_rad=0.45, tilt_rate_max_rad_s=0.2, tilt_gain_1_s=10.0)
+    steady = np.tile([5.0, 0.0, 9.81, 0.0, 0.0, 0.0], (1, 600, 1))  # a sustained 5 m/s^2: tilt coordination goes to 0.45 rad
+    _, exited, _ = warm_start.teacher_scores(env, steady)(tilting)
+    assert exited.all()
+    value, figures = warm_start.tuning_objective(env, steady, warm_start.TeacherTuning(10.0, 2.0, 1.5))(tilting)
+    assert figures["drives"]["exits"] == 1 and figures["stressed"]["exits"] == 1
+    limited = figures["drives"]["limited_fraction"] + figures["stressed"]["limited_fraction"]
+    assert np.isclose(value, figures["drives"]["J"] + 2 * 10.0 + 2.0 * limited)

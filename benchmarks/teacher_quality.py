@@ -1,0 +1,84 @@
+"""The feedback washout (the warm start's teacher) against zero motion on every set of drives.
+
+    python benchmarks/teacher_quality.py [--teacher FILE ...] [--float32] [--out teacher_quality.json]
+
+Through the training env's platform model (``step_jerk``, float64 unless ``--float32``), from rest, per
+set: the teacher's mean J, zero motion's, the drives on which the teacher is not better than zero
+motion, the drives on which the cockpit leaves its envelope, the worst J / |zero-motion J| ratio and the
+fraction of steps on which the joint limiter acts. Sets: the training drives (the teacher is tuned on
+them), the test drive, the 15 validation drives, the 45 bank drives, the nine drives of
+``../shared/data/foreign`` and the comma2k19 minute (the last four are never tuned on).
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+
+ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--teacher", nargs="+", default=[None], help="teacher files (default: the shipped one)")
+    parser.add_argument("--float32", action="store_true", help="the platform in float32 (the old training env)")
+    parser.add_argument("--foreign", default=os.path.join(ROOT, "..", "shared", "data", "foreign"))
+    parser.add_argument("--out", default=None, help="write the figures as JSON")
+    args = parser.parse_args(argv)
+    import jax
+
+    if not args.float32:
+        jax.config.update("jax_enable_x64", True)
+    import jax.numpy as jnp
+    import numpy as np
+    from tqdm import tqdm
+
+    from jaxmca import warm_start
+    from jaxmca.env import MotionCueingEnv
+    from jaxmca.reference.datasets import _stacked, bank_array, real_drive, simulate_split, split_arrays
+    from jaxmca.reference.preprocessing import ReferencePreprocessing
+    from jaxmca.validation.validate import load_drives
+
+    prep = ReferencePreprocessing()
+    train, test = split_arrays(None, 0)
+    sets = {"train": [train], "test": [test], "validation": [_stacked([prep.apply(log) for log in simulate_split("validation", 0)])],
+            "bank": [bank_array(None, 0)]}
+    if os.path.isdir(args.foreign):
+        sets["foreign"] = [log.cues[None] for log in load_drives([args.foreign], prep)]
+    sets["comma2k19"] = [real_drive(prep).cues[None]]
+    env = MotionCueingEnv(train, window_steps=1000)
+    zero_params = warm_start.load_teacher().replace(k_f_xy=0.0, k_f_z=0.0, k_tilt=0.0, k_omega=0.0)  # no cue: holds neutral
+    results = {}
+    for path in args.teacher:
+        teacher = warm_start.load_teacher(path or warm_start.TEACHER)
+        rows = {}
+        for name, arrays in tqdm(sets.items(), desc=os.path.basename(path or warm_start.TEACHER), leave=False):
+            j, j0, exited, limited = [], [], [], []
+            for refs in arrays:
+                scores = warm_start.teacher_scores(env, jnp.asarray(refs))
+                a, e, lim = scores(teacher)
+                j += list(a)
+                exited += list(e)
+                limited += list(lim)
+                j0 += list(scores(zero_params)[0])
+            j, j0 = np.array(j), np.array(j0)
+            rows[name] = {"drives": len(j), "J": float(j.mean()), "zero_motion_J": float(j0.mean()), "not_better": int(np.sum(j >= j0)),
+                          "envelope_exits": int(np.sum(exited)), "worst_ratio": float(np.max(j / np.abs(j0))),
+                          "limited_fraction": float(np.mean(limited))}
+        results[path or warm_start.TEACHER] = rows
+        print(f"\n{path or warm_start.TEACHER} ({'float32' if args.float32 else 'float64'})")
+        print("| set | drives | J | zero motion J | not better | envelope exits | worst ratio | limited |")
+        print("|---|---|---|---|---|---|---|---|")
+        for name, r in rows.items():
+            print(f"| {name} | {r['drives']} | {r['J']:.3f} | {r['zero_motion_J']:.3f} | {r['not_better']} | {r['envelope_exits']} | "
+                  f"{r['worst_ratio']:.3f} | {r['limited_fraction']:.3f} |")
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(results, f, indent=1)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
