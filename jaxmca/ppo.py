@@ -197,6 +197,26 @@ PRESETS["default"] = dict()
 # The default with long-horizon episodes (3.6 to 51 s, the validation length) and a quarter of them
 # starting from a perturbed pose: for the robust-policy work (envelope exits end episodes in every preset).
 PRESETS["robust"] = dict(window_steps=4250, min_window_steps=300, perturbed_start_fraction=0.25)
+# The shipped recipe: the robust episodes, PPO from a clone of the tuned feedback washout (DART noise,
+# demonstrations from whole drives and from the env's own episodes), kept near it by the imitation term,
+# a 2 x 256 policy, a fixed small learning rate on 32,768 transitions per update, the platform in
+# float64 as deployed. PPO keeps the washout and makes it robust to the env's perturbed starts; it has not
+# yet been measured to improve its J (README, Training).
+PRESETS["warm_start"] = PRESETS["robust"] | dict(
+    num_timesteps=4_000_000,
+    warm_start="feedback_washout",
+    warm_start_noise=0.01,
+    warm_start_env_steps=1500,
+    policy_hidden=(256, 256),
+    init_noise_std=0.05,
+    imitation_coef=0.1,
+    learning_rate=3e-5,
+    adaptive_kl=None,
+    batch_size=256,
+    float64_platform=True,
+    num_evals=9,
+    bank_every=3,
+)
 # Seconds, for CI: a few updates of tiny nets.
 PRESETS["smoke"] = dict(
     num_timesteps=6144,

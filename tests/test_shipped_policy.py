@@ -1,6 +1,7 @@
 """The shipped policy: better than holding still on every validation drive and on real data; NumPy and
 JAX agree on it over 1000 steps."""
 
+import json
 import os
 
 import jax
@@ -17,6 +18,7 @@ from jaxmca.reference.datasets import REAL_DRIVE, VALIDATION_NAMES
 from jaxmca.validation import evaluate
 
 SHIPPED = os.path.join(os.path.dirname(__file__), "..", "policies", "kr500.npz")
+PROVENANCE = os.path.join(os.path.dirname(__file__), "..", "policies", "kr500.json")
 
 
 @pytest.fixture(scope="module")
@@ -34,6 +36,18 @@ def test_shipped_policy_beats_zero_motion_everywhere(mca, drives):
     assert len(rows) == len(VALIDATION_NAMES) + 1  # the validation drives and comma2k19
     worse = [r for r in rows if not r["J"] < r["J_zero_motion"]]
     assert not worse, evaluate.table(worse)
+
+
+def test_the_shipped_policy_is_the_recipe_the_warm_start_preset_names(mca):
+    """Its provenance records the preset it was trained with, and the preset still holds those settings (so
+    `python -m jaxmca.train --preset warm_start` reproduces it); the file's network is the recipe's."""
+    from jaxmca import ppo
+
+    with open(PROVENANCE) as f:
+        record = json.load(f)
+    assert record["preset"] == "warm_start" and record["seed"] == 0
+    assert ppo.PPOConfig.from_dict(record["ppo"]) == ppo.preset("warm_start")
+    assert [kernel.shape[1] for kernel, _ in mca.policy.layers[:-1]] == list(ppo.preset("warm_start").policy_hidden)
 
 
 def test_numpy_mca_and_jax_env_agree_on_the_shipped_policy(mca, drives):
