@@ -72,6 +72,10 @@ class PPOConfig:
     """Besides the whole training drives, demonstrations from the training env's own episodes (its
     windows, perturbed starts and envelope exits), ``warm_start_env_steps`` steps in each of
     ``num_envs`` envs (0: none)."""
+    warm_start_stress_scale: float = 1.0
+    """Besides the whole training drives, demonstrations on copies of them with ``f - g`` and omega
+    scaled by this (``warm_start.stressed``): states harsher than the training drives reach, from which
+    the teacher recovers (1: none)."""
     float64_platform: bool = False
     """Run the platform model in float64 (``jax_enable_x64``; the networks stay float32), as the deployed
     NumPy MCA runs: in float32 zero actions drift the cockpit 0.5 m in 6 s (``benchmarks/float32_drift.py``).
@@ -163,6 +167,7 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "perturbed_start_fraction": ("in [0, 1]", lambda v: 0 <= v <= 1),
     "warm_start_learning_rate": ("> 0", lambda v: v > 0),
     "warm_start_noise": (">= 0", lambda v: v >= 0),
+    "warm_start_stress_scale": ("> 0", lambda v: v > 0),
     "imitation_coef": (">= 0", lambda v: v >= 0),
 }
 

@@ -374,10 +374,12 @@ def warm_start_params(env, config: PPOConfig, seed: int = 0, progress: bool = Fa
         raise ValueError(f"no warm start: PPO config 'warm_start' is {config.warm_start!r}")
     teacher = load_teacher()
     demos = [demonstrations(env, teacher, env.references, config.warm_start_noise, seed)]
+    if config.warm_start_stress_scale != 1.0:
+        demos.append(demonstrations(env, teacher, stressed(env.references, config.warm_start_stress_scale), config.warm_start_noise, seed + 1))
     if config.warm_start_env_steps:
         demos.append(env_demonstrations(env, teacher, config.num_envs, config.warm_start_env_steps, config.warm_start_noise, seed))
     params, figures = clone(env, config, demos, seed, progress)
-    return params, figures | {"teacher_params": teacher.to_dict(), "noise_std": config.warm_start_noise}
+    return params, figures | {"teacher_params": teacher.to_dict(), "noise_std": config.warm_start_noise, "stress_scale": config.warm_start_stress_scale}
 
 
 def main(argv=None) -> int:

@@ -150,3 +150,13 @@ def test_teacher_scores_agree_with_the_env_rollout_and_the_penalties_count_exits
     assert figures["drives"]["exits"] == 1 and figures["stressed"]["exits"] == 1
     limited = figures["drives"]["limited_fraction"] + figures["stressed"]["limited_fraction"]
     assert np.isclose(value, figures["drives"]["J"] + 2 * 10.0 + 2.0 * limited)
+
+
+def test_stressed_demonstrations_are_added_to_the_clones_data(drives):
+    env = MotionCueingEnv(drives[:2, :300], window_steps=100)
+    config = ppo.preset("smoke", warm_start="feedback_washout", warm_start_updates=5, warm_start_batch=64)
+    _, plain = warm_start.warm_start_params(env, config)
+    _, more = warm_start.warm_start_params(env, config.replace(warm_start_stress_scale=1.3))
+    assert plain["transitions"] == 2 * 300 and more["transitions"] == 2 * 2 * 300
+    with pytest.raises(ValueError, match="warm_start_stress_scale"):
+        config.replace(warm_start_stress_scale=0.0)
