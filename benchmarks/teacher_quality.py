@@ -35,7 +35,8 @@ def main(argv=None) -> int:
     import numpy as np
     from tqdm import tqdm
 
-    from jaxmca import warm_start
+    from jaxmca import metrics, warm_start
+    from jaxmca.baselines.zero_motion import zero_motion
     from jaxmca.env import MotionCueingEnv
     from jaxmca.reference.datasets import _stacked, bank_array, real_drive, simulate_split, split_arrays
     from jaxmca.reference.preprocessing import ReferencePreprocessing
@@ -49,7 +50,6 @@ def main(argv=None) -> int:
         sets["foreign"] = [log.cues[None] for log in load_drives([args.foreign], prep)]
     sets["comma2k19"] = [real_drive(prep).cues[None]]
     env = MotionCueingEnv(train, window_steps=1000)
-    zero_params = warm_start.load_teacher().replace(k_f_xy=0.0, k_f_z=0.0, k_tilt=0.0, k_omega=0.0)  # no cue: holds neutral
     results = {}
     for path in args.teacher:
         teacher = warm_start.load_teacher(path or warm_start.TEACHER)
@@ -62,7 +62,7 @@ def main(argv=None) -> int:
                 j += list(a)
                 exited += list(e)
                 limited += list(lim)
-                j0 += list(scores(zero_params)[0])
+                j0 += [float(metrics.objective(r, zero_motion(r))) for r in np.asarray(refs)]
             j, j0 = np.array(j), np.array(j0)
             rows[name] = {"drives": len(j), "J": float(j.mean()), "zero_motion_J": float(j0.mean()), "not_better": int(np.sum(j >= j0)),
                           "envelope_exits": int(np.sum(exited)), "worst_ratio": float(np.max(j / np.abs(j0))),
