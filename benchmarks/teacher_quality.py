@@ -20,6 +20,24 @@ import sys
 ROOT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "..")
 
 
+def evaluation_sets(foreign_dir: str) -> dict:
+    """Every set of drives the benchmarks score on, by name: a list of arrays (N, T, 6) each (drives of
+    one length): the generated training, test and validation drives (seed 0), the bank, the foreign drives
+    (if ``foreign_dir`` exists) and the comma2k19 minute, pre-processed."""
+    from jaxmca.reference.datasets import _stacked, bank_array, real_drive, simulate_split, split_arrays
+    from jaxmca.reference.preprocessing import ReferencePreprocessing
+    from jaxmca.validation.validate import load_drives
+
+    prep = ReferencePreprocessing()
+    train, test = split_arrays(None, 0)
+    sets = {"train": [train], "test": [test], "validation": [_stacked([prep.apply(log) for log in simulate_split("validation", 0)])],
+            "bank": [bank_array(None, 0)]}
+    if os.path.isdir(foreign_dir):
+        sets["foreign"] = [log.cues[None] for log in load_drives([foreign_dir], prep)]
+    sets["comma2k19"] = [real_drive(prep).cues[None]]
+    return sets
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--teacher", nargs="+", default=[None], help="teacher files (default: the shipped one)")
@@ -38,17 +56,10 @@ def main(argv=None) -> int:
     from jaxmca import metrics, warm_start
     from jaxmca.baselines.zero_motion import zero_motion
     from jaxmca.env import MotionCueingEnv
-    from jaxmca.reference.datasets import _stacked, bank_array, real_drive, simulate_split, split_arrays
-    from jaxmca.reference.preprocessing import ReferencePreprocessing
-    from jaxmca.validation.validate import load_drives
+    from jaxmca.reference.datasets import split_arrays
 
-    prep = ReferencePreprocessing()
-    train, test = split_arrays(None, 0)
-    sets = {"train": [train], "test": [test], "validation": [_stacked([prep.apply(log) for log in simulate_split("validation", 0)])],
-            "bank": [bank_array(None, 0)]}
-    if os.path.isdir(args.foreign):
-        sets["foreign"] = [log.cues[None] for log in load_drives([args.foreign], prep)]
-    sets["comma2k19"] = [real_drive(prep).cues[None]]
+    train, _ = split_arrays(None, 0)
+    sets = evaluation_sets(args.foreign)
     env = MotionCueingEnv(train, window_steps=1000)
     results = {}
     for path in args.teacher:

@@ -1,43 +1,94 @@
-"""How well the warm start's clone drives: J on the test drive of the generated split (seed 0) of the
-shipped teacher, of its clone and of zero motion, all through the training env's platform model.
+"""How well the warm start's clone drives, against its teacher and zero motion, on every set of drives.
 
-    python benchmarks/warm_start_quality.py                       # 2 x 256, DART noise 0.01, 3000 updates
-    python benchmarks/warm_start_quality.py --hidden 64,64 --noise 0 --updates 2000
+    python benchmarks/warm_start_quality.py                                   # the warm_start preset's clone
+    python benchmarks/warm_start_quality.py --set warm_start_dagger_rounds=2  # with DAgger rounds
+    python benchmarks/warm_start_quality.py --set 'policy_hidden=[64,64]' --out clone.json
+
+Builds the warm start exactly as ``python -m jaxmca.train --preset warm_start`` does before PPO (the
+training env of the generated split, seed ``--seed``; ``--set`` overrides PPOConfig fields as in train),
+then rolls the clone's mean action and the teacher through whole drives, from rest, in the training
+env's platform model (float64 when the preset's ``float64_platform``). Per set (``teacher_quality.
+evaluation_sets``): mean J of the clone and of the teacher, zero motion's, the drives on which each is
+not better than zero motion and on which each leaves the cockpit envelope, and the clone's worst
+J / |zero-motion J| ratio.
 """
+
+from __future__ import annotations
 
 import argparse
 import json
+import os
+import sys
 import time
 
-import jax
-import jax.numpy as jnp
-
-from jaxmca import ppo, warm_start
-from jaxmca.env import MotionCueingEnv, objective_per_drive
-from jaxmca.reference.datasets import split_arrays
+sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
+from teacher_quality import ROOT, evaluation_sets  # noqa: E402
 
 
-def main() -> None:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--hidden", default="256,256")
-    parser.add_argument("--noise", type=float, default=0.01)
-    parser.add_argument("--updates", type=int, default=3000)
-    args = parser.parse_args()
-    train, test = split_arrays(None, 0)
-    config = ppo.preset("robust", policy_hidden=tuple(int(n) for n in args.hidden.split(",")), warm_start="feedback_washout",
-                        warm_start_updates=args.updates, warm_start_noise=args.noise)
-    env = MotionCueingEnv(train, window_steps=config.window_steps, min_window_steps=config.min_window_steps)
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
+    parser.add_argument("--preset", default="warm_start")
+    parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="override a PPOConfig field")
+    parser.add_argument("--seed", type=int, default=0, help="the generated training drives' and the fit's seed")
+    parser.add_argument("--foreign", default=os.path.join(ROOT, "..", "shared", "data", "foreign"))
+    parser.add_argument("--out", default=None, help="write the figures as JSON")
+    args = parser.parse_args(argv)
+
+    from jaxmca import ppo
+    from jaxmca.train import config_overrides
+
+    try:
+        config = ppo.preset(args.preset, **config_overrides(args.set))
+    except (TypeError, ValueError) as e:
+        parser.error(str(e))
+    if config.warm_start is None:
+        parser.error(f"preset {args.preset!r} with these overrides has no warm start")
+    import jax
+
+    if config.float64_platform:
+        jax.config.update("jax_enable_x64", True)  # before any array is made
+    import jax.numpy as jnp
+    import numpy as np
+    from tqdm import tqdm
+
+    from jaxmca import warm_start
+    from jaxmca.env import MotionCueingEnv, objective_per_drive
+    from jaxmca.reference.datasets import split_arrays
+
+    train, _ = split_arrays(None, args.seed)
+    env = MotionCueingEnv(train, window_steps=config.window_steps, min_window_steps=config.min_window_steps,
+                          perturbed_start_fraction=config.perturbed_start_fraction)
     start = time.perf_counter()
-    params, figures = warm_start.warm_start_params(env, config, seed=0, progress=True)
-    network = warm_start._networks(env, config)
-    policy = lambda obs: jnp.clip(warm_start._mean(network.policy_network.apply(params[0], params[1], obs), 6), -1, 1)  # noqa: E731
-    clone_j, _, _ = jax.jit(lambda r: objective_per_drive(env, policy, r))(jnp.asarray(test))
-    zero_j, _, _ = objective_per_drive(env, lambda obs: jnp.zeros(obs.shape[:-1] + (6,)), jnp.asarray(test))
-    teacher_j = warm_start.teacher_objective(env, test)(warm_start.load_teacher())
-    print(json.dumps({"hidden": args.hidden, "noise": args.noise, "updates": args.updates, "wall_s": round(time.perf_counter() - start, 1),
-                      "test_J_teacher": float(teacher_j.mean()), "test_J_clone": float(clone_j.mean()), "test_J_zero_motion": float(zero_j.mean()),
-                      "action_mse_after": figures["action_mse_after"], "action_variance": figures["action_variance"]}, indent=1))
+    params, figures = warm_start.warm_start_params(env, config, seed=args.seed, progress=True)
+    wall_s = time.perf_counter() - start
+    policies = {"clone": warm_start.student_actor(env, config, params), "teacher": warm_start.teacher_from_observation(env, warm_start.load_teacher()),
+                "zero": lambda obs: jnp.zeros(obs.shape[:-1] + (env.action_size,))}
+    scores = {name: jax.jit(lambda refs, p=policy: objective_per_drive(env, p, refs)) for name, policy in policies.items()}
+    rows = {}
+    for set_name, arrays in tqdm(evaluation_sets(args.foreign).items(), desc="sets", leave=False):
+        figures_by_policy = {name: [np.concatenate(x) for x in zip(*((np.asarray(v) for v in score(jnp.asarray(refs))) for refs in arrays))]
+                             for name, score in scores.items()}
+        zero_j = figures_by_policy["zero"][0]
+        row = {"drives": len(zero_j), "zero_motion_J": float(zero_j.mean())}
+        for name in ("clone", "teacher"):
+            j, _, exited = figures_by_policy[name]
+            row[name] = {"J": float(j.mean()), "not_better": int(np.sum(j >= zero_j)), "envelope_exits": int(np.sum(exited)),
+                         "worst_ratio": float(np.max(j / np.abs(zero_j)))}
+        rows[set_name] = row
+    record = {"preset": args.preset, "overrides": args.set, "seed": args.seed, "warm_start_wall_s": round(wall_s, 1),
+              "fit": {k: v for k, v in figures.items() if k != "teacher_params"}, "sets": rows}
+    print(f"\n{args.preset} {' '.join(args.set)} (seed {args.seed}; warm start {wall_s:.0f} s); DAgger rounds: {figures['dagger']}")
+    print("| set | drives | J clone (teacher) | zero motion J | not better than zero, clone (teacher) | envelope exits, clone (teacher) | worst ratio, clone |")
+    print("|---|---|---|---|---|---|---|")
+    for name, r in rows.items():
+        c, t = r["clone"], r["teacher"]
+        print(f"| {name} | {r['drives']} | {c['J']:.3f} ({t['J']:.3f}) | {r['zero_motion_J']:.3f} | {c['not_better']} ({t['not_better']}) | "
+              f"{c['envelope_exits']} ({t['envelope_exits']}) | {c['worst_ratio']:.3f} |")
+    if args.out:
+        with open(args.out, "w") as f:
+            json.dump(record, f, indent=1)
+    return 0
 
 
 if __name__ == "__main__":
-    main()
+    sys.exit(main())

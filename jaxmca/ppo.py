@@ -76,6 +76,9 @@ class PPOConfig:
     """Besides the whole training drives, demonstrations on copies of them with ``f - g`` and omega
     scaled by this (``warm_start.stressed``): states harsher than the training drives reach, from which
     the teacher recovers (1: none)."""
+    warm_start_dagger_rounds: int = 0
+    """DAgger rounds after the first clone (``warm_start.warm_start_params``): the clone drives, the
+    teacher labels the states it reaches, the clone goes on fitting on everything so far (0: none)."""
     float64_platform: bool = False
     """Run the platform model in float64 (``jax_enable_x64``; the networks stay float32), as the deployed
     NumPy MCA runs: in float32 zero actions drift the cockpit 0.5 m in 6 s (``benchmarks/float32_drift.py``).
@@ -107,6 +110,8 @@ class PPOConfig:
             raise ValueError("PPO config 'float64_platform': needs 'adaptive_kl' null (Brax's adaptive-KL optimiser fails under float64)")
         if self.imitation_coef > 0 and self.warm_start is None:
             raise ValueError("PPO config 'imitation_coef': > 0 needs a teacher, but 'warm_start' is null")
+        if self.warm_start_dagger_rounds > 0 and self.warm_start is None:
+            raise ValueError("PPO config 'warm_start_dagger_rounds': > 0 needs a teacher, but 'warm_start' is null")
         if self.activation not in mlp.ACTIVATIONS:
             raise ValueError(f"PPO config 'activation': {self.activation!r} is not one of {sorted(mlp.ACTIVATIONS)}")
 
@@ -151,7 +156,7 @@ class PPOConfig:
 
 _COUNT_FIELDS = ("num_timesteps", "num_envs", "unroll_length", "batch_size", "num_minibatches", "num_updates_per_batch", "num_evals", "window_steps",
                  "warm_start_updates", "warm_start_batch")
-_NONNEGATIVE_COUNTS = ("warm_start_env_steps", "bank_every")
+_NONNEGATIVE_COUNTS = ("warm_start_env_steps", "bank_every", "warm_start_dagger_rounds")
 _NUMBER_RULES = {  # field: (the rule in words, the check)
     "learning_rate": ("> 0", lambda v: v > 0),
     "adaptive_kl": ("> 0 or null", lambda v: v > 0),

@@ -21,6 +21,20 @@ from jaxmca.ppo import PRESETS, preset
 from jaxmca.reference.cuelog import LogError
 
 
+def config_overrides(items: list[str]) -> dict:
+    """PPOConfig overrides from ``--set FIELD=VALUE`` items (VALUE as JSON); ``ValueError`` naming the item."""
+    overrides = {}
+    for item in items:
+        name, sep, value = item.partition("=")
+        if not sep:
+            raise ValueError(f"--set {item!r}: expected FIELD=VALUE")
+        try:
+            overrides[name] = json.loads(value)
+        except json.JSONDecodeError:
+            raise ValueError(f"--set {item!r}: VALUE must be JSON (a number, true/false, null, a list or a quoted string)") from None
+    return overrides
+
+
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if "--sweep" in argv:  # the reward-weight sweep: its own options (python -m jaxmca.sweep --help)
@@ -40,16 +54,8 @@ def main(argv=None) -> int:
         weights = training.read_reward_weights(args.reward_weights) if args.reward_weights else RewardWeights()
     except training.RewardWeightsError as e:
         parser.error(str(e))
-    overrides = {} if args.steps is None else {"num_timesteps": args.steps}
-    for item in args.set:
-        name, sep, value = item.partition("=")
-        if not sep:
-            parser.error(f"--set {item!r}: expected FIELD=VALUE")
-        try:
-            overrides[name] = json.loads(value)
-        except json.JSONDecodeError:
-            parser.error(f"--set {item!r}: VALUE must be JSON (a number, true/false, null, a list or a quoted string)")
     try:
+        overrides = ({} if args.steps is None else {"num_timesteps": args.steps}) | config_overrides(args.set)
         config = preset(args.preset, **overrides)
     except (TypeError, ValueError) as e:
         parser.error(str(e))

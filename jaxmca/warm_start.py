@@ -36,6 +36,7 @@ from jaxmca import cueing, metrics
 from jaxmca import jax_backend as jb
 from jaxmca.baselines import feedback_washout
 from jaxmca.baselines.feedback_washout import FeedbackWashoutParams
+from jaxmca.env import objective_per_drive
 from jaxmca.ppo import PPOConfig
 
 TEACHER = os.path.join(os.path.dirname(os.path.abspath(__file__)), "baselines", "feedback_washout_tuned.json")
@@ -118,48 +119,54 @@ def teacher_from_observation(env, params: FeedbackWashoutParams):
     return act
 
 
-def _rollout(env, params, refs, noise):
-    """One drive (T, 6) under the teacher, with action noise (T, 6): (obs, actions, rewards, felt cues,
-    outside the envelope, joint limiter acting) per step."""
+def _rollout(env, params, refs, noise, actor=None):
+    """One drive (T, 6) under ``actor`` (obs (42,) -> action (6,); None: the teacher), with action noise
+    (T, 6): (obs, the teacher's actions, rewards, felt cues, outside the envelope, joint limiter acting) per step."""
 
     teacher = teacher_from_observation(env, params)
+    actor = teacher if actor is None else actor
 
     def body(carry, inputs):
         plat, felt = carry
         ref, kick = inputs
         obs = cueing.observation(env.robot, env.head_origin_m, plat, felt, ref[:3], ref[3:], jnp)
-        action = teacher(obs)
-        plat, felt = jb.step_jerk(env.robot, env.platform_config, plat, action + kick)
+        plat, felt = jb.step_jerk(env.robot, env.platform_config, plat, actor(obs) + kick)
         exited = env.left_envelope(plat, felt)
         terms = cueing.reward_terms(env.reward_weights, env.head_origin_m, plat, felt, ref[:3], ref[3:], jnp, exited)
         cues = jnp.concatenate([felt.specific_force_m_s2, felt.omega_rad_s])
-        return (plat, felt), (obs, action, sum(terms.values()), cues, exited, felt.joint_limited.any())
+        return (plat, felt), (obs, teacher(obs), sum(terms.values()), cues, exited, felt.joint_limited.any())
 
     return jax.lax.scan(body, (env._rest, env._rest_felt), (refs, noise))[1]
 
 
-def demonstrations(env, params: FeedbackWashoutParams, references, noise_std: float = 0.0, seed: int = 0) -> Demonstrations:
-    """The teacher over drives (N, T, 6) through ``env``'s platform model, as the env sees it."""
+def demonstrations(env, params: FeedbackWashoutParams, references, noise_std: float = 0.0, seed: int = 0, actor=None) -> Demonstrations:
+    """The teacher's actions over drives (N, T, 6) through ``env``'s platform model, as the env sees it.
+
+    ``actor`` (obs (42,) -> action (6,), JAX; None: the teacher) drives the platform, with the noise; the
+    teacher labels the states it reaches (DAgger's relabelling when ``actor`` is the clone)."""
     jb.register_dataclasses(FeedbackWashoutParams)
     references = jnp.asarray(references)
     noise = noise_std * jax.random.normal(jax.random.PRNGKey(seed), references.shape, references.dtype)
-    outputs = jax.jit(jax.vmap(lambda p, r, n: _rollout(env, p, r, n)[:4], in_axes=(None, 0, 0)))(params, references, noise)
+    outputs = jax.jit(jax.vmap(lambda p, r, n: _rollout(env, p, r, n, actor)[:4], in_axes=(None, 0, 0)))(params, references, noise)
     return Demonstrations(*(np.asarray(x) for x in outputs))
 
 
-def env_demonstrations(env, params: FeedbackWashoutParams, n_envs: int, steps: int, noise_std: float = 0.0, seed: int = 0) -> Demonstrations:
-    """The teacher in ``n_envs`` copies of the training env for ``steps`` steps each: the env's own
-    windows, perturbed starts and envelope exits (each ends an episode; the env starts the next), with
-    DART noise on the actions the env is given (the clean ones are recorded)."""
+def env_demonstrations(env, params: FeedbackWashoutParams, n_envs: int, steps: int, noise_std: float = 0.0, seed: int = 0,
+                       actor=None) -> Demonstrations:
+    """The teacher's actions in ``n_envs`` copies of the training env for ``steps`` steps each: the env's
+    own windows, perturbed starts and envelope exits (each ends an episode; the env starts the next).
+    ``actor`` (None: the teacher) acts, with DART noise on the actions the env is given; the teacher's
+    clean actions are recorded."""
     jb.register_dataclasses(FeedbackWashoutParams)
     teacher = teacher_from_observation(env, params)
+    actor = teacher if actor is None else actor
 
     def body(state, key):
-        action = teacher(state.obs)
+        action = actor(state.obs)
         noisy = jnp.clip(action + noise_std * jax.random.normal(key, action.shape), -1.0, 1.0)
         following = jax.vmap(env.step)(state, noisy)
         cues = jnp.concatenate([following.pipeline_state.felt.specific_force_m_s2, following.pipeline_state.felt.omega_rad_s], axis=-1)
-        return following, (state.obs, action, following.reward, cues, following.done, following.info["truncation"])
+        return following, (state.obs, teacher(state.obs), following.reward, cues, following.done, following.info["truncation"])
 
     @jax.jit
     def run(key):
@@ -280,13 +287,15 @@ def value_targets(demonstrations: Demonstrations, discount: float, reward_scalin
     return returns.reshape(-1).astype(np.float32), (steps_to_cut >= horizon).reshape(-1)
 
 
-def clone(env, config: PPOConfig, demonstrations: Demonstrations | list, seed: int = 0, progress: bool = False):
+def clone(env, config: PPOConfig, demonstrations: Demonstrations | list, seed: int = 0, progress: bool = False, start=None):
     """Brax PPO params ``(normaliser, policy, value)`` that imitate the demonstrations (one set or a
     list), and a dict of figures (action MSE before/after against the actions' variance, value MSE after
     against the returns').
 
     Returns cut short by a window's or a row's end are left out of the value fit (``value_targets``).
-    ``progress``: a bar over the updates.
+    ``start``: params ``(normaliser, policy, value)`` to go on fitting from, normaliser kept (None: the
+    normaliser from these demonstrations, the networks from Brax's initialisation). ``progress``: a bar
+    over the updates.
     """
     import optax
     from brax.training.acme import running_statistics, specs
@@ -298,10 +307,14 @@ def clone(env, config: PPOConfig, demonstrations: Demonstrations | list, seed: i
     actions = np.concatenate([d.actions.reshape(-1, env.action_size) for d in sets]).astype(np.float32)  # inside [-1, 1]: the teacher clips
     returns, value_ok = (np.concatenate(x) for x in zip(*(value_targets(d, config.discounting, config.reward_scaling) for d in sets)))
 
-    normalizer = running_statistics.init_state(specs.Array((env.observation_size,), jnp.dtype("float32")), std_eps=config.obs_std_eps)
-    normalizer = _weighted(running_statistics.update(normalizer, jnp.asarray(obs)), NORMALISER_WEIGHT)
     key_policy, key_value, key_batch = jax.random.split(jax.random.PRNGKey(seed), 3)
-    params = {"policy": network.policy_network.init(key_policy), "value": _with_output_bias(network.value_network.init(key_value), returns[value_ok].mean())}
+    if start is None:
+        normalizer = running_statistics.init_state(specs.Array((env.observation_size,), jnp.dtype("float32")), std_eps=config.obs_std_eps)
+        normalizer = _weighted(running_statistics.update(normalizer, jnp.asarray(obs)), NORMALISER_WEIGHT)
+        params = {"policy": network.policy_network.init(key_policy),
+                  "value": _with_output_bias(network.value_network.init(key_value), returns[value_ok].mean())}
+    else:
+        normalizer, params = start[0], {"policy": start[1], "value": start[2]}
     optimiser = optax.adam(config.warm_start_learning_rate)
     action_dims = env.action_size
 
@@ -368,18 +381,45 @@ def load_teacher(path: str = TEACHER) -> FeedbackWashoutParams:
         raise ValueError(f"{path}: not a tuned-teacher file ({type(e).__name__}: {e})") from None
 
 
+def student_actor(env, config: PPOConfig, params):
+    """The deterministic policy of Brax PPO params ``(normaliser, policy, value)``: obs (..., 42) -> the
+    mean action (..., 6), clipped to [-1, 1] as the env clips (JAX)."""
+    network = _networks(env, config)
+    return lambda obs: jnp.clip(_mean(network.policy_network.apply(params[0], params[1], obs), env.action_size), -1.0, 1.0)
+
+
 def warm_start_params(env, config: PPOConfig, seed: int = 0, progress: bool = False):
-    """The warm start ``config.warm_start`` names, for ``env``'s training drives: (params, figures)."""
+    """The warm start ``config.warm_start`` names, for ``env``'s training drives: (params, figures).
+
+    With ``config.warm_start_dagger_rounds``, each round lets the clone drive (the whole training drives,
+    and the env's episodes if ``warm_start_env_steps``), with the same noise, has the teacher label the
+    states it reaches, and goes on fitting on all the demonstrations so far (DAgger): the clone then also
+    learns the teacher's way back from its own mistakes. ``figures["dagger"]``: per round, the clone's mean
+    J on the training drives and the drives on which it left the envelope, before that round's fit."""
     if config.warm_start != "feedback_washout":  # PPOConfig allows only this teacher
         raise ValueError(f"no warm start: PPO config 'warm_start' is {config.warm_start!r}")
     teacher = load_teacher()
-    demos = [demonstrations(env, teacher, env.references, config.warm_start_noise, seed)]
-    if config.warm_start_stress_scale != 1.0:
-        demos.append(demonstrations(env, teacher, stressed(env.references, config.warm_start_stress_scale), config.warm_start_noise, seed + 1))
-    if config.warm_start_env_steps:
-        demos.append(env_demonstrations(env, teacher, config.num_envs, config.warm_start_env_steps, config.warm_start_noise, seed))
+    noise = config.warm_start_noise
+
+    def collect(actor, round_seed):
+        demos = [demonstrations(env, teacher, env.references, noise, round_seed, actor)]
+        if config.warm_start_stress_scale != 1.0 and actor is None:
+            demos.append(demonstrations(env, teacher, stressed(env.references, config.warm_start_stress_scale), noise, round_seed + 1))
+        if config.warm_start_env_steps:
+            demos.append(env_demonstrations(env, teacher, config.num_envs, config.warm_start_env_steps, noise, round_seed, actor))
+        return demos
+
+    demos = collect(None, seed)
     params, figures = clone(env, config, demos, seed, progress)
-    return params, figures | {"teacher_params": teacher.to_dict(), "noise_std": config.warm_start_noise, "stress_scale": config.warm_start_stress_scale}
+    rounds = []
+    for round_index in range(1, config.warm_start_dagger_rounds + 1):
+        actor = student_actor(env, config, params)
+        j, _, exited = jax.jit(lambda refs: objective_per_drive(env, actor, refs))(jnp.asarray(env.references))
+        rounds.append({"round": round_index, "clone_train_J": float(jnp.mean(j)), "clone_train_exits": int(jnp.sum(exited))})
+        demos += collect(actor, seed + 1000 * round_index)
+        params, figures = clone(env, config, demos, seed + round_index, progress, start=params)
+    return params, figures | {"teacher_params": teacher.to_dict(), "noise_std": noise, "stress_scale": config.warm_start_stress_scale,
+                              "dagger": rounds}
 
 
 def main(argv=None) -> int:

@@ -160,3 +160,34 @@ def test_stressed_demonstrations_are_added_to_the_clones_data(drives):
     assert plain["transitions"] == 2 * 300 and more["transitions"] == 2 * 2 * 300
     with pytest.raises(ValueError, match="warm_start_stress_scale"):
         config.replace(warm_start_stress_scale=0.0)
+
+
+def test_another_actor_drives_and_the_teacher_labels_what_it_reaches(drives):
+    """With an actor that holds still, the platform stays at rest (the felt cues are gravity and no
+    rotation, as zero motion's), and every recorded action is the teacher's at the observation reached."""
+    env = MotionCueingEnv(drives[:2], window_steps=100)
+    teacher = warm_start.load_teacher()
+    still = lambda obs: jnp.zeros(obs.shape[:-1] + (6,))  # noqa: E731
+    demo = warm_start.demonstrations(env, teacher, drives[:2, :300], actor=still)
+    rest_felt = np.concatenate([np.asarray(cueing.GRAVITY_C), np.zeros(3)])
+    np.testing.assert_allclose(demo.felt, np.broadcast_to(rest_felt, demo.felt.shape), atol=1e-4)
+    labels = warm_start.teacher_from_observation(env, teacher)(jnp.asarray(demo.observations))
+    np.testing.assert_allclose(demo.actions, labels, atol=1e-6)
+    assert np.abs(demo.actions).max() > 0.01  # the teacher would have moved
+    taught = warm_start.demonstrations(env, teacher, drives[:2, :300])
+    assert np.abs(taught.felt - demo.felt).max() > 0.1  # and the teacher's own run goes elsewhere
+    in_env = warm_start.env_demonstrations(env, teacher, n_envs=3, steps=50, actor=still)
+    np.testing.assert_allclose(in_env.actions, warm_start.teacher_from_observation(env, teacher)(jnp.asarray(in_env.observations)), atol=1e-6)
+
+
+def test_dagger_rounds_add_the_clones_own_states_to_its_data(drives):
+    env = MotionCueingEnv(drives[:2, :300], window_steps=100)
+    config = ppo.preset("smoke", warm_start="feedback_washout", warm_start_updates=5, warm_start_batch=64, warm_start_env_steps=10)
+    _, plain = warm_start.warm_start_params(env, config)
+    _, more = warm_start.warm_start_params(env, config.replace(warm_start_dagger_rounds=2))
+    per_round = 2 * 300 + config.num_envs * 10
+    assert plain["transitions"] == per_round and more["transitions"] == 3 * per_round
+    assert plain["dagger"] == [] and [r["round"] for r in more["dagger"]] == [1, 2]
+    assert all(np.isfinite(r["clone_train_J"]) and 0 <= r["clone_train_exits"] <= 2 for r in more["dagger"])
+    with pytest.raises(ValueError, match="warm_start_dagger_rounds"):
+        ppo.preset("smoke", warm_start_dagger_rounds=1)
