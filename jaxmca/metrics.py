@@ -3,7 +3,10 @@
 ``J = sum_k [w_k RMSE(ref_k, x_k) - PCC(ref_k, x_k)]`` over f_x, f_y, f_z (m/s^2, w = 1) and
 omega_x, omega_y, omega_z (deg/s, w = 0.1). Array code for numpy and jax.numpy, over (..., T, 6)
 cues (f in m/s^2 then omega in rad/s). A channel with no variance in both signals has PCC 1 (the
-signals are constant and compared by the RMSE alone); with no variance in only one, PCC 0.
+signals are constant and compared by the RMSE alone); with no variance in only one, PCC 0. "No
+variance" is a standard deviation below ``FLAT`` (1e-6 in the cue's SI unit, m/s^2 or rad/s): far
+below what a person feels (about 0.05 m/s^2, 0.05 rad/s), far above the numerical drift of a platform
+holding still (1.5e-9 m/s^2 in f_x after 180 s in float64), whose shape PCC would otherwise score.
 """
 
 from __future__ import annotations
@@ -12,7 +15,7 @@ import numpy as np
 
 RMSE_WEIGHTS = np.array([1.0, 1.0, 1.0, 0.1, 0.1, 0.1])
 TO_J_UNITS = np.array([1.0, 1.0, 1.0, 180.0 / np.pi, 180.0 / np.pi, 180.0 / np.pi])  # omega: rad/s -> deg/s
-_FLAT = 1e-9
+FLAT = 1e-6
 
 
 def rmse(ref, x, xp=np):
@@ -25,8 +28,8 @@ def pcc(ref, x, xp=np):
     a = ref - xp.mean(ref, axis=-2, keepdims=True)
     b = x - xp.mean(x, axis=-2, keepdims=True)
     sa, sb = xp.sqrt(xp.mean(a * a, axis=-2)), xp.sqrt(xp.mean(b * b, axis=-2))
-    flat_a, flat_b = sa < _FLAT, sb < _FLAT
-    r = xp.mean(a * b, axis=-2) / xp.maximum(sa * sb, _FLAT * _FLAT)
+    flat_a, flat_b = sa < FLAT, sb < FLAT
+    r = xp.mean(a * b, axis=-2) / xp.maximum(sa * sb, FLAT * FLAT)
     return xp.where(flat_a & flat_b, 1.0, xp.where(flat_a | flat_b, 0.0, r))
 
 
@@ -48,4 +51,4 @@ def amplitude_ratio(ref, x, xp=np):
     reference channel gives 0."""
     a = ref - xp.mean(ref, axis=-2, keepdims=True)
     b = x - xp.mean(x, axis=-2, keepdims=True)
-    return xp.mean(a * b, axis=-2) / xp.maximum(xp.mean(a * a, axis=-2), _FLAT * _FLAT)
+    return xp.mean(a * b, axis=-2) / xp.maximum(xp.mean(a * a, axis=-2), FLAT * FLAT)

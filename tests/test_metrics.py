@@ -43,6 +43,10 @@ def test_flat_channels():
     assert pcc[0] == 0.0  # the reference moves, the platform does not
     np.testing.assert_allclose(pcc[1:], 1.0)  # both flat and equal
     assert metrics.rmse(ref, felt)[0] == pytest.approx(np.sqrt(np.mean(np.sin(np.arange(100)) ** 2)))
+    drift = felt + 1e-8 * np.sin(np.arange(100))[:, None]  # numerical drift of a platform holding still: no shape
+    np.testing.assert_array_equal(metrics.pcc(ref, drift), metrics.pcc(ref, felt))
+    faint = felt + 1e-4 * np.sin(np.arange(100))[:, None]  # a faint motion is still a shape (PCC is blind to scale)
+    assert metrics.pcc(ref, faint)[0] == pytest.approx(1.0)
 
 
 def test_batched_over_drives():
