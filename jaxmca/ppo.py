@@ -208,7 +208,8 @@ PRESETS["default"] = dict()
 # starting from a perturbed pose: for the robust-policy work (envelope exits end episodes in every preset).
 PRESETS["robust"] = dict(window_steps=4250, min_window_steps=300, perturbed_start_fraction=0.25)
 # The shipped recipe: the robust episodes, PPO from a clone of the tuned feedback washout (DART noise,
-# demonstrations from whole drives and from the env's own episodes), kept near it by the imitation term,
+# demonstrations from whole drives and from the env's own episodes, two DAgger rounds on the clone's own
+# states: measured to fix a bank drive the plain clone lost), kept near it by the imitation term,
 # a 2 x 256 policy, a fixed small learning rate on 32,768 transitions per update, the platform in
 # float64 as deployed. PPO keeps the washout and makes it robust to the env's perturbed starts; it has not
 # yet been measured to improve its J (README, Training).
@@ -217,6 +218,7 @@ PRESETS["warm_start"] = PRESETS["robust"] | dict(
     warm_start="feedback_washout",
     warm_start_noise=0.01,
     warm_start_env_steps=1500,
+    warm_start_dagger_rounds=2,
     policy_hidden=(256, 256),
     init_noise_std=0.05,
     imitation_coef=0.1,
