@@ -16,6 +16,8 @@ memoryless policy, and its clone drifted (worse than zero motion, see the issue 
 3. ``clone``: the observation normaliser is set from the demonstrations, the policy's mean is fitted to
    the actions (mean squared error, Adam), and the value network to the demonstrations' discounted
    returns (scaled as Brax PPO scales rewards), so the first PPO updates see sensible advantages.
+4. DAgger rounds (``PPOConfig.warm_start_dagger_rounds``): the clone drives, the teacher labels the
+   states it reaches, and the fit goes on over all demonstrations so far.
 
 The result is Brax PPO params ``(normaliser, policy, value)`` for ``ppo.train(restore_params=...)``.
 PPO stays the trainer: it improves the cloned washout on the env's reward.
