@@ -2,6 +2,7 @@
 
     python -m jaxmca.export runs/default --out policy.npz            # the best checkpoint by test J
     python -m jaxmca.export runs/default --step 2000000 --out p.npz   # a given checkpoint
+    python -m jaxmca.export runs/d2 --out policies/kr500.npz --provenance policies/kr500.json  # ship it
 """
 
 from __future__ import annotations
@@ -15,6 +16,7 @@ import numpy as np
 
 from jaxmca import run_folder
 from jaxmca.deploy import policy_file
+from jaxmca.files import write_json
 
 
 def policy_layers(policy_params, distribution: str):
@@ -47,13 +49,9 @@ def policy_from_params(params, run_config: run_folder.RunConfig, metadata: dict)
     )
 
 
-def export_run(run_dir, step=None, out=None) -> str:
-    """Export checkpoint ``step`` of a run (default: its best by test J) to ``out`` (default run/policy.npz);
-    ``RunFolderError`` naming the run if it has no such checkpoint or no usable config."""
-    from brax.training.agents.ppo import checkpoint as brax_checkpoint
-
-    run_dir = os.path.abspath(run_dir)  # orbax wants absolute paths
-    run_config = run_folder.read_config(run_dir)
+def checkpoint_step(run_dir, step=None) -> int:
+    """``step`` if the run has that checkpoint, else (None) its best by ``training.selection_key`` or its
+    last; ``RunFolderError`` naming the run if it has no such checkpoint."""
     steps = run_folder.checkpoint_steps(run_dir)
     if not steps:
         raise run_folder.RunFolderError(f"{run_dir}: no checkpoints")
@@ -62,6 +60,17 @@ def export_run(run_dir, step=None, out=None) -> str:
         step = best["step"] if best else steps[-1]
     if step not in steps:
         raise run_folder.RunFolderError(f"{run_dir}: no checkpoint at step {step} (have {', '.join(map(str, steps))})")
+    return step
+
+
+def export_run(run_dir, step=None, out=None) -> str:
+    """Export checkpoint ``step`` of a run (default: its best, ``checkpoint_step``) to ``out`` (default
+    run/policy.npz); ``RunFolderError`` naming the run if it has no such checkpoint or no usable config."""
+    from brax.training.agents.ppo import checkpoint as brax_checkpoint
+
+    run_dir = os.path.abspath(run_dir)  # orbax wants absolute paths
+    run_config = run_folder.read_config(run_dir)
+    step = checkpoint_step(run_dir, step)
     params = brax_checkpoint.load(run_folder.checkpoint_path(run_dir, step))
     metadata = {"run_dir": run_dir, "step": step, "training": run_config.to_dict()}
     out = os.path.join(run_dir, run_folder.POLICY) if out is None else out
@@ -69,14 +78,35 @@ def export_run(run_dir, step=None, out=None) -> str:
     return out
 
 
+def provenance_record(run_dir, step: int) -> dict:
+    """Where checkpoint ``step`` of a run came from, from the run folder alone: how the run was started
+    (``run_folder.PROVENANCE``), its seed, the checkpoint's evaluation (``selection``) and the wall time to
+    it, the run's total steps and time, the warm start's figures, the reward weights and the PPO config."""
+    run_config = run_folder.read_config(run_dir)
+    evaluations = [r for r in run_folder.read_records(run_dir, run_folder.METRICS) if r.get("step") == step]
+    summary = run_folder.read_json(run_dir, run_folder.SUMMARY) or {}
+    record = (run_folder.read_json(run_dir, run_folder.PROVENANCE) or {}) | {"seed": run_config.seed, "step": step}
+    if evaluations:
+        selection = {k: v for k, v in evaluations[-1].items() if k not in ("step", "wall_s", "steps_per_s")}
+        record |= {"selection": selection, "wall_s_to_step": evaluations[-1].get("wall_s")}
+    record |= {"total_steps": summary.get("total_steps"), "wall_s_total": summary.get("wall_s"),
+               "warm_start": run_folder.read_json(run_dir, run_folder.WARM_START),
+               "reward_weights": dataclasses.asdict(run_config.reward_weights), "ppo": run_config.ppo.to_dict()}
+    return record
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m jaxmca.export", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("run_dir")
-    parser.add_argument("--step", type=int, default=None, help="checkpoint step (default: the best by test J)")
+    parser.add_argument("--step", type=int, default=None, help="checkpoint step (default: the run's best)")
     parser.add_argument("--out", required=True)
+    parser.add_argument("--provenance", default=None, help="also write where the checkpoint came from, as JSON")
     args = parser.parse_args(argv)
     try:
-        print(export_run(args.run_dir, args.step, args.out))
+        out = export_run(args.run_dir, args.step, args.out)
+        if args.provenance:
+            write_json(args.provenance, provenance_record(args.run_dir, checkpoint_step(args.run_dir, args.step)))
+        print(out)
     except run_folder.RunFolderError as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

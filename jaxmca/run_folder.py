@@ -1,6 +1,7 @@
 """The layout of a training run's folder, in one place (``training.run`` writes it, ``export`` reads it).
 
     config.json              RunConfig: PPO settings, reward weights, seed, data, robot, platform, preprocessing
+    provenance.json          how the run was started: command, preset, git revision, date, machine
     metrics.jsonl            one line per evaluation: step, test J and reward, bank J, selection J, envelope exits, wall time, steps/s
     training_metrics.jsonl   Brax's training metrics (episode returns, reward terms, PPO losses) per evaluation
     checkpoints/<step>       orbax checkpoints, one per evaluation, numbered by the global step
@@ -28,6 +29,7 @@ TRAINING_METRICS = "training_metrics.jsonl"
 CHECKPOINTS = "checkpoints"
 BEST = "best.json"
 SUMMARY = "summary.json"
+PROVENANCE = "provenance.json"
 WARM_START = "warm_start.json"
 """What the warm start did (``jaxmca.warm_start``): the cloning's figures and the teacher."""
 POLICY = "policy.npz"
@@ -109,11 +111,7 @@ def checkpoint_path(run_dir: str, step: int) -> str:
 
 def read_best(run_dir: str) -> dict | None:
     """The best evaluation's record so far (``step``, ``test_J``, ``selection_J``, ...), or None."""
-    path = os.path.join(run_dir, BEST)
-    if not os.path.exists(path):
-        return None
-    with open(path) as f:
-        return json.load(f)
+    return read_json(run_dir, BEST)
 
 
 def write_best(run_dir: str, best: dict) -> None:
@@ -124,3 +122,21 @@ def append_record(run_dir: str, name: str, record: dict) -> None:
     """One JSON line appended to a log of the run (``METRICS``, ``TRAINING_METRICS``)."""
     with open(os.path.join(run_dir, name), "a") as f:
         f.write(json.dumps(record) + "\n")
+
+
+def read_json(run_dir: str, name: str) -> dict | None:
+    """A JSON file of the run (``PROVENANCE``, ``SUMMARY``, ``WARM_START``), or None if it has none."""
+    path = os.path.join(run_dir, name)
+    if not os.path.exists(path):
+        return None
+    with open(path) as f:
+        return json.load(f)
+
+
+def read_records(run_dir: str, name: str) -> list[dict]:
+    """The lines of a log of the run (``METRICS``, ``TRAINING_METRICS``), oldest first ([] if none)."""
+    path = os.path.join(run_dir, name)
+    if not os.path.exists(path):
+        return []
+    with open(path) as f:
+        return [json.loads(line) for line in f if line.strip()]

@@ -60,7 +60,9 @@ def main(argv=None) -> int:
     except (TypeError, ValueError) as e:
         parser.error(str(e))
     try:
-        summary = training.run(args.out, config, weights, args.seed, args.data, args.resume, progress=not args.no_progress)
+        provenance = {"command": " ".join(["python -m jaxmca.train", *argv]), "preset": args.preset}
+        summary = training.run(args.out, config, weights, args.seed, args.data, args.resume, progress=not args.no_progress,
+                               provenance=provenance)
     except (run_folder.RunFolderError, LogError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

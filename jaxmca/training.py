@@ -15,7 +15,7 @@ import numpy as np
 
 from jaxmca import ppo, run_folder
 from jaxmca.cueing import RewardWeights
-from jaxmca.files import write_json
+from jaxmca.files import git_revision, write_json
 from jaxmca.platform import PlatformConfig
 from jaxmca.ppo import PPOConfig
 from jaxmca.reference import datasets
@@ -48,6 +48,15 @@ def read_reward_weights(path: str) -> RewardWeights:
     return RewardWeights(**{k: float(v) for k, v in values.items()})
 
 
+def machine_record() -> dict:
+    """The git revision, today's date and the machine, for a run's provenance."""
+    import datetime
+    import platform
+
+    return {"git_revision": git_revision(), "date": datetime.date.today().isoformat(),
+            "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.platform()}"}
+
+
 def parameters_finite(params) -> bool:
     """Whether every leaf of a parameter pytree (normaliser, policy, value network) is finite."""
     import jax
@@ -64,14 +73,16 @@ def selection_key(scores: dict) -> tuple:
 
 def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, data_dir: str | None = None,
         resume: bool = False, progress: bool = True, on_evaluation=None, robot: Robot | None = None,
-        platform_config: PlatformConfig | None = None, preprocessing: ReferencePreprocessing | None = None) -> dict:
+        platform_config: PlatformConfig | None = None, preprocessing: ReferencePreprocessing | None = None,
+        provenance: dict | None = None) -> dict:
     """Train (or resume) into run_dir; returns the summary also written to summary.json.
 
     ``robot``, ``platform_config``, ``preprocessing``: the platform and the reference pre-processing
     (defaults: ``kr500()``, ``PlatformConfig()``, ``ReferencePreprocessing()``), recorded in the run's
     config so that export rebuilds the same MCA. With ``resume`` everything comes from the run's config.
     ``on_evaluation(step, selection_J)`` is called after every evaluation (the sweep reports to Optuna there;
-    an exception it raises, such as ``optuna.TrialPruned``, ends the run).
+    an exception it raises, such as ``optuna.TrialPruned``, ends the run). ``provenance`` (the command, the
+    preset) goes into the run's provenance.json with the git revision, the date and the machine.
     """
     import jax
     import jax.numpy as jnp
@@ -98,6 +109,7 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
             ReferencePreprocessing() if preprocessing is None else preprocessing,
         )
         run_folder.write_config(run_dir, run_config)
+        write_json(os.path.join(run_dir, run_folder.PROVENANCE), (provenance or {}) | machine_record())
     config, seed = run_config.ppo, run_config.seed
     if config.float64_platform:
         jax.config.update("jax_enable_x64", True)  # before any array of this run is made

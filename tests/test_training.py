@@ -206,6 +206,22 @@ def test_export_and_evaluate_refuse_bad_input_by_name(smoke_run, tmp_path, capsy
     assert exit_info.value.code == 2
 
 
+def test_export_writes_where_the_checkpoint_came_from(smoke_run, tmp_path):
+    """``export --provenance``: the command and preset the run was started with, its seed, the exported
+    checkpoint's own evaluation line, and the run's PPO config, all as the run folder recorded them."""
+    policy, record_path = tmp_path / "p.npz", tmp_path / "p.json"
+    subprocess.run([sys.executable, "-m", "jaxmca.export", str(smoke_run), "--out", str(policy), "--provenance", str(record_path)],
+                   check=True, cwd=ROOT, timeout=300, capture_output=True)
+    record = json.loads(record_path.read_text())
+    summary = json.loads((smoke_run / "summary.json").read_text())
+    evaluation = next(json.loads(line) for line in (smoke_run / "metrics.jsonl").read_text().splitlines() if json.loads(line)["step"] == summary["step"])
+    assert record["command"] == " ".join(["python -m jaxmca.train", *train_cmd(smoke_run)[3:]]) and record["preset"] == "smoke"
+    assert record["step"] == NumpyMCA.load(policy).metadata["step"] == summary["step"] and record["seed"] == 0
+    assert record["selection"]["test_J"] == evaluation["test_J"] and record["wall_s_to_step"] == evaluation["wall_s"]
+    assert record["total_steps"] == summary["total_steps"] and record["date"] and record["machine"]
+    assert record["ppo"] == json.loads((smoke_run / "config.json").read_text())["ppo"]
+
+
 def test_readme_main_chain_export_then_evaluate(smoke_run, tmp_path):
     """The README's main job after training, as a user runs it: export the run, evaluate the policy file
     with --out (on two validation drives written as a dataset folder, and comma2k19); what it writes is
