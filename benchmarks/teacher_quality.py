@@ -69,7 +69,7 @@ def main(argv=None) -> int:
             j, j0, exited, limited = [], [], [], []
             for refs in arrays:
                 scores = warm_start.teacher_scores(env, jnp.asarray(refs))
-                a, e, lim = scores(teacher)
+                a, e, lim, _ = scores(teacher)
                 j += list(a)
                 exited += list(e)
                 limited += list(lim)

@@ -59,8 +59,10 @@ TEACHER_BOUNDS = {
     "k_tilt": (0.0, 1.0),
     "tilt_gain_1_s": (0.2, 10.0),
     "tilt_rate_max_rad_s": (0.01, 0.2),
-    "k_omega": (0.0, 0.5),
-    "yaw_return_1_s": (0.5, 3.0),
+    "k_omega": (0.0, 1.0),
+    "k_omega_yaw": (0.0, 0.5),
+    "yaw_return_1_s": (0.01, 3.0),
+    "yaw_return_cubic_1_s_rad2": (0.0, 30.0),
     "omega_rate_1_s": (1.0, 40.0),
     "tilt_max_rad": (0.05, 0.45),
     "jerk_max_m_s3": (0.5, 10.0),
@@ -85,6 +87,11 @@ class TeacherTuning:
     stress_scale: float = 1.3
     """The penalties are also counted on the training drives with ``f - g`` and omega scaled by this
     (harsher manoeuvres than any training drive; 1 leaves them out)."""
+    rmse_ratio_max: float = 0.85
+    """The mean RMSE of f_x and f_y over the drives may be at most this fraction of zero motion's (a
+    washout must move the driver: PCC is blind to scale, and J alone tunes towards faint motion)..."""
+    rmse_penalty: float = 0.0
+    """... or this is added per unit of the excess (J units; 0 leaves the bound out)."""
 
 
 def stressed(references, scale: float):
@@ -182,15 +189,16 @@ def env_demonstrations(env, params: FeedbackWashoutParams, n_envs: int, steps: i
 
 
 def teacher_scores(env, references):
-    """``scores(params) -> (J (N,), left the envelope (N,) bool, fraction of steps limited (N,))`` of the
-    teacher on drives (N, T, 6), compiled once."""
+    """``scores(params) -> (J (N,), left the envelope (N,) bool, fraction of steps limited (N,), RMSE of
+    f_x and f_y (N, 2) in m/s^2)`` of the teacher on drives (N, T, 6), compiled once."""
     jb.register_dataclasses(FeedbackWashoutParams)
     references = jnp.asarray(references)
 
     @jax.jit
     def per_drive(params, refs):  # the drives as an argument: as a constant, XLA would fold them for minutes
         _, _, _, felt, exited, limited = jax.vmap(lambda r: _rollout(env, params, r, jnp.zeros_like(r)))(refs)
-        return metrics.objective(refs, felt, jnp), jnp.any(exited, axis=1), jnp.mean(limited, axis=1)
+        return (metrics.objective(refs, felt, jnp), jnp.any(exited, axis=1), jnp.mean(limited, axis=1),
+                metrics.rmse(refs[..., :2], felt[..., :2], jnp))
 
     def scores(params):
         params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, references.dtype), params)
@@ -207,27 +215,42 @@ def teacher_objective(env, references):
 
 def tuning_objective(env, references, tuning: TeacherTuning = TeacherTuning()):
     """``objective(params) -> (value, figures)``: ``tuning``'s objective on drives (N, T, 6), and per set
-    of drives (the drives, and their stressed copies) the mean J, the exits and the limited fraction."""
-    sets = {"drives": teacher_scores(env, references)}
+    of drives (the drives, and their stressed copies) the mean J, the exits, the limited fraction and the
+    mean f_x, f_y RMSE as a fraction of zero motion's."""
+    drives = {"drives": np.asarray(references)}
     if tuning.stress_scale != 1.0:
-        sets["stressed"] = teacher_scores(env, stressed(references, tuning.stress_scale))
+        drives["stressed"] = stressed(references, tuning.stress_scale)
+    sets = {name: teacher_scores(env, refs) for name, refs in drives.items()}
+    zero_rmse_f_xy = {name: float(np.mean(metrics.rmse(refs[..., :2], np.zeros(2)))) for name, refs in drives.items()}  # zero motion: f_xy = 0
 
     def objective(params):
         figures, value = {}, 0.0
         for name, scores in sets.items():
-            j, exited, limited = scores(params)
-            figures[name] = {"J": float(np.mean(j)), "exits": int(np.sum(exited)), "limited_fraction": float(np.mean(limited))}
+            j, exited, limited, rmse_f_xy = scores(params)
+            figures[name] = {"J": float(np.mean(j)), "exits": int(np.sum(exited)), "limited_fraction": float(np.mean(limited)),
+                             "rmse_f_xy_ratio": float(np.mean(rmse_f_xy)) / zero_rmse_f_xy[name]}
             value += tuning.exit_penalty * float(np.mean(exited)) + tuning.limited_penalty * float(np.mean(limited))
-        value += figures["drives"]["J"]
+        ratio = figures["drives"]["rmse_f_xy_ratio"]
+        value += figures["drives"]["J"] + tuning.rmse_penalty * max(0.0, ratio - tuning.rmse_ratio_max)
         return (value if np.isfinite(value) else 1e6), figures
 
     return objective
 
 
+TUNING_METHODS = ("powell", "random")
+
+
 def tune_teacher(env, references, max_evals: int = 300, start: FeedbackWashoutParams = FeedbackWashoutParams(),
-                 tuning: TeacherTuning = TeacherTuning(), progress: bool = True):
-    """Bounded Powell on ``tuning``'s objective over drives (N, T, 6) (``tuning_objective``): (tuned params,
-    objective before, objective after, evaluations, the best's figures)."""
+                 tuning: TeacherTuning = TeacherTuning(), progress: bool = True, method: str = "powell", seed: int = 0):
+    """Minimise ``tuning``'s objective over drives (N, T, 6) (``tuning_objective``) in ``TEACHER_BOUNDS``:
+    (tuned params, objective before, objective after, evaluations, the best's figures).
+
+    ``method`` 'powell': bounded Powell. 'random': a (1+1) random search for a rugged objective (an
+    envelope exit is a step in it, and Powell's line searches stall on such steps): each candidate moves
+    every gain with probability 0.3 by a Gaussian of 3 % of its box (``seed``), and replaces the best
+    if its objective is lower."""
+    if method not in TUNING_METHODS:
+        raise ValueError(f"tuning method {method!r}: expected one of {', '.join(TUNING_METHODS)}")
     from scipy.optimize import minimize
     from tqdm import tqdm
 
@@ -251,7 +274,18 @@ def tune_teacher(env, references, max_evals: int = 300, start: FeedbackWashoutPa
         bar.set_postfix(best=f"{best['value']:.3f}", J=f"{best['figures']['drives']['J']:.3f}")
         return value
 
-    minimize(f, [getattr(start, n) for n in names], method="Powell", bounds=bounds, options={"maxfev": max_evals, "xtol": 1e-3, "ftol": 1e-4})
+    x0 = np.array([getattr(start, n) for n in names])
+    if method == "powell":
+        minimize(f, x0, method="Powell", bounds=bounds, options={"maxfev": max_evals, "xtol": 1e-3, "ftol": 1e-4})
+    else:
+        rng, (low, high) = np.random.default_rng(seed), np.array(bounds).T
+        x, fx = x0, value
+        for _ in range(max_evals):
+            move = rng.random(len(x)) < 0.3
+            candidate = np.clip(x + move * rng.normal(0.0, 0.03, len(x)) * (high - low), low, high)
+            fc = f(candidate)
+            if fc < fx:
+                x, fx = candidate, fc
     bar.close()
     return best["params"], before, best["value"], best["evaluations"], best["figures"]
 
@@ -438,6 +472,8 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="the generated datasets' seed")
     parser.add_argument("--start", default=None, help="a teacher file to start from (default: FeedbackWashoutParams())")
     parser.add_argument("--float32", action="store_true", help="the platform in float32 (default float64, as deployed)")
+    parser.add_argument("--method", default="powell", choices=TUNING_METHODS, help="see tune_teacher")
+    parser.add_argument("--search-seed", type=int, default=0, help="the random search's seed")
     for field in dataclasses.fields(TeacherTuning):
         parser.add_argument(f"--{field.name.replace('_', '-')}", type=float, default=field.default)
     parser.add_argument("--out", default=TEACHER)
@@ -452,7 +488,8 @@ def main(argv=None) -> int:
     train, test = split_arrays(None, args.seed)
     env = MotionCueingEnv(train, window_steps=1000)
     start = time.perf_counter()
-    params, before, after, evaluations, figures = tune_teacher(env, train, args.max_evals, start_params, tuning)
+    params, before, after, evaluations, figures = tune_teacher(env, train, args.max_evals, start_params, tuning, method=args.method,
+                                                               seed=args.search_seed)
     j_test = teacher_objective(env, test)
     record = {
         "params": params.to_dict(), "bounds": {k: list(v) for k, v in TEACHER_BOUNDS.items()},
@@ -460,8 +497,9 @@ def main(argv=None) -> int:
         "provenance": {"date": datetime.date.today().isoformat(), "git_revision": revision,
                        "data": f"the {len(train)} whole drives of the generated training split (seed {args.seed}), pre-processed, each from rest",
                        "platform": "float32" if args.float32 else "float64",
-                       "optimiser": f"scipy.optimize.minimize Powell, bounded, at most {args.max_evals} evaluations, from "
-                                    + (args.start or "FeedbackWashoutParams()"),
+                       "optimiser": ("scipy.optimize.minimize Powell, bounded" if args.method == "powell" else
+                                     f"tune_teacher's (1+1) random search, seed {args.search_seed}")
+                                    + f", at most {args.max_evals} evaluations, from " + (args.start or "FeedbackWashoutParams()"),
                        "evaluations": evaluations, "wall_s": round(time.perf_counter() - start, 1)},
         "objective": {"before": before, "after": after},
         "train": figures,

@@ -13,12 +13,12 @@ from jaxmca.so3 import rot_zyx
 G = np.array([0.0, 0.0, 9.81])
 
 
-def run(robot, config, params, f_ref, seconds):
+def run(robot, config, params, f_ref, seconds, omega_ref=np.zeros(3)):
     state = P.initial_state(robot, config)
     felt = cueing.rest_output(robot, state)
     origin = state.head_pos_m.copy()
     for _ in range(int(round(seconds / config.dt_s))):
-        action = F.action(params, config.jerk_scale_m_s3, config.ang_acc_scale_rad_s2, f_ref - G, np.zeros(3), state.head_pos_m - origin,
+        action = F.action(params, config.jerk_scale_m_s3, config.ang_acc_scale_rad_s2, f_ref - G, omega_ref, state.head_pos_m - origin,
                           state.head_vel_m_s, state.head_acc_m_s2, felt.euler_rad, felt.omega_rad_s)
         state, felt = P.step_jerk(robot, config, state, action)
     return state, felt, origin
@@ -40,6 +40,17 @@ def test_a_sustained_force_settles_to_the_tilt_and_offset_of_its_gains(robot, co
     wanted_acc = rot_zyx(felt.euler_rad, np) @ (np.array([params.k_f_xy, params.k_f_xy, params.k_f_z]) * [2.0, 0.0, 0.0])
     np.testing.assert_allclose(state.head_pos_m - origin, params.acc_rate_1_s * wanted_acc / params.pos_gain_1_s3, atol=2e-3)
     assert np.abs(state.head_vel_m_s).max() < 1e-3
+
+
+def test_a_sustained_yaw_rate_settles_where_the_cubic_return_balances_it(robot, config):
+    """Constant omega_z = 0.3 rad/s (a steady turn): the yaw settles at the real root of
+    ``(yaw_return + cubic psi^2) psi = k_omega_yaw omega_z``, and the felt yaw rate goes back to 0."""
+    params = F.FeedbackWashoutParams(k_tilt=0.0, k_f_xy=0.0, k_f_z=0.0, k_omega_yaw=0.3, yaw_return_1_s=0.2, yaw_return_cubic_1_s_rad2=4.0)
+    _, felt, _ = run(robot, config, params, G, 30.0, omega_ref=np.array([0.0, 0.0, 0.3]))
+    roots = np.roots([4.0, 0.0, 0.2, -0.3 * 0.3])
+    psi = float(roots[np.abs(roots.imag) < 1e-12].real[0])
+    assert felt.euler_rad[2] == pytest.approx(psi, abs=2e-3)
+    assert abs(felt.omega_rad_s[2]) < 1e-3
 
 
 def test_numpy_and_jax_agree(rng):

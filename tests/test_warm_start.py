@@ -136,7 +136,7 @@ def test_teacher_scores_agree_with_the_env_rollout_and_the_penalties_count_exits
     (past the envelope's 30 deg) is penalised for it in ``tune_teacher``'s objective."""
     env = MotionCueingEnv(drives[:2], window_steps=100)
     teacher = warm_start.load_teacher()
-    j, exited, limited = warm_start.teacher_scores(env, drives[:3, :1500])(teacher)
+    j, exited, limited, _ = warm_start.teacher_scores(env, drives[:3, :1500])(teacher)
     policy = warm_start.teacher_from_observation(env, teacher)
     j_env, _, exited_env = objective_per_drive(env, policy, jnp.asarray(drives[:3, :1500]))
     np.testing.assert_allclose(j, j_env, atol=1e-4)
@@ -144,12 +144,40 @@ def test_teacher_scores_agree_with_the_env_rollout_and_the_penalties_count_exits
     assert np.all((limited >= 0) & (limited <= 1))
     tilting = teacher.replace(k_tilt=1.0, tilt_max_rad=0.45, tilt_rate_max_rad_s=0.2, tilt_gain_1_s=10.0)
     steady = np.tile([5.0, 0.0, 9.81, 0.0, 0.0, 0.0], (1, 600, 1))  # a sustained 5 m/s^2: tilt coordination goes to 0.45 rad
-    _, exited, _ = warm_start.teacher_scores(env, steady)(tilting)
+    _, exited, _, _ = warm_start.teacher_scores(env, steady)(tilting)
     assert exited.all()
     value, figures = warm_start.tuning_objective(env, steady, warm_start.TeacherTuning(10.0, 2.0, 1.5))(tilting)
     assert figures["drives"]["exits"] == 1 and figures["stressed"]["exits"] == 1
     limited = figures["drives"]["limited_fraction"] + figures["stressed"]["limited_fraction"]
     assert np.isclose(value, figures["drives"]["J"] + 2 * 10.0 + 2.0 * limited)
+
+
+def test_the_rmse_bound_penalises_a_teacher_that_does_not_move_the_driver(drives):
+    """A teacher with every gain 0 holds still: its f_x, f_y RMSE is zero motion's (ratio 1), and a bound
+    of 0.5 adds the penalty times the excess 0.5; a bound of 1 adds nothing."""
+    env = MotionCueingEnv(drives[:2], window_steps=100)
+    still = warm_start.load_teacher().replace(k_f_xy=0.0, k_f_z=0.0, k_tilt=0.0, k_omega=0.0, k_omega_yaw=0.0)
+    refs = drives[:2, :600]
+    bounded = warm_start.TeacherTuning(0.0, 0.0, 1.0, rmse_ratio_max=0.5, rmse_penalty=3.0)
+    value, figures = warm_start.tuning_objective(env, refs, bounded)(still)
+    assert np.isclose(figures["drives"]["rmse_f_xy_ratio"], 1.0)
+    assert np.isclose(value, figures["drives"]["J"] + 3.0 * 0.5)
+    value, figures = warm_start.tuning_objective(env, refs, bounded.__class__(0.0, 0.0, 1.0, rmse_ratio_max=1.0, rmse_penalty=3.0))(still)
+    assert np.isclose(value, figures["drives"]["J"])
+
+
+def test_the_random_search_keeps_the_best_inside_the_bounds_and_repeats_with_its_seed(drives):
+    env = MotionCueingEnv(drives[:2], window_steps=100)
+    refs = drives[:2, :300]
+    start = warm_start.load_teacher()
+    runs = [warm_start.tune_teacher(env, refs, 6, start, progress=False, method="random", seed=seed) for seed in (3, 3)]
+    params, before, after, evaluations, _ = runs[0]
+    assert after <= before and evaluations == 6
+    for name, (low, high) in warm_start.TEACHER_BOUNDS.items():
+        assert low <= getattr(params, name) <= high
+    assert runs[1][0] == params and runs[1][2] == after
+    with pytest.raises(ValueError, match="tuning method 'nelder'"):
+        warm_start.tune_teacher(env, refs, 1, start, progress=False, method="nelder")
 
 
 def test_stressed_demonstrations_are_added_to_the_clones_data(drives):

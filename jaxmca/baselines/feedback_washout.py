@@ -11,7 +11,9 @@ C, per unit of the platform's action scales) is a function of the policy's obser
 - tilt coordination: the roll and pitch that align gravity with ``k_tilt (f_x, f_y)``
   (``asin``, at most ``tilt_max_rad``), approached at ``tilt_gain_1_s`` per second of error, at most
   ``tilt_rate_max_rad_s``;
-- rotational: ``k_omega omega_ref`` added to the tilt rates, yaw pulled back at ``yaw_return_1_s``;
+- rotational: ``k_omega omega_ref`` (``k_omega_yaw`` about z) added to the tilt rates, yaw pulled back
+  at ``yaw_return_1_s + yaw_return_cubic_1_s_rad2 yaw^2`` (weak near neutral, so a sustained yaw rate is
+  felt for seconds; strong towards the envelope's yaw bound);
   the angular velocity follows that wanted rate, ``alpha = omega_rate_1_s (omega* - omega)``;
 - jerk and angular acceleration within ``jerk_max_m_s3`` and ``ang_acc_max_rad_s2``, which the arm
   follows without its joint limiter acting.
@@ -49,7 +51,13 @@ class FeedbackWashoutParams(NumberRecord):
     tilt_rate_max_rad_s: float = math.radians(6.0)
     tilt_max_rad: float = math.radians(20.0)
     k_omega: float = 0.3
+    """Gain on the reference roll and pitch rates."""
+    k_omega_yaw: float = 0.3
+    """Gain on the reference yaw rate."""
     yaw_return_1_s: float = 1.0
+    yaw_return_cubic_1_s_rad2: float = 0.0
+    """The yaw return's growth with the yaw excursion: at yaw ``psi`` (rad) it pulls back at
+    ``yaw_return_1_s + yaw_return_cubic_1_s_rad2 psi^2`` per second."""
     omega_rate_1_s: float = 10.0
     jerk_max_m_s3: float = 5.0
     """Largest jerk per axis: what the arm follows without its joint limiter acting."""
@@ -73,8 +81,10 @@ def action(params: FeedbackWashoutParams, jerk_scale_m_s3, ang_acc_scale_rad_s2,
     pitch = -xp.arcsin(xp.clip(p.k_tilt * f_ref_minus_g[..., 0] / GRAVITY_M_S2, -sin_max, sin_max))
     tilt_error = xp.stack([roll - euler_rad[..., 0], pitch - euler_rad[..., 1]], axis=-1)
     tilt_rate = xp.clip(p.tilt_gain_1_s * tilt_error, -p.tilt_rate_max_rad_s, p.tilt_rate_max_rad_s)
-    yaw_rate = -p.yaw_return_1_s * euler_rad[..., 2:3]
-    omega_wanted = p.k_omega * omega_ref + xp.concatenate([tilt_rate, yaw_rate], axis=-1)
+    yaw = euler_rad[..., 2:3]
+    yaw_rate = -(p.yaw_return_1_s + p.yaw_return_cubic_1_s_rad2 * yaw * yaw) * yaw
+    k_omega = xp.stack([p.k_omega, p.k_omega, p.k_omega_yaw])
+    omega_wanted = k_omega * omega_ref + xp.concatenate([tilt_rate, yaw_rate], axis=-1)
     ang_acc = xp.clip(p.omega_rate_1_s * (omega_wanted - omega_felt_rad_s), -p.ang_acc_max_rad_s2, p.ang_acc_max_rad_s2)
     jerk_c = matvec(xp.swapaxes(rot, -1, -2), jerk_w, xp)
     out = xp.concatenate([jerk_c / jerk_scale_m_s3, ang_acc / ang_acc_scale_rad_s2], axis=-1)
