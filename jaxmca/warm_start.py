@@ -189,8 +189,8 @@ def env_demonstrations(env, params: FeedbackWashoutParams, n_envs: int, steps: i
 
 
 def teacher_scores(env, references):
-    """``scores(params) -> (J (N,), left the envelope (N,) bool, fraction of steps limited (N,), RMSE of
-    f_x and f_y (N, 2) in m/s^2)`` of the teacher on drives (N, T, 6), compiled once."""
+    """``scores(params) -> (J (N,), left the envelope (N,) bool, fraction of steps limited (N,), RMSE (N, 6)
+    and PCC (N, 6) per channel in J's units)`` of the teacher on drives (N, T, 6), compiled once."""
     jb.register_dataclasses(FeedbackWashoutParams)
     references = jnp.asarray(references)
 
@@ -198,7 +198,7 @@ def teacher_scores(env, references):
     def per_drive(params, refs):  # the drives as an argument: as a constant, XLA would fold them for minutes
         _, _, _, felt, exited, limited = jax.vmap(lambda r: _rollout(env, params, r, jnp.zeros_like(r)))(refs)
         return (metrics.objective(refs, felt, jnp), jnp.any(exited, axis=1), jnp.mean(limited, axis=1),
-                metrics.rmse(refs[..., :2], felt[..., :2], jnp))
+                *metrics.objective_terms(refs, felt, jnp))
 
     def scores(params):
         params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, references.dtype), params)
@@ -226,9 +226,9 @@ def tuning_objective(env, references, tuning: TeacherTuning = TeacherTuning()):
     def objective(params):
         figures, value = {}, 0.0
         for name, scores in sets.items():
-            j, exited, limited, rmse_f_xy = scores(params)
+            j, exited, limited, rmse, _ = scores(params)
             figures[name] = {"J": float(np.mean(j)), "exits": int(np.sum(exited)), "limited_fraction": float(np.mean(limited)),
-                             "rmse_f_xy_ratio": float(np.mean(rmse_f_xy)) / zero_rmse_f_xy[name]}
+                             "rmse_f_xy_ratio": float(np.mean(rmse[:, :2])) / zero_rmse_f_xy[name]}
             value += tuning.exit_penalty * float(np.mean(exited)) + tuning.limited_penalty * float(np.mean(limited))
         ratio = figures["drives"]["rmse_f_xy_ratio"]
         value += figures["drives"]["J"] + tuning.rmse_penalty * max(0.0, ratio - tuning.rmse_ratio_max)

@@ -136,7 +136,7 @@ def test_teacher_scores_agree_with_the_env_rollout_and_the_penalties_count_exits
     (past the envelope's 30 deg) is penalised for it in ``tune_teacher``'s objective."""
     env = MotionCueingEnv(drives[:2], window_steps=100)
     teacher = warm_start.load_teacher()
-    j, exited, limited, _ = warm_start.teacher_scores(env, drives[:3, :1500])(teacher)
+    j, exited, limited, _, _ = warm_start.teacher_scores(env, drives[:3, :1500])(teacher)
     policy = warm_start.teacher_from_observation(env, teacher)
     j_env, _, exited_env = objective_per_drive(env, policy, jnp.asarray(drives[:3, :1500]))
     np.testing.assert_allclose(j, j_env, atol=1e-4)
@@ -144,7 +144,7 @@ def test_teacher_scores_agree_with_the_env_rollout_and_the_penalties_count_exits
     assert np.all((limited >= 0) & (limited <= 1))
     tilting = teacher.replace(k_tilt=1.0, tilt_max_rad=0.45, tilt_rate_max_rad_s=0.2, tilt_gain_1_s=10.0)
     steady = np.tile([5.0, 0.0, 9.81, 0.0, 0.0, 0.0], (1, 600, 1))  # a sustained 5 m/s^2: tilt coordination goes to 0.45 rad
-    _, exited, _, _ = warm_start.teacher_scores(env, steady)(tilting)
+    _, exited, _, _, _ = warm_start.teacher_scores(env, steady)(tilting)
     assert exited.all()
     value, figures = warm_start.tuning_objective(env, steady, warm_start.TeacherTuning(10.0, 2.0, 1.5))(tilting)
     assert figures["drives"]["exits"] == 1 and figures["stressed"]["exits"] == 1
