@@ -70,8 +70,8 @@ def main(argv=None) -> int:
             j, j0, exited, limited, rmse, rmse0, pcc = [], [], [], [], [], [], []
             for refs in arrays:
                 scores = warm_start.teacher_scores(env, jnp.asarray(refs))
-                a, e, lim, err, r = scores(teacher)
-                j, exited, limited, rmse, pcc = j + list(a), exited + list(e), limited + list(lim), rmse + list(err), pcc + list(r)
+                a, e, lim, err, corr = scores(teacher)
+                j, exited, limited, rmse, pcc = j + list(a), exited + list(e), limited + list(lim), rmse + list(err), pcc + list(corr)
                 j0 += [float(metrics.objective(r, zero_motion(r))) for r in np.asarray(refs)]
                 rmse0 += [metrics.objective_terms(r, zero_motion(r))[0] for r in np.asarray(refs)]
             j, j0 = np.array(j), np.array(j0)

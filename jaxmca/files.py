@@ -3,8 +3,10 @@
 from __future__ import annotations
 
 import contextlib
+import datetime
 import json
 import os
+import platform
 import subprocess
 import tempfile
 
@@ -50,3 +52,9 @@ def git_revision() -> str:
                               cwd=os.path.dirname(os.path.abspath(__file__))).stdout.strip()
     except (OSError, subprocess.SubprocessError):
         return ""
+
+
+def provenance() -> dict:
+    """Today's date, the git revision and the machine, for the records a run or a report writes."""
+    return {"date": datetime.date.today().isoformat(), "git_revision": git_revision(),
+            "machine": f"{platform.machine()}, {os.cpu_count()} cores, Python {platform.python_version()}"}

@@ -13,9 +13,9 @@ import time
 
 import numpy as np
 
-from jaxmca import ppo, run_folder
+from jaxmca import files, ppo, run_folder
 from jaxmca.cueing import RewardWeights
-from jaxmca.files import git_revision, write_json
+from jaxmca.files import write_json
 from jaxmca.platform import PlatformConfig
 from jaxmca.ppo import PPOConfig
 from jaxmca.reference import datasets
@@ -46,15 +46,6 @@ def read_reward_weights(path: str) -> RewardWeights:
         if isinstance(value, bool) or not isinstance(value, (int, float)) or not np.isfinite(value) or value < 0:
             raise RewardWeightsError(f"{path}: reward weight {name!r} must be a finite number >= 0, got {value!r}")
     return RewardWeights(**{k: float(v) for k, v in values.items()})
-
-
-def machine_record() -> dict:
-    """The git revision, today's date and the machine, for a run's provenance."""
-    import datetime
-    import platform
-
-    return {"git_revision": git_revision(), "date": datetime.date.today().isoformat(),
-            "machine": f"{platform.machine()}, {os.cpu_count()} CPUs, {platform.platform()}"}
 
 
 def parameters_finite(params) -> bool:
@@ -109,7 +100,7 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
             ReferencePreprocessing() if preprocessing is None else preprocessing,
         )
         run_folder.write_config(run_dir, run_config)
-        write_json(os.path.join(run_dir, run_folder.PROVENANCE), (provenance or {}) | machine_record())
+        write_json(os.path.join(run_dir, run_folder.PROVENANCE), (provenance or {}) | files.provenance())
     config, seed = run_config.ppo, run_config.seed
     if config.float64_platform:
         jax.config.update("jax_enable_x64", True)  # before any array of this run is made

@@ -24,9 +24,7 @@ from __future__ import annotations
 
 import argparse
 import dataclasses
-import datetime
 import os
-import platform as pyplatform
 import sys
 
 import numpy as np
@@ -37,7 +35,7 @@ from jaxmca.baselines.nmpc import SOLVERS, NMPCConfig
 from jaxmca.baselines.washout import WashoutMCA
 from jaxmca.baselines.zero_motion import ZeroMotionMCA
 from jaxmca.deploy import NumpyMCA, PolicyFileError, Supervisor, run_loop
-from jaxmca.files import git_revision, write_json, write_text
+from jaxmca.files import provenance, write_json, write_text
 from jaxmca.reference.cuelog import CUE_COLUMNS, LogError, read_csv, resample
 from jaxmca.reference.datasets import real_drive, simulate_split
 from jaxmca.reference.preprocessing import ReferencePreprocessing
@@ -183,10 +181,6 @@ def timing_table(timing) -> dict:
         t = np.concatenate(chunks)
         out[name] = {"mean": float(t.mean()), "std": float(t.std()), "p99": float(np.percentile(t, 99)), "steps": int(t.size)}
     return out
-
-
-def provenance() -> dict:
-    return {"date": datetime.date.today().isoformat(), "git_revision": git_revision(), "machine": f"{pyplatform.machine()}, {os.cpu_count()} cores, Python {pyplatform.python_version()}"}
 
 
 def markdown(result) -> str:
