@@ -5,7 +5,7 @@
 Everything after ``--`` goes to ``python -m jaxmca.train`` (the recipe; ``--seed``, ``--out`` and
 ``--no-progress`` are added per seed). Each seed trains into ``OUT/seed<N>`` (a seed whose run folder
 already has ``summary.json`` is not trained again, so the job can be resumed seed by seed across
-sessions), then ``python -m jaxmca.evaluate OUT/seed<N>/policy.npz --bank`` scores its policy with the
+sessions; a folder some other recipe started is refused), then ``python -m jaxmca.evaluate OUT/seed<N>/policy.npz --bank`` scores its policy with the
 supervisor OFF on the 15 validation drives, the comma2k19 minute and the 45 robustness-bank drives.
 
 Per seed (``OUT/quality.json``, ``OUT/quality.md``, rewritten after every seed): validation mean J
@@ -51,6 +51,20 @@ def seed_figures(run_dir: str) -> dict:
     }
 
 
+def check_same_recipe(run_dir: str, train_args: list[str]) -> None:
+    """A run folder is resumed or reused only if ``jaxmca.train`` started it with these arguments (its
+    provenance.json's command); ``SystemExit`` naming the folder otherwise."""
+    expected = " ".join(["python -m jaxmca.train", *train_args])
+    try:
+        with open(os.path.join(run_dir, "provenance.json")) as f:
+            command = json.load(f)["command"]
+    except (OSError, json.JSONDecodeError, KeyError) as e:
+        raise SystemExit(f"{run_dir}: a run folder without a readable provenance.json ({type(e).__name__}); "
+                         "move it away or choose another --out") from None
+    if command != expected:
+        raise SystemExit(f"{run_dir}: trained with another recipe ({command!r}, not {expected!r}); move it away or choose another --out")
+
+
 def table(figures: dict) -> str:
     lines = ["| seed | validation mean J (zero motion) | better than zero motion | worst J / zero motion (drive) | drives leaving the envelope | "
              "best step | s to best / total |", "|---|---|---|---|---|---|---|"]
@@ -76,10 +90,12 @@ def main(argv=None) -> int:
     figures = {}
     for seed in [int(s) for s in args.seeds.split(",")]:
         run_dir = os.path.join(args.out, f"seed{seed}")
+        train = [*recipe, "--seed", str(seed), "--out", run_dir, "--no-progress"]
+        started = os.path.exists(os.path.join(run_dir, "config.json"))
+        if started:
+            check_same_recipe(run_dir, train)
         if not os.path.exists(os.path.join(run_dir, "summary.json")):
-            resume = ["--resume"] if os.path.exists(os.path.join(run_dir, "config.json")) else []
-            subprocess.run([sys.executable, "-m", "jaxmca.train", *recipe, "--seed", str(seed), "--out", run_dir, "--no-progress", *resume],
-                           cwd=ROOT, check=True)
+            subprocess.run([sys.executable, "-m", "jaxmca.train", *train, *(["--resume"] if started else [])], cwd=ROOT, check=True)
         if not os.path.exists(os.path.join(run_dir, "evaluation", "evaluation.json")):
             subprocess.run([sys.executable, "-m", "jaxmca.evaluate", os.path.join(run_dir, "policy.npz"), "--bank", "--out",
                             os.path.join(run_dir, "evaluation")], cwd=ROOT, check=True, stdout=subprocess.DEVNULL)
