@@ -102,17 +102,17 @@ def test_killed_worker_leaves_completed_trials_and_a_rerun_finishes(tmp_path):
     log = open(tmp_path / "worker.log", "w")
     proc = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
     second_trial = out / "trials" / "0001"  # made when trial 1 starts, after trial 0 finished (one worker)
-    deadline = time.time() + 300
+    deadline = time.time() + 1200  # a smoke trial compiles in a subprocess: minutes on a loaded 2-core machine
     while time.time() < deadline and not second_trial.exists() and proc.poll() is None:
         time.sleep(0.2)
     time.sleep(1.0)
-    assert proc.poll() is None, (tmp_path / "worker.log").read_text()[-2000:]
+    assert proc.poll() is None and second_trial.exists(), (tmp_path / "worker.log").read_text()[-2000:]
     proc.send_signal(signal.SIGKILL)
     proc.wait()
     log.close()
     url = f"sqlite:///{out / 'study.db'}"
     time.sleep(5)  # past the grace period of the dead worker's heartbeat
-    subprocess.run(cmd, cwd=ROOT, check=True, timeout=600, capture_output=True)
+    subprocess.run(cmd, cwd=ROOT, check=True, timeout=1800, capture_output=True)
     trials = optuna.load_study(study_name="ft", storage=url).trials
     complete = [t for t in trials if t.state == optuna.trial.TrialState.COMPLETE]
     assert len(complete) == 3  # the requested count, the killed trial not counted twice
