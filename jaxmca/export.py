@@ -1,6 +1,6 @@
 """Export a training run's policy to one ``.npz`` for ``jaxmca.deploy.NumpyMCA``.
 
-    python -m jaxmca.export runs/default --out policy.npz            # the best checkpoint by test J
+    python -m jaxmca.export runs/default --out policy.npz            # the best checkpoint (model selection: best.json)
     python -m jaxmca.export runs/default --step 2000000 --out p.npz   # a given checkpoint
     python -m jaxmca.export runs/d2 --out policies/kr500.npz --provenance policies/kr500.json  # ship it
 """
