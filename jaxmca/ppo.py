@@ -208,26 +208,24 @@ PRESETS["default"] = dict()
 # starting from a perturbed pose: for the robust-policy work (envelope exits end episodes in every preset).
 PRESETS["robust"] = dict(window_steps=4250, min_window_steps=300, perturbed_start_fraction=0.25)
 # The shipped recipe: the robust episodes, PPO from a clone of the tuned feedback washout (DART noise,
-# demonstrations from whole drives and from the env's own episodes, one DAgger round on the clone's own
-# states: measured to fix a bank drive the plain clone of the previous teacher lost; a second round moved
-# the present teacher's clone by 3e-4 in J), kept near it by the imitation term, a 2 x 256 policy, a fixed
-# small learning rate on 32,768 transitions per update, the platform in float64 as deployed. PPO has not
-# yet been measured to improve the clone's J (4 M steps on the previous teacher, 1 M on this one: no later
-# checkpoint won model selection), so it runs 1 M steps, scored on test drive and bank at 0.5 M and 1 M (README, Training).
+# demonstrations from whole drives and from the env's own episodes; no DAgger round: for the present
+# teacher the plain clone already matches it on the training drives), kept near it by the imitation term,
+# a 2 x 256 policy, a fixed small learning rate on 32,768 transitions per update, the platform in float64
+# as deployed, and exploration noise 0.005, a fifth of the teacher's own action std (0.024): with 0.05 PPO
+# made the clone worse on the bank at every checkpoint, with 0.005 it improved it (README, Training).
 PRESETS["warm_start"] = PRESETS["robust"] | dict(
     num_timesteps=1_000_000,
     warm_start="feedback_washout",
     warm_start_noise=0.01,
     warm_start_env_steps=1500,
-    warm_start_dagger_rounds=1,
     policy_hidden=(256, 256),
-    init_noise_std=0.05,
+    init_noise_std=0.005,
     imitation_coef=0.1,
     learning_rate=3e-5,
     adaptive_kl=None,
     batch_size=256,
     float64_platform=True,
-    num_evals=3,
+    num_evals=5,
     bank_every=3,
 )
 # Seconds, for CI: a few updates of tiny nets.
