@@ -49,9 +49,22 @@ class RewardWeights:
     r: float = 1.0
     envelope_exit: float = 100.0
     """Paid once when the cockpit leaves its envelope (``jaxmca.envelope``), which ends the episode."""
+    direction: float = 0.0
+    """Per step, at most: the reward for felt and reference cues changing in the same direction (a
+    penalty for opposite changes), the mean over the six channels of ``tanh(d_ref / s) tanh(d_felt / s)``
+    with the changes ``d`` over the step and the scales ``s`` of ``DIRECTION_SCALES``. It acts on shape,
+    as PCC in J does (the 2-DOF DRL MCA of Scheidel et al. penalises direction errors); 0: off."""
 
     def replace(self, **changes) -> "RewardWeights":
         return dataclasses.replace(self, **changes)
+
+
+REWARD_TERMS = ("f", "omega", "r", "envelope", "direction")
+"""The names of ``reward_terms``' terms (logged as ``reward/<name>``)."""
+DIRECTION_SCALES = (0.01, 0.01, 0.01, 0.001, 0.001, 0.001)
+"""Change per 12 ms step at which the direction term counts a cue as moving one way (tanh's unit):
+f in m/s^2 (0.01 per step: a jerk of 0.8 m/s^3), omega in rad/s (0.001: 0.08 rad/s^2); smaller
+changes count in proportion, so numerical noise of a platform at rest counts for nothing."""
 
 
 def fixed_scale(robot: Robot, xp=np):
@@ -106,15 +119,24 @@ def observation_parts(robot: Robot, obs, xp=np) -> dict:
 
 
 def reward_terms(weights: RewardWeights, head_origin_m, state: PlatformState, felt: StepOutput, f_ref, omega_ref, xp=np,
-                 left_envelope=False):
-    """The (negative) reward terms, by name; the reward is their sum. ``left_envelope``: this step took
-    the cockpit out of its envelope (the termination penalty)."""
-    return {
+                 left_envelope=False, previous=None):
+    """The reward terms, by name; the reward is their sum. ``left_envelope``: this step took the cockpit
+    out of its envelope (the termination penalty). ``previous``: ``(felt_before, ref_before)``, the
+    StepOutput and the reference cues (..., 6) of the step before, for the direction term (None: 0)."""
+    terms = {
         "f": -weights.f * xp.abs(f_ref - felt.specific_force_m_s2).sum(axis=-1),
         "omega": -weights.omega * xp.abs(omega_ref - felt.omega_rad_s).sum(axis=-1),
         "r": -weights.r * xp.abs(state.head_pos_m - head_origin_m).sum(axis=-1),
         "envelope": -weights.envelope_exit * xp.asarray(left_envelope, dtype=state.head_pos_m.dtype),
+        "direction": xp.zeros_like(state.head_pos_m[..., 0]),
     }
+    if previous is not None:
+        felt_before, ref_before = previous
+        scales = xp.asarray(DIRECTION_SCALES)
+        d_ref = xp.concatenate([f_ref, omega_ref], axis=-1) - ref_before
+        d_felt = xp.concatenate([felt.specific_force_m_s2 - felt_before.specific_force_m_s2, felt.omega_rad_s - felt_before.omega_rad_s], axis=-1)
+        terms["direction"] = weights.direction * xp.mean(xp.tanh(d_ref / scales) * xp.tanh(d_felt / scales), axis=-1)
+    return terms
 
 
 def rest_output(robot: Robot, state: PlatformState, xp=np) -> StepOutput:

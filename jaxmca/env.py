@@ -12,7 +12,7 @@ consecutive episodes of one env see different windows; Brax's AutoResetWrapper (
 cached first state) is not used: ``wrap_for_training`` vmaps the env and keeps the episode metrics PPO logs.
 
 Observation and reward: ``jaxmca.cueing`` (shared with the NumPy MCA); the reward terms are logged
-separately as ``reward/f``, ``reward/omega``, ``reward/r``, ``reward/envelope``.
+separately as ``reward/f``, ``reward/omega``, ``reward/r``, ``reward/envelope``, ``reward/direction``.
 """
 
 from __future__ import annotations
@@ -28,7 +28,7 @@ from brax.envs.wrappers.training import VmapWrapper
 from jaxmca import cueing
 from jaxmca import envelope as envelope_model
 from jaxmca import jax_backend as jb
-from jaxmca.cueing import RewardWeights
+from jaxmca.cueing import REWARD_TERMS, RewardWeights
 from jaxmca.envelope import CockpitEnvelope
 from jaxmca.platform import PlatformConfig, PlatformState
 from jaxmca.robot import Robot, kr500
@@ -142,7 +142,7 @@ class MotionCueingEnv(Env):
     def reset(self, rng: jax.Array) -> State:
         env_state = self._fresh(rng)
         zero = jnp.zeros((), self.interface_dtype)
-        metrics = {"reward/f": zero, "reward/omega": zero, "reward/r": zero, "reward/envelope": zero, "limited": zero, "envelope_exit": zero}
+        metrics = {f"reward/{name}": zero for name in REWARD_TERMS} | {"limited": zero, "envelope_exit": zero}
         return State(env_state, self._observe(env_state).astype(self.interface_dtype), zero, zero, metrics, {"truncation": zero})
 
     def step(self, state: State, action: jax.Array) -> State:
@@ -150,7 +150,9 @@ class MotionCueingEnv(Env):
         ref = self.references[es.drive, es.t]
         platform, felt = jb.step_jerk(self.robot, self.platform_config, es.platform, action)
         exited = self.left_envelope(platform, felt)
-        terms = cueing.reward_terms(self.reward_weights, self.head_origin_m, platform, felt, ref[:3], ref[3:], jnp, exited)
+        ref_before = self.references[es.drive, jnp.maximum(es.t - 1, 0)]
+        terms = cueing.reward_terms(self.reward_weights, self.head_origin_m, platform, felt, ref[:3], ref[3:], jnp, exited,
+                                    previous=(es.felt, ref_before))
         stepped = EnvState(platform, felt, es.drive, es.t + 1, es.window_step + 1, es.window_len, es.rng)
         truncated = jnp.logical_and(stepped.window_step >= es.window_len, jnp.logical_not(exited))
         done = jnp.logical_or(truncated, exited)
@@ -203,20 +205,20 @@ def rollout_drives(env: MotionCueingEnv, policy, references):
     references = jnp.asarray(references)
     n = references.shape[0]
     broadcast = lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x))  # noqa: E731
-    start = jax.tree_util.tree_map(broadcast, (env._rest, env._rest_felt))
+    start = jax.tree_util.tree_map(broadcast, (env._rest, env._rest_felt)) + (references[:, 0],)
 
     def observe(platform, felt, ref):
         return cueing.observation(env.robot, env.head_origin_m, platform, felt, ref[..., :3], ref[..., 3:], jnp)
 
     def body(carry, ref):
-        platform, felt = carry
-        action = policy(jax.vmap(observe)(platform, felt, ref))
+        platform, felt_before, ref_before = carry
+        action = policy(jax.vmap(observe)(platform, felt_before, ref))
         platform, felt = jax.vmap(lambda s, a: jb.step_jerk(env.robot, env.platform_config, s, a))(platform, action)
         terms = jax.vmap(
-            lambda s, o, r: cueing.reward_terms(env.reward_weights, env.head_origin_m, s, o, r[:3], r[3:], jnp)
-        )(platform, felt, ref)
+            lambda s, o, r, o0, r0: cueing.reward_terms(env.reward_weights, env.head_origin_m, s, o, r[:3], r[3:], jnp, previous=(o0, r0))
+        )(platform, felt, ref, felt_before, ref_before)
         cues = jnp.concatenate([felt.specific_force_m_s2, felt.omega_rad_s], axis=-1)
-        return (platform, felt), (cues, platform.q_rad, sum(terms.values()), jax.vmap(env.left_envelope)(platform, felt))
+        return (platform, felt, ref), (cues, platform.q_rad, sum(terms.values()), jax.vmap(env.left_envelope)(platform, felt))
 
     _, outputs = jax.lax.scan(body, start, jnp.swapaxes(references, 0, 1))
     return tuple(jnp.swapaxes(x, 0, 1) for x in outputs)

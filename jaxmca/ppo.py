@@ -68,6 +68,10 @@ class PPOConfig:
     warm_start_batch: int = 4096
     """Transitions per behaviour-cloning update."""
     warm_start_learning_rate: float = 1e-3
+    warm_start_final_learning_rate: float | None = None
+    """Adam's learning rate at the behaviour cloning's last update: a cosine decay from
+    ``warm_start_learning_rate`` (None: constant). The teacher's actions are small (std about 0.02), and
+    at a constant rate Adam's own step noise is a large part of the fit's error."""
     warm_start_env_steps: int = 0
     """Besides the whole training drives, demonstrations from the training env's own episodes (its
     windows, perturbed starts and envelope exits), ``warm_start_env_steps`` steps in each of
@@ -112,6 +116,11 @@ class PPOConfig:
             raise ValueError("PPO config 'imitation_coef': > 0 needs a teacher, but 'warm_start' is null")
         if self.warm_start_dagger_rounds > 0 and self.warm_start is None:
             raise ValueError("PPO config 'warm_start_dagger_rounds': > 0 needs a teacher, but 'warm_start' is null")
+        final_rate = self.warm_start_final_learning_rate
+        if final_rate is not None and (isinstance(final_rate, bool) or not isinstance(final_rate, (int, float))
+                                       or not 0 < final_rate <= self.warm_start_learning_rate):
+            raise ValueError("PPO config 'warm_start_final_learning_rate': must be null or a number in "
+                             f"(0, warm_start_learning_rate ({self.warm_start_learning_rate})], got {final_rate!r}")
         if self.activation not in mlp.ACTIVATIONS:
             raise ValueError(f"PPO config 'activation': {self.activation!r} is not one of {sorted(mlp.ACTIVATIONS)}")
 

@@ -136,16 +136,16 @@ def _rollout(env, params, refs, noise, actor=None):
     actor = teacher if actor is None else actor
 
     def body(carry, inputs):
-        plat, felt = carry
+        plat, felt_before, ref_before = carry
         ref, kick = inputs
-        obs = cueing.observation(env.robot, env.head_origin_m, plat, felt, ref[:3], ref[3:], jnp)
+        obs = cueing.observation(env.robot, env.head_origin_m, plat, felt_before, ref[:3], ref[3:], jnp)
         plat, felt = jb.step_jerk(env.robot, env.platform_config, plat, actor(obs) + kick)
         exited = env.left_envelope(plat, felt)
-        terms = cueing.reward_terms(env.reward_weights, env.head_origin_m, plat, felt, ref[:3], ref[3:], jnp, exited)
+        terms = cueing.reward_terms(env.reward_weights, env.head_origin_m, plat, felt, ref[:3], ref[3:], jnp, exited, previous=(felt_before, ref_before))
         cues = jnp.concatenate([felt.specific_force_m_s2, felt.omega_rad_s])
-        return (plat, felt), (obs, teacher(obs), sum(terms.values()), cues, exited, felt.joint_limited.any())
+        return (plat, felt, ref), (obs, teacher(obs), sum(terms.values()), cues, exited, felt.joint_limited.any())
 
-    return jax.lax.scan(body, (env._rest, env._rest_felt), (refs, noise))[1]
+    return jax.lax.scan(body, (env._rest, env._rest_felt, refs[0]), (refs, noise))[1]
 
 
 def demonstrations(env, params: FeedbackWashoutParams, references, noise_std: float = 0.0, seed: int = 0, actor=None) -> Demonstrations:
@@ -351,7 +351,10 @@ def clone(env, config: PPOConfig, demonstrations: Demonstrations | list, seed: i
                   "value": _with_output_bias(network.value_network.init(key_value), returns[value_ok].mean())}
     else:
         normalizer, params = start[0], {"policy": start[1], "value": start[2]}
-    optimiser = optax.adam(config.warm_start_learning_rate)
+    rate = config.warm_start_learning_rate
+    if config.warm_start_final_learning_rate is not None:
+        rate = optax.cosine_decay_schedule(rate, config.warm_start_updates, alpha=config.warm_start_final_learning_rate / rate)
+    optimiser = optax.adam(rate)
     action_dims = env.action_size
 
     def losses(p, batch_obs, batch_actions, batch_returns, batch_value_ok):

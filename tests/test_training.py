@@ -329,6 +329,42 @@ def test_leaving_the_envelope_ends_the_episode_without_truncation_and_pays_the_p
     np.testing.assert_allclose(np.asarray(state.reward), total, rtol=1e-6)
 
 
+def test_the_direction_term_pays_for_changes_the_same_way_and_is_logged(validation_refs):
+    """Hand cases: every channel changing far past its scale the reference's way pays the full weight,
+    the opposite way the full penalty, a still reference or no previous step nothing; in the env the
+    term is logged and is part of the reward."""
+    from jaxmca.platform import StepOutput
+
+    weights = RewardWeights(direction=2.0)
+    scales = np.asarray(cueing.DIRECTION_SCALES)
+
+    def felt(cues):
+        return StepOutput(np.asarray(cues[:3]), np.asarray(cues[3:]), np.zeros(3), np.zeros(6, bool), np.asarray(False))
+
+    env = MotionCueingEnv(validation_refs, window_steps=50)
+    rest = env._rest
+    ref0 = np.array([0.0, 0.0, 9.81, 0.0, 0.0, 0.0])
+    step = 100 * scales  # far past tanh's unit: tanh = 1
+    cases = {"same way": (ref0 + step, ref0 + step, 2.0), "opposite": (ref0 + step, ref0 - step, -2.0),
+             "still reference": (ref0, ref0 + step, 0.0), "one channel same way, a third": (ref0 + step * [1, 0, 0, 0, 0, 0], ref0 + step, 2.0 / 6)}
+    for name, (ref, felt_now, expected) in cases.items():
+        terms = cueing.reward_terms(weights, np.zeros(3), rest, felt(felt_now), ref[:3], ref[3:], previous=(felt(ref0), ref0))
+        assert terms["direction"] == pytest.approx(expected, abs=1e-9), name
+    assert cueing.reward_terms(weights, np.zeros(3), rest, felt(ref0 + step), ref0[:3] + step[:3], ref0[3:])["direction"] == 0.0
+    small = cueing.reward_terms(weights, np.zeros(3), rest, felt(ref0 + 0.01 * scales), (ref0 + step)[:3], (ref0 + step)[3:], previous=(felt(ref0), ref0))
+    assert small["direction"] == pytest.approx(2.0 * np.tanh(0.01), rel=1e-6)  # a faint change counts in proportion
+
+    env = wrap_for_training(MotionCueingEnv(validation_refs, window_steps=50, reward_weights=weights))
+    state = jax.jit(env.reset)(jax.random.split(jax.random.PRNGKey(0), 4))
+    step_fn = jax.jit(env.step)
+    for _ in range(20):
+        state = step_fn(state, 0.3 * jnp.ones((4, 6)))
+    direction = np.asarray(state.metrics["reward/direction"])
+    assert np.all(np.abs(direction) <= 2.0) and np.any(direction != 0.0)
+    total = sum(np.asarray(state.metrics[f"reward/{k}"]) for k in cueing.REWARD_TERMS)
+    np.testing.assert_allclose(np.asarray(state.reward), total, rtol=1e-6)
+
+
 def test_windows_of_whole_drive_length_and_perturbed_starts_occur(validation_refs):
     from jaxmca import envelope
 
