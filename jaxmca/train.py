@@ -43,7 +43,7 @@ def main(argv=None) -> int:
     parser.add_argument("--preset", default="default", choices=sorted(PRESETS))
     parser.add_argument("--steps", type=int, default=None, help="environment steps (default: the preset's)")
     parser.add_argument("--seed", type=int, default=0)
-    parser.add_argument("--reward-weights", default=None, help="JSON file with f, omega, r (e.g. the sweep's best)")
+    parser.add_argument("--reward-weights", default=None, help="JSON file of RewardWeights fields, e.g. {\"f\": 1, \"direction\": 2} (the sweep writes one: best_reward_weights.json)")
     parser.add_argument("--data", default=None, help="a folder written by `python -m jaxmca.reference generate` (default: generate in memory)")
     parser.add_argument("--out", default="runs/default", help="run folder")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")

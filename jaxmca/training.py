@@ -28,7 +28,8 @@ class RewardWeightsError(ValueError):
 
 
 def read_reward_weights(path: str) -> RewardWeights:
-    """Reward weights from a JSON file ``{"f": .., "omega": .., "r": ..}`` (the sweep writes these)."""
+    """Reward weights from a JSON file of ``RewardWeights`` fields, e.g. ``{"f": .., "omega": .., "r": ..}``
+    (the sweep writes these); fields left out keep their defaults."""
     try:
         with open(path) as f:
             values = json.load(f)

@@ -407,3 +407,17 @@ def test_a_float64_platform_run_trains_and_needs_a_fixed_learning_rate(tmp_path)
                    timeout=900, capture_output=True)
     records = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
     assert len(records) >= 3 and all(np.isfinite(r["test_J"]) for r in records) and (out / "policy.npz").exists()
+
+
+def test_the_seed_script_resumes_only_a_folder_of_its_own_recipe(tmp_path):
+    """``benchmarks/policy_quality.py`` must not report a folder another recipe trained as this one's."""
+    sys.path.insert(0, os.path.join(ROOT, "benchmarks"))
+    from policy_quality import check_same_recipe
+
+    recipe = ["--preset", "warm_start", "--seed", "3", "--out", str(tmp_path), "--no-progress"]
+    with pytest.raises(SystemExit, match="without a readable provenance.json"):
+        check_same_recipe(str(tmp_path), recipe)
+    (tmp_path / "provenance.json").write_text(json.dumps({"command": "python -m jaxmca.train " + " ".join(recipe)}))
+    check_same_recipe(str(tmp_path), recipe)
+    with pytest.raises(SystemExit, match="trained with another recipe"):
+        check_same_recipe(str(tmp_path), ["--preset", "robust", *recipe[2:]])
