@@ -46,9 +46,25 @@ def seed_figures(run_dir: str) -> dict:
         "worst_drive": rows[int(np.argmax(ratios))]["drive"],
         "drives_leaving_envelope": int(sum(r["envelope_exits"] > 0 for r in rows)),
         "best_step": summary["step"],
-        "seconds_to_best": summary.get("wall_s_best", None),
-        "seconds_total": summary["wall_s"],
+        **training_seconds(run_dir, summary["step"], summary["wall_s"]),
     }
+
+
+def training_seconds(run_dir: str, best_step: int, summary_wall_s: float) -> dict:
+    """Seconds of training to the chosen checkpoint and in all, from the run's evaluations (metrics.jsonl).
+    A run resumed before ``jaxmca.training`` kept its clock across a resume restarted it at 0: where
+    ``wall_s`` drops, the time before it is added (the killed run's time after its last checkpoint is lost)."""
+    from jaxmca import run_folder
+
+    offset, previous, to_best, last = 0.0, 0.0, None, 0.0
+    for record in run_folder.read_records(run_dir, run_folder.METRICS):
+        if record["wall_s"] < previous:
+            offset += previous
+        previous = record["wall_s"]
+        last = offset + record["wall_s"]
+        if record["step"] == best_step:
+            to_best = last
+    return {"seconds_to_best": to_best, "seconds_total": max(offset + summary_wall_s, last)}
 
 
 def check_same_recipe(run_dir: str, train_args: list[str]) -> None:

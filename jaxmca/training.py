@@ -112,7 +112,9 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
                           min_window_steps=config.min_window_steps, perturbed_start_fraction=config.perturbed_start_fraction)
     remaining = max(config.num_timesteps - done_steps, 1)
     bar = tqdm(total=config.num_timesteps, initial=done_steps, unit="step", disable=not progress, dynamic_ncols=True)
-    clock = {"start": time.perf_counter(), "last_step": done_steps, "last_time": time.perf_counter()}
+    # A resumed run's clock goes on from its last checkpoint's evaluation (the killed run's time after it is not counted).
+    earlier_s = max((r["wall_s"] for r in run_folder.read_records(run_dir, run_folder.METRICS) if r["step"] <= done_steps), default=0.0)
+    clock = {"start": time.perf_counter() - (earlier_s if restore is not None else 0.0), "last_step": done_steps, "last_time": time.perf_counter()}
     bank_refs = datasets.bank_array(run_config.data_dir, seed, run_config.preprocessing, config.bank_every) if config.bank_every else None
     nothing_yet = {"step": None, "test_J": float("inf"), "selection_J": float("inf"), "envelope_exits": float("inf")}  # ranks last
     best = (run_folder.read_best(run_dir) if resume else None) or nothing_yet

@@ -140,7 +140,7 @@ def test_bad_policy_files_are_refused_clearly(smoke_run, tmp_path):
 def test_killed_run_resumes_to_the_full_step_count(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen(train_cmd(out, "--steps", "12288"), cwd=ROOT, stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
-    deadline = time.time() + 300
+    deadline = time.time() + 900  # a loaded 2-core machine needs minutes for two checkpoints
     # Count finished checkpoints only: orbax writes into "<step>.orbax-checkpoint-tmp" and renames when done.
     while time.time() < deadline and proc.poll() is None and len(checkpoint_steps(str(out))) < 2:
         time.sleep(0.2)
@@ -151,8 +151,11 @@ def test_killed_run_resumes_to_the_full_step_count(tmp_path):
     subprocess.run(train_cmd(out, "--resume"), check=True, cwd=ROOT, timeout=600, capture_output=True)
     summary = json.loads((out / "summary.json").read_text())
     assert summary["total_steps"] >= 12288
-    steps = [json.loads(line)["step"] for line in (out / "metrics.jsonl").read_text().splitlines()]
+    records = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    steps = [r["step"] for r in records]
     assert steps == sorted(set(steps))  # nothing evaluated twice
+    wall = [r["wall_s"] for r in records]
+    assert wall == sorted(wall) and summary["wall_s"] >= wall[-1]  # the resumed run's clock goes on from the killed one's
     assert (out / "policy.npz").exists()
 
 
