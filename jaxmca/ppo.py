@@ -68,10 +68,6 @@ class PPOConfig:
     warm_start_batch: int = 4096
     """Transitions per behaviour-cloning update."""
     warm_start_learning_rate: float = 1e-3
-    warm_start_final_learning_rate: float | None = None
-    """Adam's learning rate at the behaviour cloning's last update: a cosine decay from
-    ``warm_start_learning_rate`` (None: constant). The teacher's actions are small (std about 0.02), and
-    at a constant rate Adam's own step noise is a large part of the fit's error."""
     warm_start_env_steps: int = 0
     """Besides the whole training drives, demonstrations from the training env's own episodes (its
     windows, perturbed starts and envelope exits), ``warm_start_env_steps`` steps in each of
@@ -80,6 +76,11 @@ class PPOConfig:
     """Besides the whole training drives, demonstrations on copies of them with ``f - g`` and omega
     scaled by this (``warm_start.stressed``): states harsher than the training drives reach, from which
     the teacher recovers (1: none)."""
+    warm_start_relabelled_copies: int = 0
+    """Besides the demonstrations, this many copies of their observations with the reference part
+    (f_ref, omega_ref) taken from other random steps and the platform part kept, labelled by the teacher
+    (it acts on the observation alone, so any observation has its exact label): references and platform
+    states in combinations the training drives do not hold. The value fit leaves them out (0: none)."""
     warm_start_dagger_rounds: int = 0
     """DAgger rounds after the first clone (``warm_start.warm_start_params``): the clone drives, the
     teacher labels the states it reaches, the clone goes on fitting on everything so far (0: none)."""
@@ -116,11 +117,6 @@ class PPOConfig:
             raise ValueError("PPO config 'imitation_coef': > 0 needs a teacher, but 'warm_start' is null")
         if self.warm_start_dagger_rounds > 0 and self.warm_start is None:
             raise ValueError("PPO config 'warm_start_dagger_rounds': > 0 needs a teacher, but 'warm_start' is null")
-        final_rate = self.warm_start_final_learning_rate
-        if final_rate is not None and (isinstance(final_rate, bool) or not isinstance(final_rate, (int, float))
-                                       or not 0 < final_rate <= self.warm_start_learning_rate):
-            raise ValueError("PPO config 'warm_start_final_learning_rate': must be null or a number in "
-                             f"(0, warm_start_learning_rate ({self.warm_start_learning_rate})], got {final_rate!r}")
         if self.activation not in mlp.ACTIVATIONS:
             raise ValueError(f"PPO config 'activation': {self.activation!r} is not one of {sorted(mlp.ACTIVATIONS)}")
 
@@ -165,7 +161,7 @@ class PPOConfig:
 
 _COUNT_FIELDS = ("num_timesteps", "num_envs", "unroll_length", "batch_size", "num_minibatches", "num_updates_per_batch", "num_evals", "window_steps",
                  "warm_start_updates", "warm_start_batch")
-_NONNEGATIVE_COUNTS = ("warm_start_env_steps", "bank_every", "warm_start_dagger_rounds")
+_NONNEGATIVE_COUNTS = ("warm_start_env_steps", "bank_every", "warm_start_dagger_rounds", "warm_start_relabelled_copies")
 _NUMBER_RULES = {  # field: (the rule in words, the check)
     "learning_rate": ("> 0", lambda v: v > 0),
     "adaptive_kl": ("> 0 or null", lambda v: v > 0),

@@ -105,12 +105,12 @@ class Demonstrations:
     """The teacher's steps over drives or env episodes (N, T): observations (N, T, 42), its actions
     (N, T, 6), the env's reward per step (N, T), the felt cues (N, T, 6); ``done`` (N, T): an episode
     ended with that step (None: one episode per row), ``truncated`` (N, T): by its window's end, not
-    by an envelope exit (its return is cut short)."""
+    by an envelope exit (its return is cut short). A set without rewards only teaches actions."""
 
     observations: np.ndarray
     actions: np.ndarray
-    rewards: np.ndarray
-    felt: np.ndarray
+    rewards: np.ndarray | None  # None: relabelled observations, no returns (``relabelled``)
+    felt: np.ndarray | None
     done: np.ndarray | None = None
     truncated: np.ndarray | None = None
 
@@ -126,6 +126,19 @@ def teacher_from_observation(env, params: FeedbackWashoutParams):
                                        o["head_vel"], o["head_acc"], o["euler"], o["omega_felt"], jnp)
 
     return act
+
+
+def relabelled(env, params: FeedbackWashoutParams, demonstrations: list, copies: int, seed: int = 0) -> Demonstrations:
+    """``copies`` copies of the demonstrations' observations, in each the reference part (f_ref and
+    omega_ref, the observation's first six entries) taken from a random other step and the platform part
+    kept, with the teacher's actions for them (it acts on the observation alone): one row, no rewards."""
+    obs = np.concatenate([d.observations.reshape(-1, env.observation_size) for d in demonstrations])
+    n_ref = dict(cueing.OBSERVATION_FIELDS)["f_ref"] + dict(cueing.OBSERVATION_FIELDS)["omega_ref"]  # they lead the observation
+    rng = np.random.default_rng(seed)
+    copied = np.repeat(obs[None], copies, axis=0).reshape(-1, env.observation_size)
+    copied[:, :n_ref] = obs[rng.integers(0, len(obs), len(copied)), :n_ref]
+    actions = np.asarray(jax.jit(teacher_from_observation(env, params))(jnp.asarray(copied)))
+    return Demonstrations(copied[None], actions[None], None, None)
 
 
 def _rollout(env, params, refs, noise, actor=None):
@@ -341,7 +354,9 @@ def clone(env, config: PPOConfig, demonstrations: Demonstrations | list, seed: i
     sets = demonstrations if isinstance(demonstrations, list) else [demonstrations]
     obs = np.concatenate([d.observations.reshape(-1, env.observation_size) for d in sets]).astype(np.float32)
     actions = np.concatenate([d.actions.reshape(-1, env.action_size) for d in sets]).astype(np.float32)  # inside [-1, 1]: the teacher clips
-    returns, value_ok = (np.concatenate(x) for x in zip(*(value_targets(d, config.discounting, config.reward_scaling) for d in sets)))
+    returns, value_ok = (np.concatenate(x) for x in zip(*(
+        value_targets(d, config.discounting, config.reward_scaling) if d.rewards is not None
+        else (np.zeros(d.actions.shape[:-1], np.float32).reshape(-1), np.zeros(d.actions.shape[:-1], bool).reshape(-1)) for d in sets)))
 
     key_policy, key_value, key_batch = jax.random.split(jax.random.PRNGKey(seed), 3)
     if start is None:
@@ -351,10 +366,7 @@ def clone(env, config: PPOConfig, demonstrations: Demonstrations | list, seed: i
                   "value": _with_output_bias(network.value_network.init(key_value), returns[value_ok].mean())}
     else:
         normalizer, params = start[0], {"policy": start[1], "value": start[2]}
-    rate = config.warm_start_learning_rate
-    if config.warm_start_final_learning_rate is not None:
-        rate = optax.cosine_decay_schedule(rate, config.warm_start_updates, alpha=config.warm_start_final_learning_rate / rate)
-    optimiser = optax.adam(rate)
+    optimiser = optax.adam(config.warm_start_learning_rate)
     action_dims = env.action_size
 
     def losses(p, batch_obs, batch_actions, batch_returns, batch_value_ok):
@@ -396,7 +408,7 @@ def clone(env, config: PPOConfig, demonstrations: Demonstrations | list, seed: i
         "action_variance": float(np.mean(np.var(actions, axis=0))),
         "value_mse_after": float(after[1]),
         "return_variance": float(np.var(returns[value_ok])),
-        "teacher_mean_step_reward": float(np.mean(np.concatenate([d.rewards.reshape(-1) for d in sets]))),
+        "teacher_mean_step_reward": float(np.mean(np.concatenate([d.rewards.reshape(-1) for d in sets if d.rewards is not None]))),
         "teacher_envelope_exits": int(sum(np.sum(d.done & ~d.truncated) for d in sets if d.done is not None)),
     }
     return (normalizer, params["policy"], params["value"]), figures
@@ -449,6 +461,8 @@ def warm_start_params(env, config: PPOConfig, seed: int = 0, progress: bool = Fa
         return demos
 
     demos = collect(None, seed)
+    if config.warm_start_relabelled_copies:
+        demos.append(relabelled(env, teacher, demos, config.warm_start_relabelled_copies, seed))
     params, figures = clone(env, config, demos, seed, progress)
     rounds = []
     for round_index in range(1, config.warm_start_dagger_rounds + 1):

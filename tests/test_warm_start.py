@@ -219,3 +219,25 @@ def test_dagger_rounds_add_the_clones_own_states_to_its_data(drives):
     assert all(np.isfinite(r["clone_train_J"]) and 0 <= r["clone_train_exits"] <= 2 for r in more["dagger"])
     with pytest.raises(ValueError, match="warm_start_dagger_rounds"):
         ppo.preset("smoke", warm_start_dagger_rounds=1)
+
+
+def test_relabelled_observations_mix_references_and_platform_states_with_the_teachers_labels(drives):
+    """Each copy keeps every demonstration step's platform part, takes its reference part from some step
+    of the demonstrations, and carries the teacher's action for that observation; the clone fits it
+    without value targets."""
+    env = MotionCueingEnv(drives[:2], window_steps=200)
+    teacher = warm_start.load_teacher()
+    demos = [warm_start.demonstrations(env, teacher, drives[:2, :300], 0.01)]
+    extra = warm_start.relabelled(env, teacher, demos, copies=2, seed=0)
+    obs = demos[0].observations.reshape(-1, 42)
+    new = extra.observations.reshape(-1, 42)
+    assert new.shape == (2 * len(obs), 42) and extra.rewards is None
+    np.testing.assert_array_equal(new[:, 6:], np.concatenate([obs[:, 6:]] * 2))
+    references = {tuple(row) for row in obs[:, :6]}
+    assert all(tuple(row) in references for row in new[:, :6])
+    assert np.mean(np.all(new[:, :6] == np.concatenate([obs[:, :6]] * 2), axis=1)) < 0.05  # mixed, not copied
+    labels = np.asarray(jax.jit(warm_start.teacher_from_observation(env, teacher))(jnp.asarray(new)))
+    np.testing.assert_allclose(extra.actions.reshape(-1, 6), labels, atol=1e-7)
+    config = ppo.preset("smoke", warm_start="feedback_washout", warm_start_updates=5, warm_start_batch=64)
+    _, figures = warm_start.clone(env, config, demos + [extra])
+    assert figures["transitions"] == 3 * len(obs) and np.isfinite(figures["value_mse_after"])
