@@ -81,6 +81,10 @@ class PPOConfig:
     (f_ref, omega_ref) taken from other random steps and the platform part kept, labelled by the teacher
     (it acts on the observation alone, so any observation has its exact label): references and platform
     states in combinations the training drives do not hold. The value fit leaves them out (0: none)."""
+    warm_start_relabelled_jitter: float = 0.0
+    """Std of the Gaussian noise added to every entry of the relabelled copies' observations, per unit
+    of that entry's std over the demonstrations: the teacher ignores the joints and the felt f, and the
+    clone learns to, instead of leaning on their correlations along the training drives (0: none)."""
     warm_start_dagger_rounds: int = 0
     """DAgger rounds after the first clone (``warm_start.warm_start_params``): the clone drives, the
     teacher labels the states it reaches, the clone goes on fitting on everything so far (0: none)."""
@@ -177,6 +181,7 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "perturbed_start_fraction": ("in [0, 1]", lambda v: 0 <= v <= 1),
     "warm_start_learning_rate": ("> 0", lambda v: v > 0),
     "warm_start_noise": (">= 0", lambda v: v >= 0),
+    "warm_start_relabelled_jitter": (">= 0", lambda v: v >= 0),
     "warm_start_stress_scale": ("> 0", lambda v: v > 0),
     "imitation_coef": (">= 0", lambda v: v >= 0),
 }

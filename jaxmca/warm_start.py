@@ -128,15 +128,18 @@ def teacher_from_observation(env, params: FeedbackWashoutParams):
     return act
 
 
-def relabelled(env, params: FeedbackWashoutParams, demonstrations: list, copies: int, seed: int = 0) -> Demonstrations:
+def relabelled(env, params: FeedbackWashoutParams, demonstrations: list, copies: int, seed: int = 0, jitter: float = 0.0) -> Demonstrations:
     """``copies`` copies of the demonstrations' observations, in each the reference part (f_ref and
     omega_ref, the observation's first six entries) taken from a random other step and the platform part
-    kept, with the teacher's actions for them (it acts on the observation alone): one row, no rewards."""
+    kept, then every entry moved by Gaussian noise of ``jitter`` times its std over the demonstrations,
+    with the teacher's actions for them (it acts on the observation alone): one row, no rewards."""
     obs = np.concatenate([d.observations.reshape(-1, env.observation_size) for d in demonstrations])
     n_ref = dict(cueing.OBSERVATION_FIELDS)["f_ref"] + dict(cueing.OBSERVATION_FIELDS)["omega_ref"]  # they lead the observation
     rng = np.random.default_rng(seed)
     copied = np.repeat(obs[None], copies, axis=0).reshape(-1, env.observation_size)
     copied[:, :n_ref] = obs[rng.integers(0, len(obs), len(copied)), :n_ref]
+    if jitter:
+        copied += jitter * obs.std(axis=0) * rng.standard_normal(copied.shape)
     actions = np.asarray(jax.jit(teacher_from_observation(env, params))(jnp.asarray(copied)))
     return Demonstrations(copied[None], actions[None], None, None)
 
@@ -462,7 +465,7 @@ def warm_start_params(env, config: PPOConfig, seed: int = 0, progress: bool = Fa
 
     demos = collect(None, seed)
     if config.warm_start_relabelled_copies:
-        demos.append(relabelled(env, teacher, demos, config.warm_start_relabelled_copies, seed))
+        demos.append(relabelled(env, teacher, demos, config.warm_start_relabelled_copies, seed, config.warm_start_relabelled_jitter))
     params, figures = clone(env, config, demos, seed, progress)
     rounds = []
     for round_index in range(1, config.warm_start_dagger_rounds + 1):

@@ -238,6 +238,11 @@ def test_relabelled_observations_mix_references_and_platform_states_with_the_tea
     assert np.mean(np.all(new[:, :6] == np.concatenate([obs[:, :6]] * 2), axis=1)) < 0.05  # mixed, not copied
     labels = np.asarray(jax.jit(warm_start.teacher_from_observation(env, teacher))(jnp.asarray(new)))
     np.testing.assert_allclose(extra.actions.reshape(-1, 6), labels, atol=1e-7)
+    jittered = warm_start.relabelled(env, teacher, demos, copies=2, seed=0, jitter=0.5).observations.reshape(-1, 42)
+    moved = (jittered - new) / obs.std(axis=0)
+    assert np.std(moved[:, 6:]) == pytest.approx(0.5, rel=0.05)  # every entry moved by half its std
+    np.testing.assert_allclose(warm_start.relabelled(env, teacher, demos, copies=2, seed=0, jitter=0.5).actions.reshape(-1, 6),
+                               np.asarray(jax.jit(warm_start.teacher_from_observation(env, teacher))(jnp.asarray(jittered))), atol=1e-7)
     config = ppo.preset("smoke", warm_start="feedback_washout", warm_start_updates=5, warm_start_batch=64)
     _, figures = warm_start.clone(env, config, demos + [extra])
     assert figures["transitions"] == 3 * len(obs) and np.isfinite(figures["value_mse_after"])
