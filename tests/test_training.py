@@ -349,7 +349,7 @@ def test_the_direction_term_pays_for_changes_the_same_way_and_is_logged(validati
     ref0 = np.array([0.0, 0.0, 9.81, 0.0, 0.0, 0.0])
     step = 100 * scales  # far past tanh's unit: tanh = 1
     cases = {"same way": (ref0 + step, ref0 + step, 2.0), "opposite": (ref0 + step, ref0 - step, -2.0),
-             "still reference": (ref0, ref0 + step, 0.0), "one channel same way, a third": (ref0 + step * [1, 0, 0, 0, 0, 0], ref0 + step, 2.0 / 6)}
+             "still reference": (ref0, ref0 + step, 0.0), "one channel moves, the same way: a sixth of the weight": (ref0 + step * [1, 0, 0, 0, 0, 0], ref0 + step, 2.0 / 6)}
     for name, (ref, felt_now, expected) in cases.items():
         terms = cueing.reward_terms(weights, np.zeros(3), rest, felt(felt_now), ref[:3], ref[3:], previous=(felt(ref0), ref0))
         assert terms["direction"] == pytest.approx(expected, abs=1e-9), name
