@@ -24,6 +24,7 @@ import sys
 
 import numpy as np
 
+from jaxmca import run_folder
 from jaxmca.reference.datasets import VALIDATION_NAMES
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
@@ -54,8 +55,6 @@ def training_seconds(run_dir: str, best_step: int, summary_wall_s: float) -> dic
     """Seconds of training to the chosen checkpoint and in all, from the run's evaluations (metrics.jsonl).
     A run resumed before ``jaxmca.training`` kept its clock across a resume restarted it at 0: where
     ``wall_s`` drops, the time before it is added (the killed run's time after its last checkpoint is lost)."""
-    from jaxmca import run_folder
-
     offset, previous, to_best, last = 0.0, 0.0, None, 0.0
     for record in run_folder.read_records(run_dir, run_folder.METRICS):
         if record["wall_s"] < previous:

@@ -324,8 +324,11 @@ def discounted_returns(rewards: np.ndarray, discount: float, done: np.ndarray | 
 def value_targets(demonstrations: Demonstrations, discount: float, reward_scaling: float):
     """(returns (N * T,), usable (N * T,) bool) for the value fit: a return is usable unless a window's
     end (a truncation) or the end of the row comes within ``1 / (1 - discount)`` steps (its return is
-    cut short there; an envelope exit is a true end and keeps it)."""
+    cut short there; an envelope exit is a true end and keeps it). A set without rewards: none usable."""
     rewards = demonstrations.rewards
+    if rewards is None:
+        size = demonstrations.actions[..., 0].size
+        return np.zeros(size, np.float32), np.zeros(size, bool)
     length = rewards.shape[1]
     horizon = min(int(round(1.0 / (1.0 - discount))), length // 2)
     cut = np.zeros(rewards.shape, bool) if demonstrations.truncated is None else demonstrations.truncated.copy()
@@ -357,9 +360,7 @@ def clone(env, config: PPOConfig, demonstrations: Demonstrations | list, seed: i
     sets = demonstrations if isinstance(demonstrations, list) else [demonstrations]
     obs = np.concatenate([d.observations.reshape(-1, env.observation_size) for d in sets]).astype(np.float32)
     actions = np.concatenate([d.actions.reshape(-1, env.action_size) for d in sets]).astype(np.float32)  # inside [-1, 1]: the teacher clips
-    returns, value_ok = (np.concatenate(x) for x in zip(*(
-        value_targets(d, config.discounting, config.reward_scaling) if d.rewards is not None
-        else (np.zeros(d.actions.shape[:-1], np.float32).reshape(-1), np.zeros(d.actions.shape[:-1], bool).reshape(-1)) for d in sets)))
+    returns, value_ok = (np.concatenate(x) for x in zip(*(value_targets(d, config.discounting, config.reward_scaling) for d in sets)))
 
     key_policy, key_value, key_batch = jax.random.split(jax.random.PRNGKey(seed), 3)
     if start is None:
