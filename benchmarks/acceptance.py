@@ -75,7 +75,10 @@ def main(argv=None) -> int:
     parser.add_argument("--evaluation", required=True, help="evaluation.json of evaluate --bank, supervisor off")
     parser.add_argument("--supervised", default=None, help="evaluation.json of evaluate --bank --supervisor")
     args = parser.parse_args(argv)
-    rows = figures(_load(args.validation), _load(args.foreign), _load(args.evaluation), _load(args.supervised) if args.supervised else None)
+    validation = _load(args.validation)
+    rows = figures(validation, _load(args.foreign), _load(args.evaluation), _load(args.supervised) if args.supervised else None)
+    if validation.get("drl_variant", "pure") != "pure":  # the targets are the pure policy's: say what was measured
+        print(f"(a {validation['drl_variant']} policy: a separate variant, not the pure policy these targets are set for)\n")
     print("| target | measured | met |\n|---|---|---|")
     for target, measured, met in rows:
         print(f"| {target} | {measured} | {'yes' if met else 'no'} |")

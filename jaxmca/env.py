@@ -13,10 +13,14 @@ cached first state) is not used: ``wrap_for_training`` vmaps the env and keeps t
 
 Observation and reward: ``jaxmca.cueing`` (shared with the NumPy MCA); the reward terms are logged
 separately as ``reward/f``, ``reward/omega``, ``reward/r``, ``reward/envelope``, ``reward/direction``.
+
+A residual policy (``PPOConfig.residual``) trains in ``env.with_base(base)``: the platform takes
+``base(obs) + action``, the base being a fixed washout (``jaxmca.warm_start.teacher_from_observation``).
 """
 
 from __future__ import annotations
 
+import copy
 import dataclasses
 
 import jax
@@ -63,11 +67,13 @@ class MotionCueingEnv(Env):
         perturbed_start_fraction: float = 0.0,
         perturbed_start_rad: float = 0.08,
         interface_dtype=jnp.float32,
+        base_policy=None,
     ):
         """``references``: (drives, T, 6) cues on the 12 ms grid (f in m/s^2, then omega in rad/s).
         ``cockpit``: the envelope whose exit ends an episode (None: only windows end episodes).
         ``interface_dtype``: of what the learner sees (observation, reward, done, metrics); the platform
-        runs at JAX's default precision (float64 under ``jax_enable_x64``, as training runs it)."""
+        runs at JAX's default precision (float64 under ``jax_enable_x64``, as training runs it).
+        ``base_policy``: obs (..., 42) -> action (..., 6) (JAX) added to every action (None: none; ``with_base``)."""
         references = np.asarray(references, dtype=np.float32)
         if references.ndim != 3 or references.shape[2] != 6:
             raise ValueError(f"references: expected shape (drives, T, 6), got {references.shape}")
@@ -87,11 +93,23 @@ class MotionCueingEnv(Env):
         if not 0.0 <= perturbed_start_fraction <= 1.0 or perturbed_start_rad < 0.0:
             raise ValueError("perturbed_start_fraction must be in [0, 1] and perturbed_start_rad >= 0")
         self.cockpit = cockpit
+        self.base_policy = base_policy
         self.perturbed_start_fraction, self.perturbed_start_rad = float(perturbed_start_fraction), float(perturbed_start_rad)
         self._rest = jb.initial_state(self.robot, self.platform_config)
         self._rest_felt = cueing.rest_output(self.robot, self._rest, jnp)
         self.head_origin_m = self._rest.head_pos_m
         self.head_rot0 = self._rest.head_rot
+
+    def with_base(self, base_policy) -> "MotionCueingEnv":
+        """This env with ``base_policy`` (obs -> action, JAX) added to every action: the env of a residual policy."""
+        env = copy.copy(self)
+        env.base_policy = base_policy
+        return env
+
+    def applied_action(self, obs, action):
+        """What the platform is given for the policy's ``action`` at observation ``obs`` (..., 42): the
+        action, plus the base policy's if this env has one (``with_base``)."""
+        return action if self.base_policy is None else action + self.base_policy(obs)
 
     @property
     def observation_size(self) -> int:
@@ -148,6 +166,8 @@ class MotionCueingEnv(Env):
     def step(self, state: State, action: jax.Array) -> State:
         es: EnvState = state.pipeline_state
         ref = self.references[es.drive, es.t]
+        if self.base_policy is not None:  # the base acts on the observation in the platform's precision, as deployed
+            action = self.applied_action(self._observe(es), action)
         platform, felt = jb.step_jerk(self.robot, self.platform_config, es.platform, action)
         exited = self.left_envelope(platform, felt)
         ref_before = self.references[es.drive, jnp.maximum(es.t - 1, 0)]
@@ -199,7 +219,7 @@ def wrap_for_training(env: Env, episode_length=None, action_repeat=1, randomizat
 def rollout_drives(env: MotionCueingEnv, policy, references):
     """Run a deterministic policy through whole drives (N, T, 6), all at once (vmap) and step by step (scan).
 
-    ``policy(obs (N, 42)) -> actions (N, 6)``. Returns felt cues (N, T, 6), joints (N, T, 6), rewards (N, T)
+    ``policy(obs (N, 42)) -> actions (N, 6)``, applied as the env applies them (``applied_action``). Returns felt cues (N, T, 6), joints (N, T, 6), rewards (N, T)
     and whether the cockpit was outside its envelope after each step (N, T) (the drive goes on regardless).
     """
     references = jnp.asarray(references)
@@ -212,7 +232,8 @@ def rollout_drives(env: MotionCueingEnv, policy, references):
 
     def body(carry, ref):
         platform, felt_before, ref_before = carry
-        action = policy(jax.vmap(observe)(platform, felt_before, ref))
+        obs = jax.vmap(observe)(platform, felt_before, ref)
+        action = env.applied_action(obs, policy(obs))
         platform, felt = jax.vmap(lambda s, a: jb.step_jerk(env.robot, env.platform_config, s, a))(platform, action)
         terms = jax.vmap(
             lambda s, o, r, o0, r0: cueing.reward_terms(env.reward_weights, env.head_origin_m, s, o, r[:3], r[3:], jnp, previous=(o0, r0))

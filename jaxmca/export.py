@@ -31,8 +31,11 @@ def policy_layers(policy_params, distribution: str):
     return [(np.asarray(layer["kernel"], np.float64), np.asarray(layer["bias"], np.float64)) for layer in layers]
 
 
-def policy_from_params(params, run_config: run_folder.RunConfig, metadata: dict) -> policy_file.Policy:
-    """The deployable policy of Brax PPO params (normaliser, policy, value) trained with ``run_config``."""
+def policy_from_params(params, run_config: run_folder.RunConfig, metadata: dict, base=None) -> policy_file.Policy:
+    """The deployable policy of Brax PPO params (normaliser, policy, value) trained with ``run_config``;
+    ``base``: a residual policy's ``FeedbackWashoutParams`` (None: a pure policy)."""
+    if run_config.ppo.residual != (base is not None):
+        raise ValueError(f"a {'residual' if run_config.ppo.residual else 'pure'} policy's export needs {'its base' if run_config.ppo.residual else 'no base'}")
     normalizer = params[0]
     distribution = run_config.ppo.distribution
     return policy_file.Policy(
@@ -46,6 +49,7 @@ def policy_from_params(params, run_config: run_folder.RunConfig, metadata: dict)
         preprocessing=run_config.preprocessing,
         reward_weights=dataclasses.asdict(run_config.reward_weights),
         metadata=metadata,
+        base=base,
     )
 
 
@@ -74,7 +78,15 @@ def export_run(run_dir, step=None, out=None) -> str:
     params = brax_checkpoint.load(run_folder.checkpoint_path(run_dir, step))
     metadata = {"run_dir": run_dir, "step": step, "training": run_config.to_dict()}
     out = os.path.join(run_dir, run_folder.POLICY) if out is None else out
-    policy_file.write(out, policy_from_params(params, run_config, metadata))
+    base = None
+    if run_config.ppo.residual:
+        from jaxmca import warm_start
+
+        try:
+            base = warm_start.run_teacher(run_dir)
+        except ValueError as e:
+            raise run_folder.RunFolderError(str(e)) from None
+    policy_file.write(out, policy_from_params(params, run_config, metadata, base))
     return out
 
 

@@ -100,6 +100,11 @@ class PPOConfig:
     mean action from the ``warm_start`` teacher's action at the states PPO visits, per action entry in
     units of the policy's std, halved (as the mean's part of a KL to the teacher at the same std). It
     keeps PPO near the washout it starts from while the return improves it; needs ``warm_start``."""
+    residual: bool = False
+    """A residual policy, a separate variant of the MCA (not the pure policy): the platform takes the
+    ``warm_start`` teacher's action plus the policy's (``MotionCueingEnv.with_base``), and the exported
+    policy file carries the teacher's gains. The warm start then clones the residual that reproduces the
+    teacher (zero), and the imitation term pulls towards it; needs ``warm_start``."""
 
     def __post_init__(self):
         self._check_numbers()
@@ -113,12 +118,15 @@ class PPOConfig:
             raise ValueError(f"PPO config 'min_window_steps': must be null or an int in 1..window_steps ({self.window_steps}), got {self.min_window_steps!r}")
         if self.warm_start is not None and self.warm_start not in WARM_START_TEACHERS:
             raise ValueError(f"PPO config 'warm_start': {self.warm_start!r} is neither null nor one of {WARM_START_TEACHERS}")
-        if not isinstance(self.float64_platform, bool):
-            raise ValueError(f"PPO config 'float64_platform': must be true or false, got {self.float64_platform!r}")
+        for name in ("float64_platform", "residual"):
+            if not isinstance(getattr(self, name), bool):
+                raise ValueError(f"PPO config {name!r}: must be true or false, got {getattr(self, name)!r}")
         if self.float64_platform and self.adaptive_kl is not None:
             raise ValueError("PPO config 'float64_platform': needs 'adaptive_kl' null (Brax's adaptive-KL optimiser fails under float64)")
         if self.imitation_coef > 0 and self.warm_start is None:
             raise ValueError("PPO config 'imitation_coef': > 0 needs a teacher, but 'warm_start' is null")
+        if self.residual and self.warm_start is None:
+            raise ValueError("PPO config 'residual': true needs a base policy, but 'warm_start' is null")
         if self.warm_start_dagger_rounds > 0 and self.warm_start is None:
             raise ValueError("PPO config 'warm_start_dagger_rounds': > 0 needs a teacher, but 'warm_start' is null")
         if self.activation not in mlp.ACTIVATIONS:
@@ -238,6 +246,9 @@ PRESETS["warm_start"] = PRESETS["robust"] | dict(
     num_evals=5,
     bank_every=3,
 )
+# A separate variant, reported beside the shipped pure policy: the same recipe as a residual on the
+# tuned feedback washout (the platform takes the teacher's action plus the policy's; the clone is zero).
+PRESETS["residual"] = PRESETS["warm_start"] | dict(residual=True)
 # Seconds, for CI: a few updates of tiny nets.
 PRESETS["smoke"] = dict(
     num_timesteps=6144,

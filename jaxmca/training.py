@@ -110,6 +110,7 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
     env = MotionCueingEnv(train_refs, robot=run_config.robot, platform_config=run_config.platform,
                           reward_weights=run_config.reward_weights, window_steps=config.window_steps,
                           min_window_steps=config.min_window_steps, perturbed_start_fraction=config.perturbed_start_fraction)
+    policy_env = env  # where the policy acts: ``env``, or for a residual policy ``env.with_base(teacher)`` (below)
     remaining = max(config.num_timesteps - done_steps, 1)
     bar = tqdm(total=config.num_timesteps, initial=done_steps, unit="step", disable=not progress, dynamic_ncols=True)
     # A resumed run's clock goes on from its last checkpoint's evaluation (the killed run's time after it is not counted).
@@ -127,7 +128,7 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
 
             def scores(p, refs):
                 policy = make_policy(p, deterministic=True)
-                return objective_per_drive(env, lambda obs: policy(obs, jax.random.PRNGKey(0))[0], refs)
+                return objective_per_drive(policy_env, lambda obs: policy(obs, jax.random.PRNGKey(0))[0], refs)
 
             compiled["scores"] = jax.jit(scores)
             if bank_refs is not None:
@@ -172,16 +173,21 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
         keep = {k: float(f"{float(v):.6g}") for k, v in training_metrics.items() if k.startswith(("episode/", "training/"))}
         run_folder.append_record(run_dir, run_folder.TRAINING_METRICS, {"step": done_steps + int(step)} | keep)
 
-    restore_params, teacher = None, None
+    restore_params, imitation_target = None, None
     if config.warm_start is not None:
         from jaxmca import warm_start
 
-        teacher = warm_start.teacher_from_observation(env, warm_start.load_teacher())
+        teacher_params = warm_start.run_teacher(run_dir) if resume else warm_start.load_teacher()
+        teacher = warm_start.teacher_from_observation(env, teacher_params)
+        imitation_target = teacher
         if restore is None:
-            restore_params, figures = warm_start.warm_start_params(env, config, seed, progress)
+            restore_params, figures = warm_start.warm_start_params(env, config, seed, progress, teacher_params)
             write_json(os.path.join(run_dir, run_folder.WARM_START), figures)
-    ppo.train(env, config, remaining, seed, progress_fn, policy_params_fn, restore_checkpoint_path=restore, restore_params=restore_params,
-              teacher=teacher)
+        if config.residual:  # the policy is the residual on the teacher: its target is zero
+            policy_env = env.with_base(teacher)
+            imitation_target = lambda obs: jnp.zeros(obs.shape[:-1] + (env.action_size,), obs.dtype)  # noqa: E731
+    ppo.train(policy_env, config, remaining, seed, progress_fn, policy_params_fn, restore_checkpoint_path=restore, restore_params=restore_params,
+              teacher=imitation_target)
     bar.close()
     total_steps = run_folder.checkpoint_steps(run_dir)[-1]
     export.export_run(run_dir, step=best["step"], out=os.path.join(run_dir, run_folder.POLICY))

@@ -118,14 +118,7 @@ class Demonstrations:
 def teacher_from_observation(env, params: FeedbackWashoutParams):
     """The feedback washout's action as a function of the env's observation (..., 42) alone (JAX): what
     the imitation term of PPO's loss (``PPOConfig.imitation_coef``) pulls the policy towards."""
-    c = env.platform_config
-
-    def act(obs):
-        o = cueing.observation_parts(env.robot, obs, jnp)
-        return feedback_washout.action(params, c.jerk_scale_m_s3, c.ang_acc_scale_rad_s2, o["f_ref"], o["omega_ref"], o["head_offset"],
-                                       o["head_vel"], o["head_acc"], o["euler"], o["omega_felt"], jnp)
-
-    return act
+    return lambda obs: feedback_washout.action_from_observation(params, env.robot, env.platform_config, obs, jnp)
 
 
 def relabelled(env, params: FeedbackWashoutParams, demonstrations: list, copies: int, seed: int = 0, jitter: float = 0.0) -> Demonstrations:
@@ -436,6 +429,20 @@ def load_teacher(path: str = TEACHER) -> FeedbackWashoutParams:
         raise ValueError(f"{path}: not a tuned-teacher file ({type(e).__name__}: {e})") from None
 
 
+def run_teacher(run_dir: str) -> FeedbackWashoutParams:
+    """The teacher a run was warm-started from (its ``warm_start.json``), or the shipped one for a run
+    that has not written it yet; ``ValueError`` naming the file if its gains are unusable."""
+    from jaxmca import run_folder
+
+    recorded = run_folder.read_json(run_dir, run_folder.WARM_START)
+    if recorded is None:
+        return load_teacher()
+    try:
+        return FeedbackWashoutParams.from_dict(recorded["teacher_params"])
+    except (KeyError, TypeError, ValueError) as e:
+        raise ValueError(f"{os.path.join(run_dir, run_folder.WARM_START)}: no usable 'teacher_params' ({type(e).__name__}: {e})") from None
+
+
 def student_actor(env, config: PPOConfig, params):
     """The deterministic policy of Brax PPO params ``(normaliser, policy, value)``: obs (..., 42) -> the
     mean action (..., 6), clipped to [-1, 1] as the env clips (JAX)."""
@@ -443,8 +450,10 @@ def student_actor(env, config: PPOConfig, params):
     return lambda obs: jnp.clip(_mean(network.policy_network.apply(params[0], params[1], obs), env.action_size), -1.0, 1.0)
 
 
-def warm_start_params(env, config: PPOConfig, seed: int = 0, progress: bool = False):
+def warm_start_params(env, config: PPOConfig, seed: int = 0, progress: bool = False, teacher: FeedbackWashoutParams | None = None):
     """The warm start ``config.warm_start`` names, for ``env``'s training drives: (params, figures).
+    ``teacher``: its gains (None: the shipped ``TEACHER`` file's). ``env`` has no base policy; with
+    ``config.residual`` the clone learns the teacher's action less the base's (the teacher's: zero).
 
     With ``config.warm_start_dagger_rounds``, each round lets the clone drive (the whole training drives,
     and the env's episodes if ``warm_start_env_steps``), with the same noise, has the teacher label the
@@ -453,8 +462,11 @@ def warm_start_params(env, config: PPOConfig, seed: int = 0, progress: bool = Fa
     J on the training drives and the drives on which it left the envelope, before that round's fit."""
     if config.warm_start != "feedback_washout":  # PPOConfig allows only this teacher
         raise ValueError(f"no warm start: PPO config 'warm_start' is {config.warm_start!r}")
-    teacher = load_teacher()
+    if env.base_policy is not None:
+        raise ValueError("warm_start_params: expects the env without a base policy (the residual's base is the teacher)")
+    teacher = load_teacher() if teacher is None else teacher
     noise = config.warm_start_noise
+    base = jax.jit(teacher_from_observation(env, teacher)) if config.residual else None
 
     def collect(actor, round_seed):
         demos = [demonstrations(env, teacher, env.references, noise, round_seed, actor)]
@@ -464,19 +476,26 @@ def warm_start_params(env, config: PPOConfig, seed: int = 0, progress: bool = Fa
             demos.append(env_demonstrations(env, teacher, config.num_envs, config.warm_start_env_steps, noise, round_seed, actor))
         return demos
 
+    def labels(demos):  # a residual policy's target is the teacher's action less the base's (both the teacher: zero)
+        if base is None:
+            return demos
+        return [dataclasses.replace(d, actions=d.actions - np.asarray(base(jnp.asarray(d.observations)))) for d in demos]
+
     demos = collect(None, seed)
     if config.warm_start_relabelled_copies:
         demos.append(relabelled(env, teacher, demos, config.warm_start_relabelled_copies, seed, config.warm_start_relabelled_jitter))
+    demos = labels(demos)
     params, figures = clone(env, config, demos, seed, progress)
     rounds = []
     for round_index in range(1, config.warm_start_dagger_rounds + 1):
-        actor = student_actor(env, config, params)
+        student = student_actor(env, config, params)
+        actor = student if base is None else (lambda obs, s=student: jnp.clip(base(obs) + s(obs), -1.0, 1.0))
         j, _, exited = jax.jit(lambda refs: objective_per_drive(env, actor, refs))(jnp.asarray(env.references))
         rounds.append({"round": round_index, "clone_train_J": float(jnp.mean(j)), "clone_train_exits": int(jnp.sum(exited))})
-        demos += collect(actor, seed + 1000 * round_index)
+        demos += labels(collect(actor, seed + 1000 * round_index))
         params, figures = clone(env, config, demos, seed + round_index, progress, start=params)
     return params, figures | {"teacher_params": teacher.to_dict(), "noise_std": noise, "stress_scale": config.warm_start_stress_scale,
-                              "dagger": rounds}
+                              "dagger": rounds, "residual": config.residual}
 
 
 def main(argv=None) -> int:

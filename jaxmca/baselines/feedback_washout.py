@@ -29,6 +29,7 @@ import math
 
 import numpy as np
 
+from jaxmca import cueing
 from jaxmca.arrays import matvec
 from jaxmca.constants import GRAVITY_M_S2
 from jaxmca.records import NumberRecord
@@ -89,3 +90,12 @@ def action(params: FeedbackWashoutParams, jerk_scale_m_s3, ang_acc_scale_rad_s2,
     jerk_c = matvec(xp.swapaxes(rot, -1, -2), jerk_w, xp)
     out = xp.concatenate([jerk_c / jerk_scale_m_s3, ang_acc / ang_acc_scale_rad_s2], axis=-1)
     return xp.clip(out, -1.0, 1.0)
+
+
+def action_from_observation(params: FeedbackWashoutParams, robot, platform_config, obs, xp=np):
+    """The action (..., 6) for the policy's observation (..., 42) (``cueing.observation``) of ``robot``
+    on a platform with ``platform_config``'s action scales: what a clone imitates and what a residual
+    policy adds to."""
+    o = cueing.observation_parts(robot, obs, xp)
+    return action(params, platform_config.jerk_scale_m_s3, platform_config.ang_acc_scale_rad_s2, o["f_ref"], o["omega_ref"],
+                  o["head_offset"], o["head_vel"], o["head_acc"], o["euler"], o["omega_felt"], xp)

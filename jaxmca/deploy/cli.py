@@ -54,7 +54,7 @@ def main(argv=None) -> int:
     report = run_loop(mca, log.f_m_s2, log.omega_rad_s, args.lag_steps, args.realtime, progress=not args.realtime)
     loop = "open loop" if args.lag_steps is None else f"closed loop, platform {args.lag_steps} ticks late, MCA expects {mca.measurement_delay_steps}"
     t = report.step_ms
-    print(f"{os.path.basename(args.drive)}: {len(t)} steps, {loop}{', real time' if args.realtime else ''}")
+    print(f"{os.path.basename(args.drive)}: {len(t)} steps, {loop}{', real time' if args.realtime else ''}, {mca.policy.variant} policy")
     print(f"step time: median {np.median(t):.3f} ms, p99 {np.percentile(t, 99):.3f} ms, max {t.max():.3f} ms (budget {mca.config.dt_s * 1e3:g} ms)")
     if args.realtime:
         print(f"missed deadlines: {report.missed_deadlines}")

@@ -6,8 +6,9 @@ clipped to [-1, 1] by the platform; "tanh": tanh of a squashed Gaussian's locati
 and ``policy/W{i}``, ``policy/b{i}`` (dense layers), ``obs_mean`` and ``obs_std`` (the observation
 normaliser), ``robot/<field>`` and ``robot/limits/<field>`` (``jaxmca.robot.Robot``), ``platform/<field>``
 (``PlatformConfig``), ``preprocessing`` (JSON of ``ReferencePreprocessing``; older files without it get
-the default), ``reward/<weight>`` (the training's reward weights) and ``metadata`` (JSON: the run and
-its config).
+the default), ``reward/<weight>`` (the training's reward weights), ``metadata`` (JSON: the run and
+its config) and, for a residual policy only, ``base/<gain>`` (``FeedbackWashoutParams``: the washout
+whose action the network's is added to).
 """
 
 from __future__ import annotations
@@ -20,6 +21,7 @@ import zipfile
 import numpy as np
 
 from jaxmca import cueing, mlp
+from jaxmca.baselines.feedback_washout import FeedbackWashoutParams, action_from_observation
 from jaxmca.files import atomic_path
 from jaxmca.platform import PlatformConfig
 from jaxmca.reference.preprocessing import ReferencePreprocessing
@@ -50,6 +52,9 @@ class Policy:
     preprocessing: ReferencePreprocessing = ReferencePreprocessing()
     reward_weights: dict = dataclasses.field(default_factory=dict)
     metadata: dict = dataclasses.field(default_factory=dict)
+    base: FeedbackWashoutParams | None = None
+    """A residual policy's base (its action = the base's + the network's; a separate variant of the MCA,
+    reported as such); None: a pure policy, the network alone."""
 
     def __post_init__(self):
         if self.output not in OUTPUTS:
@@ -60,10 +65,16 @@ class Policy:
         if n_in != cueing.OBSERVATION_SIZE or n_out != OUTPUTS[self.output]:
             raise PolicyFileError(f"network shape {n_in} -> {n_out} does not fit {cueing.OBSERVATION_SIZE} -> {OUTPUTS[self.output]}")
 
+    @property
+    def variant(self) -> str:
+        """'pure' (the network is the MCA) or 'residual' (added to the base washout's action)."""
+        return "pure" if self.base is None else "residual"
+
     def action(self, obs, xp=np):
-        """The deterministic action (..., 42) -> (..., 6)."""
+        """The deterministic action (..., 42) -> (..., 6) (a residual policy's: the base's plus the network's)."""
         x = mlp.forward(self.layers, self.activation, (obs - self.obs_mean) / self.obs_std, xp)
-        return xp.tanh(x[..., :ACTION_SIZE]) if self.output == "tanh" else x
+        x = xp.tanh(x[..., :ACTION_SIZE]) if self.output == "tanh" else x
+        return x if self.base is None else x + action_from_observation(self.base, self.robot, self.platform, obs, xp)
 
 
 def to_arrays(policy: Policy) -> dict:
@@ -86,6 +97,8 @@ def to_arrays(policy: Policy) -> dict:
     out |= {f"robot/limits/{k}": np.asarray(getattr(policy.robot.limits, k)) for k in LIMIT_FIELDS}
     out |= {f"platform/{k}": np.asarray(v) for k, v in policy.platform.to_dict().items()}
     out |= {f"reward/{k}": np.asarray(v) for k, v in policy.reward_weights.items()}
+    if policy.base is not None:
+        out |= {f"base/{k}": np.asarray(v) for k, v in policy.base.to_dict().items()}
     return out
 
 
@@ -120,8 +133,13 @@ def read(path) -> Policy:
         config = PlatformConfig.from_dict({k: files[f"platform/{k}"].item() for k in platform_fields})
         prep = ReferencePreprocessing.from_dict(json.loads(str(files["preprocessing"]))) if "preprocessing" in files else ReferencePreprocessing()
         weights = {k.split("/", 1)[1]: float(v) for k, v in files.items() if k.startswith("reward/")}
+        base_gains = {k.split("/", 1)[1]: files[k].item() for k in files if k.startswith("base/")}
+        missing = sorted({f.name for f in dataclasses.fields(FeedbackWashoutParams)} - set(base_gains)) if base_gains else []
+        if missing:
+            raise PolicyFileError(f"{path}: a residual policy without base gain(s) {', '.join(missing)}")
+        base = FeedbackWashoutParams.from_dict(base_gains) if base_gains else None
         return Policy(layers, str(files["activation"]), str(files["output"]), files["obs_mean"].astype(np.float64),
-                      files["obs_std"].astype(np.float64), robot, config, prep, weights, json.loads(str(files["metadata"])))
+                      files["obs_std"].astype(np.float64), robot, config, prep, weights, json.loads(str(files["metadata"])), base)
     except KeyError as e:
         raise PolicyFileError(f"{path}: missing entry {e.args[0]!r} (truncated or not a jaxmca policy file)") from None
     except PolicyFileError as e:

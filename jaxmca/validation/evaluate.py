@@ -48,7 +48,8 @@ def evaluate(mca: NumpyMCA, logs: list[CueLog], out_dir: str | None = None, prog
         ref = log.cues
         report = run_loop(mca, ref[:, :3], ref[:, 3:])
         felt = report.felt
-        row = {"drive": log.name, "J": float(metrics.objective(ref, felt)), "J_zero_motion": float(metrics.objective(ref, zero_motion(ref))),
+        row = {"drive": log.name, "variant": mca.policy.variant, "J": float(metrics.objective(ref, felt)),
+               "J_zero_motion": float(metrics.objective(ref, zero_motion(ref))),
                "supervised_steps": int(report.supervised.sum())} | envelope.run_check(mca.robot, report.q_rad, felt)
         rows.append(row)
         if out_dir is not None:
@@ -58,7 +59,8 @@ def evaluate(mca: NumpyMCA, logs: list[CueLog], out_dir: str | None = None, prog
 
 
 def table(rows: list[dict]) -> str:
-    lines = ["| drive | J (policy) | J (zero motion) | better | steps outside the envelope | steps the supervisor took |", "|---|---|---|---|---|---|"]
+    variant = rows[0]["variant"] if rows else "pure"
+    lines = [f"| drive | J ({'policy' if variant == 'pure' else 'residual policy on the feedback washout'}) | J (zero motion) | better | steps outside the envelope | steps the supervisor took |", "|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['drive']} | {r['J']:.3f} | {r['J_zero_motion']:.3f} | {'yes' if r['J'] < r['J_zero_motion'] else 'no'} | {r['envelope_exits']} | "
                      f"{r['supervised_steps']} |")

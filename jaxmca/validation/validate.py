@@ -152,6 +152,8 @@ def validate(mcas: dict, logs, out_dir: str | None = None, progress: bool = True
             if out_dir is not None:
                 plot_drive(log, runs, mca.robot, out_dir)
     result = {"rows": rows, "mcas": list(mcas), "summary": summarise(rows, list(mcas)), "timing_ms": timing_table(timing)}
+    if "drl" in mcas:
+        result["drl_variant"] = mcas["drl"].policy.variant
     if out_dir is not None:
         result["provenance"] = provenance()
         write_json(os.path.join(out_dir, "report.json"), result)
@@ -185,7 +187,8 @@ def timing_table(timing) -> dict:
 
 def markdown(result) -> str:
     names, rows, s = result["mcas"], result["rows"], result["summary"]
-    head = " | ".join(MCA_NAMES[n] for n in names)
+    labels = MCA_NAMES | ({"drl": "DRL residual on the feedback washout"} if result.get("drl_variant") == "residual" else {})
+    head = " | ".join(labels[n] for n in names)
     lines = ["# Validation report", ""]
     if "provenance" in result:
         p = result["provenance"]
@@ -202,7 +205,7 @@ def markdown(result) -> str:
     if s["wilcoxon"]:
         lines += ["", "## DRL against the other MCAs (Wilcoxon signed-rank test on J, two-sided)", "", "| against | DRL better on | p-value |", "|---|---|---|"]
         for other, w in s["wilcoxon"].items():
-            lines.append(f"| {MCA_NAMES[other]} | {w['wins']} of {w['drives']} | {w['p_value']:.3g} |")
+            lines.append(f"| {labels[other]} | {w['wins']} of {w['drives']} | {w['p_value']:.3g} |")
     lines += ["", "## Cockpit envelope (`jaxmca.envelope`, defaults): steps outside / smallest relative margin / steps the supervisor took", "",
               f"| drive | {head} |", "|---" * (len(names) + 1) + "|"]
     for r in rows:
@@ -212,13 +215,13 @@ def markdown(result) -> str:
               "| MCA | " + " | ".join(CUE_COLUMNS) + " |", "|---" * 7 + "|"]
     for n in names:
         cells = [f"{e:.2f} / {c:.2f} / {a:.2f}" for e, c, a in zip(s["mean_rmse"][n], s["mean_pcc"][n], s["mean_amplitude"][n])]
-        lines.append(f"| {MCA_NAMES[n]} | " + " | ".join(cells) + " |")
+        lines.append(f"| {labels[n]} | " + " | ".join(cells) + " |")
     lines += ["", "## Compute time per 12 ms step (ms, this machine, one NumPy step each)", "", "| MCA | mean | std | p99 |", "|---|---|---|---|"]
     for n, t in result["timing_ms"].items():
-        lines.append(f"| {MCA_NAMES[n]} | {t['mean']:.3f} | {t['std']:.3f} | {t['p99']:.3f} |")
+        lines.append(f"| {labels[n]} | {t['mean']:.3f} | {t['std']:.3f} | {t['p99']:.3f} |")
     solved = [n for n in names if "solves" in rows[0]["mca"][n]]
     for n in solved:
-        lines += ["", f"## {MCA_NAMES[n]} solves (it knows the future reference over its horizon: a prerecorded drive; the DRL does not)", "",
+        lines += ["", f"## {labels[n]} solves (it knows the future reference over its horizon: a prerecorded drive; the DRL does not)", "",
                   "| drive | solves | failed | fallback: plan / brake | solve ms mean / p99 / max |", "|---|---|---|---|---|"]
         for r in rows:
             v = r["mca"][n]["solves"]
