@@ -51,15 +51,18 @@ not keep PPO from losing the clone: test J 3.36 -> 38.5 after 1 M steps at the t
 this weight; README, Training.)"""
 
 TEACHER_BOUNDS = {
-    "k_f_xy": (0.0, 1.0),
+    "k_f_x": (0.0, 1.0),
+    "k_f_y": (0.0, 1.0),
     "k_f_z": (0.0, 1.0),
     "acc_rate_1_s": (1.0, 30.0),
     "vel_gain_1_s2": (5.0, 80.0),
     "pos_gain_1_s3": (10.0, 120.0),
-    "k_tilt": (0.0, 1.0),
+    "k_tilt_pitch": (0.0, 1.0),
+    "k_tilt_roll": (0.0, 1.0),
     "tilt_gain_1_s": (0.2, 10.0),
     "tilt_rate_max_rad_s": (0.01, 0.2),
-    "k_omega": (0.0, 1.0),
+    "k_omega_roll": (0.0, 1.0),
+    "k_omega_pitch": (0.0, 1.0),
     "k_omega_yaw": (0.0, 0.5),
     "yaw_return_1_s": (0.01, 3.0),
     "yaw_return_cubic_1_s_rad2": (0.0, 30.0),

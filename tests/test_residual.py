@@ -100,9 +100,9 @@ def test_a_residual_policy_file_carries_its_base_and_its_numpy_mca_drives_as_the
     policy_file.write(pure_path, zero_network_policy(None))
     assert NumpyMCA.load(pure_path).policy.variant == "pure"
     with np.load(path) as z:
-        entries = {k: z[k] for k in z.files if k != "base/k_tilt"}
+        entries = {k: z[k] for k in z.files if k != "base/k_tilt_roll"}
     np.savez(tmp_path / "cut.npz", **entries)
-    with pytest.raises(PolicyFileError, match="cut.npz: a residual policy without base gain.*k_tilt"):
+    with pytest.raises(PolicyFileError, match="cut.npz: a residual policy without base gain.*k_tilt_roll"):
         policy_file.read(tmp_path / "cut.npz")
 
 

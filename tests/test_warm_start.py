@@ -142,7 +142,7 @@ def test_teacher_scores_agree_with_the_env_rollout_and_the_penalties_count_exits
     np.testing.assert_allclose(j, j_env, atol=1e-4)
     np.testing.assert_array_equal(exited, exited_env)
     assert np.all((limited >= 0) & (limited <= 1))
-    tilting = teacher.replace(k_tilt=1.0, tilt_max_rad=0.45, tilt_rate_max_rad_s=0.2, tilt_gain_1_s=10.0)
+    tilting = teacher.replace(k_tilt_pitch=1.0, k_tilt_roll=1.0, tilt_max_rad=0.45, tilt_rate_max_rad_s=0.2, tilt_gain_1_s=10.0)
     steady = np.tile([5.0, 0.0, 9.81, 0.0, 0.0, 0.0], (1, 600, 1))  # a sustained 5 m/s^2: tilt coordination goes to 0.45 rad
     _, exited, _, _, _ = warm_start.teacher_scores(env, steady)(tilting)
     assert exited.all()
@@ -156,7 +156,8 @@ def test_the_rmse_bound_penalises_a_teacher_that_does_not_move_the_driver(drives
     """A teacher with every gain 0 holds still: its f_x, f_y RMSE is zero motion's (ratio 1), and a bound
     of 0.5 adds the penalty times the excess 0.5; a bound of 1 adds nothing."""
     env = MotionCueingEnv(drives[:2], window_steps=100)
-    still = warm_start.load_teacher().replace(k_f_xy=0.0, k_f_z=0.0, k_tilt=0.0, k_omega=0.0, k_omega_yaw=0.0)
+    still = warm_start.load_teacher().replace(k_f_x=0.0, k_f_y=0.0, k_f_z=0.0, k_tilt_pitch=0.0, k_tilt_roll=0.0, k_omega_roll=0.0,
+                                                     k_omega_pitch=0.0, k_omega_yaw=0.0)
     refs = drives[:2, :600]
     bounded = warm_start.TeacherTuning(0.0, 0.0, 1.0, rmse_ratio_max=0.5, rmse_penalty=3.0)
     value, figures = warm_start.tuning_objective(env, refs, bounded)(still)
