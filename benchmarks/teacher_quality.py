@@ -8,7 +8,8 @@ motion, the drives on which the cockpit leaves its envelope, the worst J / |zero
 fraction of steps on which the joint limiter acts, the mean f_x, f_y RMSE as a fraction of zero motion's
 and the mean PCC per channel. Sets: the training drives (the teacher is tuned on
 them), the test drive, the 15 validation drives, the 45 bank drives, the nine drives of
-``../shared/data/foreign`` and the comma2k19 minute (the last four are never tuned on).
+``../shared/data/foreign`` and the comma2k19 minute (the last four are never tuned on); then each teacher
+against the tuned classical washout per validation drive, from ``--cw-report`` (a validate report).
 """
 
 from __future__ import annotations
@@ -39,12 +40,32 @@ def evaluation_sets(foreign_dir: str) -> dict:
     return sets
 
 
+def against_cw(validation_j, report_path: str) -> dict:
+    """Print and return the teacher's J per validation drive (in ``VALIDATION_NAMES`` order) beside the
+    tuned washout's from a validate report, and on how many drives the teacher is better."""
+    import numpy as np
+
+    from jaxmca.reference.datasets import VALIDATION_NAMES
+
+    with open(report_path) as f:
+        cw = {r["drive"]: r["mca"]["cw"]["J"] for r in json.load(f)["rows"] if "cw" in r["mca"]}
+    pairs = [(name, float(j), cw[name + ".csv"]) for name, j in zip(VALIDATION_NAMES, validation_j) if name + ".csv" in cw]
+    print(f"\nvalidation drives against the tuned washout ({os.path.relpath(report_path)})\n| drive | J teacher | J tuned washout |\n|---|---|---|")
+    for name, j, j_cw in pairs:
+        print(f"| {name} | {j:.3f} | {j_cw:.3f} |")
+    wins = sum(j < j_cw for _, j, j_cw in pairs)
+    print(f"better on {wins} of {len(pairs)}")
+    return {"wins": int(wins), "drives": len(pairs), "mean_J_cw": float(np.mean([c for _, _, c in pairs]))}
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
     parser.add_argument("--teacher", nargs="+", default=[None], help="teacher files (default: the shipped one)")
     parser.add_argument("--float32", action="store_true", help="the platform in float32 (the old training env)")
     parser.add_argument("--foreign", default=os.path.join(ROOT, "..", "shared", "data", "foreign"))
     parser.add_argument("--out", default=None, help="write the figures as JSON")
+    parser.add_argument("--cw-report", default=os.path.join(ROOT, "reports", "validation", "report.json"),
+                        help="a validate report with the tuned washout ('cw') on the validation drives: each teacher against it per drive")
     args = parser.parse_args(argv)
     import jax
 
@@ -75,6 +96,8 @@ def main(argv=None) -> int:
                 j0 += [float(metrics.objective(r, zero_motion(r))) for r in np.asarray(refs)]
                 rmse0 += [metrics.objective_terms(r, zero_motion(r))[0] for r in np.asarray(refs)]
             j, j0 = np.array(j), np.array(j0)
+            if name == "validation":
+                per_drive_j = j
             rows[name] = {"drives": len(j), "J": float(j.mean()), "zero_motion_J": float(j0.mean()), "not_better": int(np.sum(j >= j0)),
                           "envelope_exits": int(np.sum(exited)), "worst_ratio": float(np.max(j / np.abs(j0))),
                           "limited_fraction": float(np.mean(limited)),
@@ -88,6 +111,8 @@ def main(argv=None) -> int:
         for name, r in rows.items():
             print(f"| {name} | {r['drives']} | {r['J']:.3f} | {r['zero_motion_J']:.3f} | {r['not_better']} | {r['envelope_exits']} | "
                   f"{r['worst_ratio']:.3f} | {r['limited_fraction']:.3f} | {r['rmse_f_xy_ratio']:.3f} | {' '.join(f'{v:.2f}' for v in r['pcc'])} |")
+        if os.path.exists(args.cw_report):
+            rows["against_cw"] = against_cw(per_drive_j, args.cw_report)
     if args.out:
         with open(args.out, "w") as f:
             json.dump(results, f, indent=1)

@@ -68,6 +68,9 @@ class PPOConfig:
     warm_start_batch: int = 4096
     """Transitions per behaviour-cloning update."""
     warm_start_learning_rate: float = 1e-3
+    warm_start_standardise_actions: bool = False
+    """The cloning's action loss per entry in units of that entry's std over the demonstrations (False:
+    the plain mean squared error, dominated by the largest actions)."""
     warm_start_env_steps: int = 0
     """Besides the whole training drives, demonstrations from the training env's own episodes (its
     windows, perturbed starts and envelope exits), ``warm_start_env_steps`` steps in each of
@@ -118,7 +121,7 @@ class PPOConfig:
             raise ValueError(f"PPO config 'min_window_steps': must be null or an int in 1..window_steps ({self.window_steps}), got {self.min_window_steps!r}")
         if self.warm_start is not None and self.warm_start not in WARM_START_TEACHERS:
             raise ValueError(f"PPO config 'warm_start': {self.warm_start!r} is neither null nor one of {WARM_START_TEACHERS}")
-        for name in ("float64_platform", "residual"):
+        for name in ("float64_platform", "residual", "warm_start_standardise_actions"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"PPO config {name!r}: must be true or false, got {getattr(self, name)!r}")
         if self.float64_platform and self.adaptive_kl is not None:

@@ -44,6 +44,10 @@ from jaxmca.ppo import PPOConfig
 TEACHER = os.path.join(os.path.dirname(os.path.abspath(__file__)), "baselines", "feedback_washout_tuned.json")
 """The shipped tuned teacher (``python -m jaxmca.warm_start`` writes it)."""
 
+ACTION_STD_FLOOR = 1e-4
+"""Smallest per-entry action std the standardised cloning loss divides by (an entry the teacher never
+moves is not blown up)."""
+
 NORMALISER_WEIGHT = 1e9
 """Samples the demonstrations' observation statistics count for when PPO starts: Brax PPO keeps
 updating its running normaliser, and this keeps it on the statistics the clone was fitted with. (It did
@@ -369,16 +373,21 @@ def clone(env, config: PPOConfig, demonstrations: Demonstrations | list, seed: i
     optimiser = optax.adam(config.warm_start_learning_rate)
     action_dims = env.action_size
 
+    # Each action entry's error in units of its std over the demonstrations (or uniformly): a teacher whose
+    # yaw and heave actions are tenfold fainter than its roll and pitch gets them fitted as closely.
+    action_scale = (np.maximum(actions.std(axis=0), ACTION_STD_FLOOR) if config.warm_start_standardise_actions
+                    else np.ones(action_dims, np.float32))
+
     def losses(p, batch_obs, batch_actions, batch_returns, batch_value_ok):
         mean = _mean(network.policy_network.apply(normalizer, p["policy"], batch_obs), action_dims)
-        action_mse = jnp.mean((mean - batch_actions) ** 2)
+        action_se = (mean - batch_actions) ** 2
         value = network.value_network.apply(normalizer, p["value"], batch_obs)
         value_mse = jnp.sum(batch_value_ok * (value - batch_returns) ** 2) / jnp.maximum(jnp.sum(batch_value_ok), 1.0)
-        return action_mse, value_mse
+        return jnp.mean(action_se), value_mse, jnp.mean(action_se / jnp.asarray(action_scale) ** 2)
 
     def total(p, *batch):  # the two networks share no parameters: Adam fits each to its own loss
-        action_mse, value_mse = losses(p, *batch)
-        return action_mse + value_mse
+        _, value_mse, action_loss = losses(p, *batch)
+        return action_loss + value_mse
 
     data = (jnp.asarray(obs), jnp.asarray(actions), jnp.asarray(returns), jnp.asarray(value_ok, jnp.float32))
 
@@ -389,10 +398,16 @@ def clone(env, config: PPOConfig, demonstrations: Demonstrations | list, seed: i
         changes, opt_state = optimiser.update(grads, opt_state, p)
         return optax.apply_updates(p, changes), opt_state
 
+    sample = jnp.arange(0, obs.shape[0], max(obs.shape[0] // 65536, 1))
+
     @jax.jit
     def full_losses(p):
-        index = jnp.arange(0, obs.shape[0], max(obs.shape[0] // 65536, 1))
-        return losses(p, *(x[index] for x in data))
+        return losses(p, *(x[sample] for x in data))
+
+    @jax.jit
+    def per_entry(p):
+        mean = _mean(network.policy_network.apply(normalizer, p["policy"], data[0][sample]), action_dims)
+        return jnp.mean((mean - data[1][sample]) ** 2, axis=0)
 
     before = full_losses(params)
     opt_state = optimiser.init(params)
@@ -406,9 +421,14 @@ def clone(env, config: PPOConfig, demonstrations: Demonstrations | list, seed: i
         "action_mse_before": float(before[0]),
         "action_mse_after": float(after[0]),
         "action_variance": float(np.mean(np.var(actions, axis=0))),
-        "value_mse_after": float(after[1]),
-        "return_variance": float(np.var(returns[value_ok])),
-        "teacher_mean_step_reward": float(np.mean(np.concatenate([d.rewards.reshape(-1) for d in sets if d.rewards is not None]))),
+        "action_mse_per_entry_after": [float(v) for v in np.asarray(per_entry(params))],
+        "action_variance_per_entry": [float(v) for v in np.var(actions, axis=0)],
+    }
+    rewards = [d.rewards.reshape(-1) for d in sets if d.rewards is not None]
+    figures |= {  # none for a set that only teaches actions
+        "value_mse_after": float(after[1]) if value_ok.any() else None,
+        "return_variance": float(np.var(returns[value_ok])) if value_ok.any() else None,
+        "teacher_mean_step_reward": float(np.mean(np.concatenate(rewards))) if rewards else None,
         "teacher_envelope_exits": int(sum(np.sum(d.done & ~d.truncated) for d in sets if d.done is not None)),
     }
     return (normalizer, params["policy"], params["value"]), figures

@@ -247,3 +247,21 @@ def test_relabelled_observations_mix_references_and_platform_states_with_the_tea
     config = ppo.preset("smoke", warm_start="feedback_washout", warm_start_updates=5, warm_start_batch=64)
     _, figures = warm_start.clone(env, config, demos + [extra])
     assert figures["transitions"] == 3 * len(obs) and np.isfinite(figures["value_mse_after"])
+
+
+def test_the_standardised_cloning_loss_fits_a_faint_action_entry_as_closely_as_a_strong_one(drives):
+    """Actions (synthetic, one row, no rewards) whose last entry is 100 x fainter than the others: the
+    plain MSE leaves that entry's error large against its own variance, the standardised loss evens it out."""
+    env = MotionCueingEnv(drives[:1], window_steps=100)
+    rng = np.random.default_rng(0)
+    obs = rng.normal(size=(1, 4000, 42)).astype(np.float32)
+    actions = np.tanh(obs[..., :6] @ rng.normal(size=(6, 6)) * 0.3) * np.array([0.1] * 5 + [0.001], np.float32)
+    demo = warm_start.Demonstrations(obs, actions, None, None)
+    config = ppo.preset("smoke", policy_hidden=(64, 64), warm_start="feedback_washout", warm_start_updates=300, warm_start_batch=512)
+    relative = {}
+    for standardise in (False, True):
+        _, figures = warm_start.clone(env, config.replace(warm_start_standardise_actions=standardise), demo)
+        relative[standardise] = np.array(figures["action_mse_per_entry_after"]) / np.array(figures["action_variance_per_entry"])
+    assert relative[False][5] > 0.4 and relative[False][5] > 20 * relative[False][:5].max()  # the faint entry: barely fitted
+    assert relative[True][5] < 0.5 * relative[False][5]
+    assert relative[True].max() < 5 * relative[True].min()  # every entry fitted about as closely against its own variance
