@@ -132,7 +132,7 @@ def test_stressed_drives_scale_the_deviation_from_rest_and_keep_rest():
 
 
 def test_teacher_scores_agree_with_the_env_rollout_and_the_penalties_count_exits(drives):
-    """J and envelope exits from ``teacher_scores`` are the env rollout's; a teacher that tilts at 0.45 rad
+    """J and envelope exits from ``teacher_scores`` are the env rollout's; a teacher that tilts to 0.6 rad
     (past the envelope's 30 deg) is penalised for it in ``tune_teacher``'s objective."""
     env = MotionCueingEnv(drives[:2], window_steps=100)
     teacher = warm_start.load_teacher()
@@ -142,8 +142,8 @@ def test_teacher_scores_agree_with_the_env_rollout_and_the_penalties_count_exits
     np.testing.assert_allclose(j, j_env, atol=1e-4)
     np.testing.assert_array_equal(exited, exited_env)
     assert np.all((limited >= 0) & (limited <= 1))
-    tilting = teacher.replace(k_tilt_pitch=1.0, k_tilt_roll=1.0, tilt_max_rad=0.45, tilt_rate_max_rad_s=0.2, tilt_gain_1_s=10.0)
-    steady = np.tile([5.0, 0.0, 9.81, 0.0, 0.0, 0.0], (1, 600, 1))  # a sustained 5 m/s^2: tilt coordination goes to 0.45 rad
+    tilting = teacher.replace(k_tilt_pitch=1.0, k_tilt_roll=1.0, tilt_max_rad=0.6, tilt_rate_max_rad_s=0.2, tilt_gain_1_s=10.0)
+    steady = np.tile([6.0, 0.0, 9.81, 0.0, 0.0, 0.0], (1, 600, 1))  # a sustained 6 m/s^2: tilt coordination goes to 0.6 rad
     _, exited, _, _, _ = warm_start.teacher_scores(env, steady)(tilting)
     assert exited.all()
     value, figures = warm_start.tuning_objective(env, steady, warm_start.TeacherTuning(10.0, 2.0, 1.5))(tilting)
