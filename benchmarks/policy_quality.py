@@ -10,8 +10,9 @@ supervisor OFF on the 15 validation drives, the comma2k19 minute and the 45 robu
 
 Per seed (``OUT/quality.json``, ``OUT/quality.md``, rewritten after every seed): validation mean J
 (zero motion's beside it), drives better than zero motion, the worst J / zero-motion ratio over all
-61 drives, drives on which the cockpit left its envelope, and the training time to the chosen
-checkpoint and in all.
+61 drives, drives on which the cockpit left its envelope, the validation drives on which it is better than
+the tuned washout of ``reports/validation/report.json``, and the training time to the chosen checkpoint
+and in all.
 """
 
 from __future__ import annotations
@@ -28,6 +29,8 @@ from jaxmca import run_folder
 from jaxmca.reference.datasets import VALIDATION_NAMES
 
 ROOT = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+CW_REPORT = os.path.join(ROOT, "reports", "validation", "report.json")
+"""The validate report whose tuned washout ('cw') each seed is compared with, drive by drive."""
 
 
 def seed_figures(run_dir: str) -> dict:
@@ -48,7 +51,18 @@ def seed_figures(run_dir: str) -> dict:
         "drives_leaving_envelope": int(sum(r["envelope_exits"] > 0 for r in rows)),
         "best_step": summary["step"],
         **training_seconds(run_dir, summary["step"], summary["wall_s"]),
+        "better_than_tuned_washout": wins_over_washout(validation),
     }
+
+
+def wins_over_washout(validation_rows: list[dict], report_path: str = CW_REPORT) -> int | None:
+    """On how many validation drives the policy's J is below the tuned washout's in a validate report
+    (None without the report)."""
+    if not os.path.exists(report_path):
+        return None
+    with open(report_path) as f:
+        cw = {r["drive"]: r["mca"]["cw"]["J"] for r in json.load(f)["rows"] if "cw" in r["mca"]}
+    return int(sum(r["J"] < cw[r["drive"]] for r in validation_rows if r["drive"] in cw))
 
 
 def training_seconds(run_dir: str, best_step: int, summary_wall_s: float) -> dict:
@@ -82,11 +96,12 @@ def check_same_recipe(run_dir: str, train_args: list[str]) -> None:
 
 def table(figures: dict) -> str:
     lines = ["| seed | validation mean J (zero motion) | better than zero motion | worst J / zero motion (drive) | drives leaving the envelope | "
-             "best step | s to best / total |", "|---|---|---|---|---|---|---|"]
+             "better than the tuned washout (of 15) | best step | s to best / total |", "|---|---|---|---|---|---|---|---|"]
     for seed, f in figures.items():
         to_best = "?" if f["seconds_to_best"] is None else f"{f['seconds_to_best']:.0f}"
         lines.append(f"| {seed} | {f['validation_mean_J']:.3f} ({f['validation_mean_J_zero_motion']:.3f}) | {f['better_than_zero_motion']} of {f['drives']} | "
-                     f"{f['worst_ratio_to_zero_motion']:.2f} ({f['worst_drive']}) | {f['drives_leaving_envelope']} | {f['best_step']} | "
+                     f"{f['worst_ratio_to_zero_motion']:.2f} ({f['worst_drive']}) | {f['drives_leaving_envelope']} | "
+                     f"{'?' if f.get('better_than_tuned_washout') is None else f['better_than_tuned_washout']} | {f['best_step']} | "
                      f"{to_best} / {f['seconds_total']:.0f} |")
     return "\n".join(lines) + "\n"
 
