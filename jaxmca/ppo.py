@@ -68,6 +68,9 @@ class PPOConfig:
     warm_start_batch: int = 4096
     """Transitions per behaviour-cloning update."""
     warm_start_learning_rate: float = 1e-3
+    warm_start_final_learning_rate: float | None = None
+    """The cloning's Adam rate after its last update, reached by cosine decay from
+    ``warm_start_learning_rate`` over each fit's ``warm_start_updates`` (None: constant)."""
     warm_start_standardise_actions: bool = False
     """The cloning's action loss per entry in units of that entry's std over the demonstrations (False:
     the plain mean squared error, dominated by the largest actions)."""
@@ -191,6 +194,7 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "obs_std_eps": (">= 0", lambda v: v >= 0),
     "perturbed_start_fraction": ("in [0, 1]", lambda v: 0 <= v <= 1),
     "warm_start_learning_rate": ("> 0", lambda v: v > 0),
+    "warm_start_final_learning_rate": ("> 0 or null", lambda v: v > 0),
     "warm_start_noise": (">= 0", lambda v: v >= 0),
     "warm_start_relabelled_jitter": (">= 0", lambda v: v >= 0),
     "warm_start_stress_scale": ("> 0", lambda v: v > 0),

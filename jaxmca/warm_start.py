@@ -370,7 +370,10 @@ def clone(env, config: PPOConfig, demonstrations: Demonstrations | list, seed: i
                   "value": _with_output_bias(network.value_network.init(key_value), returns[value_ok].mean())}
     else:
         normalizer, params = start[0], {"policy": start[1], "value": start[2]}
-    optimiser = optax.adam(config.warm_start_learning_rate)
+    rate = config.warm_start_learning_rate
+    if config.warm_start_final_learning_rate is not None:
+        rate = optax.cosine_decay_schedule(rate, config.warm_start_updates, alpha=config.warm_start_final_learning_rate / rate)
+    optimiser = optax.adam(rate)
     action_dims = env.action_size
 
     # Each action entry's error in units of its std over the demonstrations (or uniformly): a teacher whose

@@ -265,3 +265,22 @@ def test_the_standardised_cloning_loss_fits_a_faint_action_entry_as_closely_as_a
     assert relative[False][5] > 0.4 and relative[False][5] > 20 * relative[False][:5].max()  # the faint entry: barely fitted
     assert relative[True][5] < 0.5 * relative[False][5]
     assert relative[True].max() < 5 * relative[True].min()  # every entry fitted about as closely against its own variance
+
+
+def test_a_cosine_decayed_cloning_rate_ends_closer_to_the_teacher_than_the_same_rate_held(drives):
+    """Synthetic smooth actions, a large rate (5e-2): held, Adam's steps keep the fit noisy at the end;
+    decayed to 1e-5 (``warm_start_final_learning_rate``), the last updates settle it; a final rate equal
+    to the first is the constant rate exactly."""
+    env = MotionCueingEnv(drives[:1], window_steps=100)
+    rng = np.random.default_rng(1)
+    obs = rng.normal(size=(1, 4000, 42)).astype(np.float32)
+    actions = (np.tanh(obs[..., :6] @ rng.normal(size=(6, 6)) * 0.3) * 0.1).astype(np.float32)
+    demo = warm_start.Demonstrations(obs, actions, None, None)
+    config = ppo.preset("smoke", policy_hidden=(64, 64), warm_start="feedback_washout", warm_start_updates=400, warm_start_batch=256,
+                        warm_start_learning_rate=5e-2)
+    mse = {final: warm_start.clone(env, config.replace(warm_start_final_learning_rate=final), demo)[1]["action_mse_after"]
+           for final in (None, 5e-2, 1e-5)}
+    assert mse[5e-2] == pytest.approx(mse[None], rel=1e-5)
+    assert mse[1e-5] < 0.85 * mse[None], mse
+    with pytest.raises(ValueError, match="warm_start_final_learning_rate"):
+        config.replace(warm_start_final_learning_rate=0.0)
