@@ -75,6 +75,9 @@ def test_the_bank_is_held_out_from_training_and_covers_every_kind():
         outside += (blo, bhi) != (tlo, thi)
     assert outside >= 8
     for field in dataclasses.fields(vehicle.VehicleRanges):
+        if field.name == "active_body_share":
+            assert vehicle.BANK_VEHICLES.active_body_share >= vehicle.TRAINING_VEHICLES.active_body_share > 0
+            continue
         (tlo, thi), (blo, bhi) = getattr(vehicle.TRAINING_VEHICLES, field.name), getattr(vehicle.BANK_VEHICLES, field.name)
         assert blo <= tlo and bhi >= thi, field.name
 
@@ -91,6 +94,11 @@ def test_cars_are_randomised_per_drive_within_their_ranges_and_reproducibly():
         roll_per_g = np.degrees(car.mass_kg * 9.81 * car.roll_arm_m / car.roll_stiffness_nm_rad)
         assert r.roll_deg_per_g[0] - 1e-9 <= roll_per_g <= r.roll_deg_per_g[1] + 1e-9
         assert r.wheelbase_m[0] <= car.wheelbase_m <= r.wheelbase_m[1]
+        for gain in (car.active_roll_gain, car.active_pitch_gain):
+            assert gain == 0.0 or r.active_gain[0] <= gain <= r.active_gain[1]
+    for name in ("active_roll_gain", "active_pitch_gain"):  # passive and active bodies both, roll and pitch drawn apart
+        assert 0 < sum(getattr(car, name) > 0 for car in cars) < len(cars)
+    assert any((car.active_roll_gain > 0) != (car.active_pitch_gain > 0) for car in cars)
     # the default car comes out of the same formulas at its own values
     base = vehicle.VehicleParams()
     assert np.isclose(base.roll_damping_nms_rad, 2 * vehicle.DAMPING_RATIO * np.sqrt(base.roll_stiffness_nm_rad * base.roll_inertia_kg_m2), rtol=0.01)

@@ -32,6 +32,19 @@ def test_steady_circle(speed, radius, side):
     assert out["omega"][-1, 2] == pytest.approx(out["yaw_rate"][-1], rel=0.01)
 
 
+def test_an_active_body_leans_into_the_turn_and_pitches_nose_up_under_braking():
+    """Gain 2: the load-transfer moment reversed, so the steady roll and the braking pitch are the passive
+    body's mirrored (the same stiffness against the same moment, up to the small gravity term)."""
+    active = PARAMS.replace(active_roll_gain=2.0, active_pitch_gain=2.0)
+    turn = steady(2500, 15.0, 1 / 40.0)
+    passive_roll, active_roll = (float(run(p, turn, rest_state(15.0))["roll"][-1]) for p in (PARAMS, active))
+    assert passive_roll > 0 > active_roll and abs(active_roll) == pytest.approx(passive_roll, rel=0.1)
+    braking = steady(500, 0.0, brake=1.0)
+    passive_pitch, active_pitch = (np.asarray(run(p, braking, rest_state(25.0))["pitch"][20:50]) for p in (PARAMS, active))
+    assert np.all(passive_pitch > 0) and np.all(active_pitch < 0)
+    np.testing.assert_allclose(-active_pitch, passive_pitch, rtol=0.1)
+
+
 def test_friction_limited_braking_and_nose_dive():
     out = {k: np.asarray(v) for k, v in run(PARAMS, steady(500, 0.0, brake=1.0), rest_state(25.0)).items()}
     moving = out["speed"] > 2.0

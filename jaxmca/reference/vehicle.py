@@ -13,6 +13,9 @@ Model (one 2 ms substep, semi-implicit Euler; six substeps per 12 ms output):
   aerodynamic drag and rolling resistance. Forces fade to zero at standstill, so a stopped car stays put.
 - Body: roll and pitch are spring-damper modes driven by the load transfer ``m a h``: the body rolls
   outward in a turn (positive roll = right side down in a left turn) and pitches nose-down under braking.
+  An active body (``active_roll_gain``, ``active_pitch_gain``) adds a moment against the load transfer's:
+  at gains above 1 it leans into the turn and pitches nose-up under braking, so its roll and pitch rates
+  relate to the specific force with the other sign.
 - Head: the cues are taken at ``head_from_cg_m`` (body frame), including the rotational terms.
 
 Parameters default to a small passenger car; the values are typical textbook figures (Rajamani,
@@ -56,6 +59,11 @@ class VehicleParams:
     pitch_stiffness_nm_rad: float = 150000.0  # about 2.7 deg of pitch per g
     pitch_damping_nms_rad: float = 17000.0
     pitch_arm_m: float = 0.55  # CG above the pitch axis
+    active_roll_gain: float = 0.0
+    """Active body control's roll moment against the load transfer's ``m a_y h``, in units of it: 0 a passive
+    body, 1 a flat one, 2 leans into the turn as far as the passive one leans out (active curve tilting)."""
+    active_pitch_gain: float = 0.0
+    """The same against the pitch moment ``m a_x h``: above 1 the body pitches nose-up under braking."""
     head_from_cg_m: tuple = (-0.3, 0.37, 0.65)  # driver's head: behind, left of and above the CG
     max_steer_rad: float = 0.6
     substep_s: float = dataclasses.field(default=0.002, metadata={"static": True})
@@ -87,16 +95,22 @@ class VehicleRanges:
     pitch_deg_per_g: tuple = (1.5, 3.5)
     head_above_cg_m: tuple = (0.5, 0.8)
     drag_area_m2: tuple = (0.6, 1.1)
+    active_gain: tuple = (1.5, 2.5)  # of an active body's roll or pitch (VehicleParams.active_roll_gain)
+    active_body_share: float = 0.0
+    """Chance that a car's roll, and independently its pitch, is actively controlled with a gain drawn from
+    ``active_gain`` (0: every body passive). Vehicle models disagree on how body rotation and specific force
+    relate (an active body; another model's sign for the sprung mass's angles): an MCA trained on passive
+    bodies alone learns to render lateral force through the roll it sees, which then works against it."""
 
     def replace(self, **changes) -> "VehicleRanges":
         return dataclasses.replace(self, **changes)
 
 
-TRAINING_VEHICLES = VehicleRanges()
+TRAINING_VEHICLES = VehicleRanges(active_body_share=0.4)
 """The cars of the training split."""
 BANK_VEHICLES = VehicleRanges(
     mass_kg=(850.0, 2800.0), friction_mu=(0.75, 1.15), pacejka_b=(7.0, 13.0), engine_power_w=(45e3, 400e3), launch_acc_m_s2=(3.0, 8.0),
-    roll_arm_m=(0.3, 0.8), roll_deg_per_g=(2.0, 7.5), head_above_cg_m=(0.45, 0.9),
+    roll_arm_m=(0.3, 0.8), roll_deg_per_g=(2.0, 7.5), head_above_cg_m=(0.45, 0.9), active_gain=(1.2, 2.8), active_body_share=0.5,
 )
 """The robustness bank's cars: the training ranges stretched past them."""
 VEHICLE_RANGES = {"training": TRAINING_VEHICLES, "bank": BANK_VEHICLES}
@@ -112,7 +126,8 @@ def random_vehicle(rng, ranges: VehicleRanges = TRAINING_VEHICLES) -> VehiclePar
     import numpy as np
 
     base = VehicleParams()
-    draw = {f.name: float(rng.uniform(*getattr(ranges, f.name))) for f in dataclasses.fields(ranges)}
+    draw = {f.name: float(rng.uniform(*getattr(ranges, f.name))) for f in dataclasses.fields(ranges) if f.name != "active_body_share"}
+    active_roll, active_pitch = (rng.uniform() < ranges.active_body_share for _ in range(2))
     m, wheelbase = draw["mass_kg"], draw["wheelbase_m"]
     roll_arm, pitch_arm = draw["roll_arm_m"], draw["roll_arm_m"] + 0.1
     roll_inertia, pitch_inertia = base.roll_inertia_kg_m2 / base.mass_kg * m, base.pitch_inertia_kg_m2 / base.mass_kg * m
@@ -136,6 +151,8 @@ def random_vehicle(rng, ranges: VehicleRanges = TRAINING_VEHICLES) -> VehiclePar
         pitch_stiffness_nm_rad=pitch_stiffness,
         pitch_damping_nms_rad=2.0 * DAMPING_RATIO * float(np.sqrt(pitch_stiffness * pitch_inertia)),
         pitch_arm_m=pitch_arm,
+        active_roll_gain=draw["active_gain"] if active_roll else 0.0,
+        active_pitch_gain=rng.uniform(*ranges.active_gain) if active_pitch else 0.0,
         head_from_cg_m=(base.head_from_cg_m[0], base.head_from_cg_m[1], draw["head_above_cg_m"]),
     )
 
@@ -227,13 +244,13 @@ def substep(params: VehicleParams, state: VehicleState, steer, throttle, brake):
     ay = (fx_front * sin_s + fy_front * cos_s + fy_rear) / m
     yaw_acc = (a * (fx_front * sin_s + fy_front * cos_s) - b * fy_rear) / p.yaw_inertia_kg_m2
     roll_acc = (
-        m * ay * p.roll_arm_m
+        m * ay * p.roll_arm_m * (1.0 - p.active_roll_gain)
         + m * g * p.roll_arm_m * jnp.sin(state.roll_rad)
         - p.roll_stiffness_nm_rad * state.roll_rad
         - p.roll_damping_nms_rad * state.roll_rate_rad_s
     ) / p.roll_inertia_kg_m2
     pitch_acc = (
-        -m * ax * p.pitch_arm_m
+        -m * ax * p.pitch_arm_m * (1.0 - p.active_pitch_gain)
         + m * g * p.pitch_arm_m * jnp.sin(state.pitch_rad)
         - p.pitch_stiffness_nm_rad * state.pitch_rad
         - p.pitch_damping_nms_rad * state.pitch_rate_rad_s
