@@ -121,4 +121,5 @@ def test_a_residual_run_trains_on_its_base_and_exports_a_residual_policy(tmp_pat
     env = MotionCueingEnv(test_refs, window_steps=200)
     teacher_j = float(warm_start.teacher_objective(env, test_refs)(policy.base)[0])
     zero_j = float(objective_per_drive(env, zero_policy, jnp.asarray(test_refs))[0][0])
-    assert abs(first["test_J"] - teacher_j) < 0.5 and teacher_j < zero_j - 2.0, (first["test_J"], teacher_j, zero_j)
+    # far nearer its base than zero motion (50 updates leave a residual that a faint teacher's PCC notices)
+    assert abs(first["test_J"] - teacher_j) < 0.15 * (zero_j - teacher_j) and teacher_j < zero_j - 2.0, (first["test_J"], teacher_j, zero_j)

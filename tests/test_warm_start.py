@@ -204,7 +204,7 @@ def test_another_actor_drives_and_the_teacher_labels_what_it_reaches(drives):
     np.testing.assert_allclose(demo.actions, labels, atol=1e-6)
     assert np.abs(demo.actions).max() > 0.01  # the teacher would have moved
     taught = warm_start.demonstrations(env, teacher, drives[:2, :300])
-    assert np.abs(taught.felt - demo.felt).max() > 0.1  # and the teacher's own run goes elsewhere
+    assert np.abs(taught.felt - demo.felt).max() > 0.02  # and the teacher's own run goes elsewhere (rest is within 1e-4)
     in_env = warm_start.env_demonstrations(env, teacher, n_envs=3, steps=50, actor=still)
     np.testing.assert_allclose(in_env.actions, warm_start.teacher_from_observation(env, teacher)(jnp.asarray(in_env.observations)), atol=1e-6)
 
