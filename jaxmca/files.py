@@ -46,10 +46,14 @@ def write_text(path, text: str) -> None:
 
 
 def git_revision() -> str:
-    """The short git revision of the checkout this package runs from ('' outside a checkout)."""
+    """The short git revision of the checkout this package runs from, with ``+dirty`` when tracked files
+    differ from it (what ran is then not that commit); '' outside a checkout."""
+    here = os.path.dirname(os.path.abspath(__file__))
     try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=10,
-                              cwd=os.path.dirname(os.path.abspath(__file__))).stdout.strip()
+        revision = subprocess.run(["git", "rev-parse", "--short", "HEAD"], capture_output=True, text=True, timeout=10, cwd=here).stdout.strip()
+        changed = subprocess.run(["git", "status", "--porcelain", "--untracked-files=no"], capture_output=True, text=True, timeout=10,
+                                 cwd=here).stdout.strip()
+        return revision + ("+dirty" if revision and changed else "")
     except (OSError, subprocess.SubprocessError):
         return ""
 
