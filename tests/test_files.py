@@ -1,15 +1,12 @@
 """The provenance every run and report records: its git revision says when what ran was not a commit."""
 
 import importlib.util
-import os
 import shutil
 import subprocess
 
 import pytest
 
 from jaxmca import files
-
-ROOT = os.path.join(os.path.dirname(__file__), "..")
 
 
 @pytest.mark.skipif(shutil.which("git") is None, reason="needs git")
