@@ -82,7 +82,11 @@ def training_seconds(run_dir: str, best_step: int, summary_wall_s: float) -> dic
 
 def check_same_recipe(run_dir: str, train_args: list[str]) -> None:
     """A run folder is resumed or reused only if ``jaxmca.train`` started it with these arguments (its
-    provenance.json's command); ``SystemExit`` naming the folder otherwise."""
+    provenance.json's command) and with the PPO config, reward weights and warm-start teacher that these
+    arguments resolve to today (a preset or teacher changed since under the same command is another
+    recipe); ``SystemExit`` naming the folder and what differs otherwise."""
+    from jaxmca import train
+
     expected = " ".join(["python -m jaxmca.train", *train_args])
     try:
         with open(os.path.join(run_dir, "provenance.json")) as f:
@@ -92,6 +96,21 @@ def check_same_recipe(run_dir: str, train_args: list[str]) -> None:
                          "move it away or choose another --out") from None
     if command != expected:
         raise SystemExit(f"{run_dir}: trained with another recipe ({command!r}, not {expected!r}); move it away or choose another --out")
+    _, ppo_config, weights = train.parse_args(train_args)
+    try:
+        config = run_folder.read_config(run_dir)
+    except run_folder.RunFolderError as e:
+        raise SystemExit(f"{e}; move the folder away or choose another --out") from None
+    differing = [f for f in ppo_config.to_dict() if config.ppo.to_dict()[f] != ppo_config.to_dict()[f]]
+    differing += ["reward_weights"] * (config.reward_weights != weights)
+    warm_start = run_folder.read_json(run_dir, run_folder.WARM_START)
+    if ppo_config.warm_start is not None and warm_start is not None:
+        from jaxmca.warm_start import load_teacher
+
+        differing += ["the warm start's teacher"] * (warm_start["teacher_params"] != load_teacher().to_dict())
+    if differing:
+        raise SystemExit(f"{run_dir}: trained by this command with another recipe (differs in {', '.join(differing)}); "
+                         "move it away or choose another --out")
 
 
 def table(figures: dict) -> str:

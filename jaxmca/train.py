@@ -35,10 +35,9 @@ def config_overrides(items: list[str]) -> dict:
     return overrides
 
 
-def main(argv=None) -> int:
-    argv = sys.argv[1:] if argv is None else list(argv)
-    if "--sweep" in argv:  # the reward-weight sweep: its own options (python -m jaxmca.sweep --help)
-        return sweep.main([a for a in argv if a != "--sweep"])
+def parse_args(argv: list[str]):
+    """(args, PPOConfig, RewardWeights) from train's command line (not ``--sweep``); exits with the
+    parser's message naming the bad option or field."""
     parser = argparse.ArgumentParser(prog="python -m jaxmca.train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("--preset", default="default", choices=sorted(PRESETS))
     parser.add_argument("--steps", type=int, default=None, help="environment steps (default: the preset's)")
@@ -59,6 +58,14 @@ def main(argv=None) -> int:
         config = preset(args.preset, **overrides)
     except (TypeError, ValueError) as e:
         parser.error(str(e))
+    return args, config, weights
+
+
+def main(argv=None) -> int:
+    argv = sys.argv[1:] if argv is None else list(argv)
+    if "--sweep" in argv:  # the reward-weight sweep: its own options (python -m jaxmca.sweep --help)
+        return sweep.main([a for a in argv if a != "--sweep"])
+    args, config, weights = parse_args(argv)
     try:
         provenance = {"command": " ".join(["python -m jaxmca.train", *argv]), "preset": args.preset}
         summary = training.run(args.out, config, weights, args.seed, args.data, args.resume, progress=not args.no_progress,

@@ -417,10 +417,29 @@ def test_the_seed_script_resumes_only_a_folder_of_its_own_recipe(tmp_path):
     sys.path.insert(0, os.path.join(ROOT, "benchmarks"))
     from policy_quality import check_same_recipe
 
+    from jaxmca import ppo
+    from jaxmca.warm_start import load_teacher
+
     recipe = ["--preset", "warm_start", "--seed", "3", "--out", str(tmp_path), "--no-progress"]
     with pytest.raises(SystemExit, match="without a readable provenance.json"):
         check_same_recipe(str(tmp_path), recipe)
     (tmp_path / "provenance.json").write_text(json.dumps({"command": "python -m jaxmca.train " + " ".join(recipe)}))
+    with pytest.raises(SystemExit, match="config.json"):
+        check_same_recipe(str(tmp_path), recipe)
+    today = ppo.preset("warm_start")
+    run_folder.write_config(str(tmp_path), run_folder.RunConfig(today, seed=3))
     check_same_recipe(str(tmp_path), recipe)
     with pytest.raises(SystemExit, match="trained with another recipe"):
         check_same_recipe(str(tmp_path), ["--preset", "robust", *recipe[2:]])
+    # the same command, but the preset changed since the folder was trained (an older recipe)
+    run_folder.write_config(str(tmp_path), run_folder.RunConfig(today.replace(warm_start_dagger_rounds=0), seed=3))
+    with pytest.raises(SystemExit, match="differs in warm_start_dagger_rounds"):
+        check_same_recipe(str(tmp_path), recipe)
+    run_folder.write_config(str(tmp_path), run_folder.RunConfig(today, RewardWeights(f=2.0), seed=3))
+    with pytest.raises(SystemExit, match="differs in reward_weights"):
+        check_same_recipe(str(tmp_path), recipe)
+    run_folder.write_config(str(tmp_path), run_folder.RunConfig(today, seed=3))
+    older_teacher = load_teacher().to_dict() | {"k_f_x": 0.5}
+    (tmp_path / run_folder.WARM_START).write_text(json.dumps({"teacher_params": older_teacher}))
+    with pytest.raises(SystemExit, match="differs in the warm start's teacher"):
+        check_same_recipe(str(tmp_path), recipe)
