@@ -515,7 +515,7 @@ def warm_start_params(env, config: PPOConfig, seed: int = 0, progress: bool = Fa
     rounds = []
     for round_index in range(1, config.warm_start_dagger_rounds + 1):
         student = student_actor(env, config, params)
-        actor = student if base is None else (lambda obs, s=student: jnp.clip(base(obs) + s(obs), -1.0, 1.0))
+        actor = student if base is None else (lambda obs, s=student, residual_env=env.with_base(base): residual_env.applied_action(obs, s(obs)))
         j, _, exited = jax.jit(lambda refs: objective_per_drive(env, actor, refs))(jnp.asarray(env.references))
         rounds.append({"round": round_index, "clone_train_J": float(jnp.mean(j)), "clone_train_exits": int(jnp.sum(exited))})
         demos += labels(collect(actor, seed + 1000 * round_index))
