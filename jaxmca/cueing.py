@@ -32,6 +32,20 @@ OBSERVATION_FIELDS = (
 )
 """The observation's parts, in order, with their sizes (what ``observation`` concatenates)."""
 OBSERVATION_SIZE = sum(size for _, size in OBSERVATION_FIELDS)
+_VECTOR_MIRROR, _AXIAL_MIRROR = np.array([1.0, -1.0, 1.0]), np.array([-1.0, 1.0, -1.0])
+"""A vector's and an axial vector's (angular velocity, roll-pitch-yaw) signs under the left-right
+mirror y -> -y of W and C."""
+
+
+def mirror_signs(joint_signs) -> tuple[np.ndarray, np.ndarray]:
+    """(observation signs (42,), action signs (6,)): the mirror image of a state, its observation times
+    the first, and of an action, times the second, for a robot whose mirror flips the joints by
+    ``joint_signs`` (``kinematics.mirror_joint_signs``). An MCA that is fair to left and right turns
+    answers the mirrored observation with the mirrored action."""
+    by_field = {"f_ref": _VECTOR_MIRROR, "omega_ref": _AXIAL_MIRROR, "q": joint_signs, "qd": joint_signs, "qdd": joint_signs,
+                "head_offset": _VECTOR_MIRROR, "head_vel": _VECTOR_MIRROR, "head_acc": _VECTOR_MIRROR, "euler": _AXIAL_MIRROR,
+                "f_felt": _VECTOR_MIRROR, "omega_felt": _AXIAL_MIRROR}
+    return np.concatenate([np.asarray(by_field[name], dtype=np.float64) for name, _ in OBSERVATION_FIELDS]), np.concatenate([_VECTOR_MIRROR, _AXIAL_MIRROR])
 GRAVITY_C = (0.0, 0.0, GRAVITY_M_S2)
 """The specific force felt at rest, m/s^2, in the cockpit (and vehicle) frame."""
 

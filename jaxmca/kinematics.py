@@ -148,3 +148,26 @@ def inverse_kinematics(
             err = pose_error(target_pos, target_rot, pos, rot, xp)
         q = q + matvec(pinv, err, xp)
     return q, computed
+
+
+MIRROR_W = np.diag([1.0, -1.0, 1.0])
+"""The left-right mirror of W (y -> -y): the plane x-z of the base frame."""
+
+
+def mirror_joint_signs(robot: Robot, samples: int = 8, atol: float = 1e-9):
+    """The joint signs s (6,) of +-1 for which the robot is its own mirror image in W's x-z plane about
+    its neutral pose: ``head_pose(q0 + s * dq)`` is ``head_pose(q0 + dq)`` mirrored (position S p,
+    rotation S R S) for every dq, and the joint limits map onto themselves; None if no signs do (an
+    arm whose neutral pose leans sideways). Found from the kinematics (NumPy), checked on ``samples``
+    random dq of 0.3 rad std."""
+    q0, limits = robot.q_neutral_rad, robot.limits
+    dq = np.random.default_rng(0).normal(0.0, 0.3, (samples, 6))
+    pos, rot = head_pose(robot, q0 + dq)
+    for code in range(64):
+        signs = np.array([-1.0 if code >> i & 1 else 1.0 for i in range(6)])
+        mirrored_pos, mirrored_rot = head_pose(robot, q0 + signs * dq)
+        low, high = signs * (limits.q_min_rad - q0), signs * (limits.q_max_rad - q0)
+        if (np.allclose(mirrored_pos, pos @ MIRROR_W, atol=atol) and np.allclose(mirrored_rot, MIRROR_W @ rot @ MIRROR_W, atol=atol)
+                and np.allclose(np.minimum(low, high), limits.q_min_rad - q0) and np.allclose(np.maximum(low, high), limits.q_max_rad - q0)):
+            return signs
+    return None

@@ -91,6 +91,9 @@ class PPOConfig:
     """Std of the Gaussian noise added to every entry of the relabelled copies' observations, per unit
     of that entry's std over the demonstrations: the teacher ignores the joints and the felt f, and the
     clone learns to, instead of leaning on their correlations along the training drives (0: none)."""
+    warm_start_mirrored: bool = False
+    """Add the mirror image of every demonstration (left for right, ``warm_start.mirrored``; the
+    teacher labels it): the clone learns a left-right symmetric washout, as its teacher is."""
     warm_start_dagger_rounds: int = 0
     """DAgger rounds after the first clone (``warm_start.warm_start_params``): the clone drives, the
     teacher labels the states it reaches, the clone goes on fitting on everything so far (0: none)."""
@@ -124,7 +127,7 @@ class PPOConfig:
             raise ValueError(f"PPO config 'min_window_steps': must be null or an int in 1..window_steps ({self.window_steps}), got {self.min_window_steps!r}")
         if self.warm_start is not None and self.warm_start not in WARM_START_TEACHERS:
             raise ValueError(f"PPO config 'warm_start': {self.warm_start!r} is neither null nor one of {WARM_START_TEACHERS}")
-        for name in ("float64_platform", "residual", "warm_start_standardise_actions"):
+        for name in ("float64_platform", "residual", "warm_start_standardise_actions", "warm_start_mirrored"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"PPO config {name!r}: must be true or false, got {getattr(self, name)!r}")
         if self.float64_platform and self.adaptive_kl is not None:

@@ -34,7 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmca import cueing, metrics
+from jaxmca import cueing, kinematics, metrics
 from jaxmca import jax_backend as jb
 from jaxmca.baselines import feedback_washout
 from jaxmca.baselines.feedback_washout import FeedbackWashoutParams
@@ -142,6 +142,26 @@ def relabelled(env, params: FeedbackWashoutParams, demonstrations: list, copies:
         copied += jitter * obs.std(axis=0) * rng.standard_normal(copied.shape)
     actions = np.asarray(jax.jit(teacher_from_observation(env, params))(jnp.asarray(copied)))
     return Demonstrations(copied[None], actions[None], None, None)
+
+
+def mirrored(env, params: FeedbackWashoutParams, demonstrations: list) -> list:
+    """The demonstrations' mirror images (left turns for right turns, ``cueing.mirror_signs``): each
+    set's observations and felt cues mirrored, labelled by the teacher, rewards and episode ends kept
+    (the platform model is its own mirror image: ``kinematics.mirror_joint_signs`` checks the robot and
+    its limits). The clone then sees every state on both sides and cannot learn a left-right
+    asymmetry the training drives happen to hold (crosstalk from braking into roll and yaw)."""
+    joint_signs = kinematics.mirror_joint_signs(env.robot)
+    if joint_signs is None:
+        raise ValueError("PPO config 'warm_start_mirrored': the robot is not its own mirror image about its neutral pose")
+    obs_signs, _ = cueing.mirror_signs(joint_signs)
+    felt_signs = np.concatenate([obs_signs[:3], obs_signs[3:6]])  # the references' signs: f then omega
+    teacher = jax.jit(teacher_from_observation(env, params))
+    images = []
+    for d in demonstrations:
+        obs = d.observations * obs_signs
+        actions = np.asarray(teacher(jnp.asarray(obs.reshape(-1, env.observation_size)))).reshape(d.actions.shape)
+        images.append(dataclasses.replace(d, observations=obs, actions=actions, felt=None if d.felt is None else d.felt * felt_signs))
+    return images
 
 
 def _rollout(env, params, refs, noise, actor=None):
@@ -502,6 +522,9 @@ def warm_start_params(env, config: PPOConfig, seed: int = 0, progress: bool = Fa
             demos.append(env_demonstrations(env, teacher, config.num_envs, config.warm_start_env_steps, noise, round_seed, actor))
         return demos
 
+    def with_mirror_images(demos):
+        return demos + mirrored(env, teacher, demos) if config.warm_start_mirrored else demos
+
     def labels(demos):  # a residual policy's target is the teacher's action less the base's (both the teacher: zero)
         if base is None:
             return demos
@@ -510,7 +533,7 @@ def warm_start_params(env, config: PPOConfig, seed: int = 0, progress: bool = Fa
     demos = collect(None, seed)
     if config.warm_start_relabelled_copies:
         demos.append(relabelled(env, teacher, demos, config.warm_start_relabelled_copies, seed, config.warm_start_relabelled_jitter))
-    demos = labels(demos)
+    demos = labels(with_mirror_images(demos))
     params, figures = clone(env, config, demos, seed, progress)
     rounds = []
     for round_index in range(1, config.warm_start_dagger_rounds + 1):
@@ -518,7 +541,7 @@ def warm_start_params(env, config: PPOConfig, seed: int = 0, progress: bool = Fa
         actor = student if base is None else (lambda obs, s=student, residual_env=env.with_base(base): residual_env.applied_action(obs, s(obs)))
         j, _, exited = jax.jit(lambda refs: objective_per_drive(env, actor, refs))(jnp.asarray(env.references))
         rounds.append({"round": round_index, "clone_train_J": float(jnp.mean(j)), "clone_train_exits": int(jnp.sum(exited))})
-        demos += labels(collect(actor, seed + 1000 * round_index))
+        demos += labels(with_mirror_images(collect(actor, seed + 1000 * round_index)))
         params, figures = clone(env, config, demos, seed + round_index, progress, start=params)
     return params, figures | {"teacher_params": teacher.to_dict(), "noise_std": noise, "stress_scale": config.warm_start_stress_scale,
                               "dagger": rounds, "residual": config.residual}

@@ -1,5 +1,6 @@
 """Forward kinematics, Jacobian and IK against published vectors, roboticstoolbox and finite differences."""
 
+import dataclasses
 from math import pi
 
 import jax
@@ -152,3 +153,21 @@ def test_numpy_and_jax_kinematics_agree(robot, rng):
 def test_flange_in_dh6_is_ry_minus_90():
     c, s = np.cos(-pi / 2), np.sin(-pi / 2)
     np.testing.assert_allclose(FLANGE_IN_DH6_ROT, [[c, 0, s], [0, 1, 0], [-s, 0, c]], atol=1e-15)
+
+
+def test_the_arm_is_its_own_mirror_image_with_a1_a4_a6_flipped(robot, rng):
+    """Left-right symmetry in W's x-z plane: A1, A4, A6 (the axes in that plane at the neutral pose) flip,
+    A2, A3, A5 keep; checked on joints anywhere in the limits, not only the samples the search used."""
+    signs = K.mirror_joint_signs(robot)
+    np.testing.assert_array_equal(signs, [-1, 1, 1, -1, 1, -1])
+    q = random_joints(robot, rng, 50)
+    pos, rot = K.head_pose(robot, q)
+    mirrored_pos, mirrored_rot = K.head_pose(robot, robot.q_neutral_rad + signs * (q - robot.q_neutral_rad))
+    mirror = np.diag([1.0, -1.0, 1.0])
+    np.testing.assert_allclose(mirrored_pos, pos * [1.0, -1.0, 1.0], atol=1e-12)
+    np.testing.assert_allclose(mirrored_rot, mirror @ rot @ mirror, atol=1e-12)
+    # an arm leaning sideways at rest, or with a one-sided A1 range, has no such mirror image
+    assert K.mirror_joint_signs(robot.replace(q_neutral_rad=robot.q_neutral_rad + [0.3, 0, 0, 0, 0, 0])) is None
+    one_sided = robot.limits.q_min_rad.copy()
+    one_sided[0] = -100 * DEG
+    assert K.mirror_joint_signs(robot.replace(limits=dataclasses.replace(robot.limits, q_min_rad=one_sided))) is None

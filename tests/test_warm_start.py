@@ -10,7 +10,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxmca import cueing, metrics, ppo, warm_start
+from jaxmca import cueing, kinematics, metrics, ppo, warm_start
 from jaxmca.env import MotionCueingEnv, objective_per_drive
 from jaxmca.reference.datasets import simulate_split
 
@@ -284,3 +284,28 @@ def test_a_cosine_decayed_cloning_rate_ends_closer_to_the_teacher_than_the_same_
     assert mse[1e-5] < 0.85 * mse[None], mse
     with pytest.raises(ValueError, match="warm_start_final_learning_rate"):
         config.replace(warm_start_final_learning_rate=0.0)
+
+
+def test_the_teacher_is_fair_to_left_and_right_and_the_mirrored_demonstrations_say_so(drives):
+    """The feedback washout answers a mirrored observation with the mirrored action (on random
+    observations, not only reachable ones); ``warm_start_mirrored`` adds each demonstration's mirror
+    image, labelled by the teacher, with its rewards and mirrored felt cues."""
+    env = MotionCueingEnv(drives[:2, :300], window_steps=100)
+    teacher = warm_start.load_teacher()
+    act = warm_start.teacher_from_observation(env, teacher)
+    obs_signs, action_signs = cueing.mirror_signs(kinematics.mirror_joint_signs(env.robot))
+    assert obs_signs.shape == (cueing.OBSERVATION_SIZE,) and action_signs.tolist() == [1, -1, 1, -1, 1, -1]
+    random_obs = jnp.asarray(np.random.default_rng(0).normal(0.0, 0.5, (200, cueing.OBSERVATION_SIZE)))
+    np.testing.assert_allclose(act(random_obs * obs_signs), act(random_obs) * action_signs, atol=1e-12)
+    demo = warm_start.demonstrations(env, teacher, env.references, 0.01)
+    (image,) = warm_start.mirrored(env, teacher, [demo])
+    np.testing.assert_allclose(image.actions, demo.actions * action_signs, atol=1e-6)
+    np.testing.assert_array_equal(image.rewards, demo.rewards)
+    np.testing.assert_allclose(image.felt, demo.felt * obs_signs[:6])
+    config = ppo.preset("smoke", warm_start="feedback_washout", warm_start_updates=5, warm_start_batch=64)
+    _, plain = warm_start.warm_start_params(env, config)
+    _, both = warm_start.warm_start_params(env, config.replace(warm_start_mirrored=True))
+    assert both["transitions"] == 2 * plain["transitions"]
+    leaning = env.robot.replace(q_neutral_rad=env.robot.q_neutral_rad + np.array([0.3, 0, 0, 0, 0, 0]))
+    with pytest.raises(ValueError, match="mirror image"):
+        warm_start.mirrored(MotionCueingEnv(drives[:2, :300], robot=leaning, window_steps=100), teacher, [demo])
