@@ -40,9 +40,9 @@ def evaluation_sets(foreign_dir: str) -> dict:
     return sets
 
 
-def against_cw(validation_j, report_path: str) -> dict:
-    """Print and return the teacher's J per validation drive (in ``VALIDATION_NAMES`` order) beside the
-    tuned washout's from a validate report, and on how many drives the teacher is better."""
+def against_cw(validation_j, report_path: str, label: str = "teacher") -> dict:
+    """Print and return an MCA's (``label``) J per validation drive (in ``VALIDATION_NAMES`` order) beside
+    the tuned washout's from a validate report, and on how many drives the MCA is better."""
     import numpy as np
 
     from jaxmca.reference.datasets import VALIDATION_NAMES
@@ -50,7 +50,7 @@ def against_cw(validation_j, report_path: str) -> dict:
     with open(report_path) as f:
         cw = {r["drive"]: r["mca"]["cw"]["J"] for r in json.load(f)["rows"] if "cw" in r["mca"]}
     pairs = [(name, float(j), cw[name + ".csv"]) for name, j in zip(VALIDATION_NAMES, validation_j) if name + ".csv" in cw]
-    print(f"\nvalidation drives against the tuned washout ({os.path.relpath(report_path)})\n| drive | J teacher | J tuned washout |\n|---|---|---|")
+    print(f"\nvalidation drives against the tuned washout ({os.path.relpath(report_path)})\n| drive | J {label} | J tuned washout |\n|---|---|---|")
     for name, j, j_cw in pairs:
         print(f"| {name} | {j:.3f} | {j_cw:.3f} |")
     wins = sum(j < j_cw for _, j, j_cw in pairs)

@@ -10,7 +10,7 @@ then rolls the clone's mean action and the teacher through whole drives, from re
 env's platform model (float64 when the preset's ``float64_platform``). Per set (``teacher_quality.
 evaluation_sets``): mean J of the clone and of the teacher, zero motion's, the drives on which each is
 not better than zero motion and on which each leaves the cockpit envelope, and the clone's worst
-J / |zero-motion J| ratio.
+J / |zero-motion J| ratio; on the validation drives, each against the tuned washout of ``--cw-report``.
 """
 
 from __future__ import annotations
@@ -22,7 +22,7 @@ import sys
 import time
 
 sys.path.insert(0, os.path.dirname(os.path.abspath(__file__)))
-from teacher_quality import ROOT, evaluation_sets  # noqa: E402
+from teacher_quality import ROOT, against_cw, evaluation_sets  # noqa: E402
 
 
 def main(argv=None) -> int:
@@ -32,6 +32,8 @@ def main(argv=None) -> int:
     parser.add_argument("--seed", type=int, default=0, help="the generated training drives' and the fit's seed")
     parser.add_argument("--foreign", default=os.path.join(ROOT, "..", "shared", "data", "foreign"))
     parser.add_argument("--out", default=None, help="write the figures as JSON")
+    parser.add_argument("--cw-report", default=os.path.join(ROOT, "reports", "validation", "report.json"),
+                        help="a validate report with the tuned washout ('cw'): the clone and the teacher against it per validation drive")
     args = parser.parse_args(argv)
 
     from jaxmca import ppo
@@ -74,6 +76,8 @@ def main(argv=None) -> int:
             j, _, exited = figures_by_policy[name]
             row[name] = {"J": float(j.mean()), "not_better": int(np.sum(j >= zero_j)), "envelope_exits": int(np.sum(exited)),
                          "worst_ratio": float(np.max(j / np.abs(zero_j)))}
+            if set_name == "validation" and os.path.exists(args.cw_report):
+                row[name]["against_cw"] = against_cw(j, args.cw_report, name)
         rows[set_name] = row
     record = {"preset": args.preset, "overrides": args.set, "seed": args.seed, "warm_start_wall_s": round(wall_s, 1),
               "fit": {k: v for k, v in figures.items() if k != "teacher_params"}, "sets": rows}
