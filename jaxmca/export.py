@@ -14,7 +14,7 @@ import sys
 
 import numpy as np
 
-from jaxmca import run_folder
+from jaxmca import ppo, run_folder
 from jaxmca.deploy import policy_file
 from jaxmca.files import write_json
 
@@ -50,6 +50,7 @@ def policy_from_params(params, run_config: run_folder.RunConfig, metadata: dict,
         reward_weights=dataclasses.asdict(run_config.reward_weights),
         metadata=metadata,
         base=base,
+        mirror=ppo.mirror_signs(run_config.robot) if run_config.ppo.mirror_symmetric else None,
     )
 
 

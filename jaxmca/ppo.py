@@ -58,6 +58,11 @@ class PPOConfig:
     """Steps of the shortest window (None: ``window_steps``); each episode draws its length in between."""
     perturbed_start_fraction: float = 0.0
     """Share of episodes that start at rest at a perturbed pose instead of at neutral (to learn to recover)."""
+    mirror_symmetric: bool = False
+    """The policy and value networks are exactly left-right symmetric (``symmetric_ppo_networks``): the
+    policy answers the mirrored observation with the mirrored action, the value is the same for both, as
+    for the platform and the objective (``kinematics.mirror_joint_signs``). Nothing one side learns is
+    missing on the other, and no braking or acceleration can leak into roll or yaw."""
     warm_start: str | None = None
     """'feedback_washout': before PPO, clone the tuned feedback washout into the policy and value
     networks (``jaxmca.warm_start``); None: PPO from Brax's initialisation."""
@@ -127,7 +132,7 @@ class PPOConfig:
             raise ValueError(f"PPO config 'min_window_steps': must be null or an int in 1..window_steps ({self.window_steps}), got {self.min_window_steps!r}")
         if self.warm_start is not None and self.warm_start not in WARM_START_TEACHERS:
             raise ValueError(f"PPO config 'warm_start': {self.warm_start!r} is neither null nor one of {WARM_START_TEACHERS}")
-        for name in ("float64_platform", "residual", "warm_start_standardise_actions", "warm_start_mirrored"):
+        for name in ("float64_platform", "residual", "warm_start_standardise_actions", "warm_start_mirrored", "mirror_symmetric"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"PPO config {name!r}: must be true or false, got {getattr(self, name)!r}")
         if self.float64_platform and self.adaptive_kl is not None:
@@ -286,13 +291,14 @@ def preset(name: str, **overrides) -> PPOConfig:
     return PPOConfig.from_dict(PRESETS[name] | overrides)
 
 
-def network_factory(config: PPOConfig):
+def network_factory(config: PPOConfig, robot=None):
+    """Brax's PPO network factory for this config; with ``config.mirror_symmetric`` the symmetric networks
+    of ``robot``'s mirror image (``ValueError`` if it has none)."""
     import jax
     import jax.numpy as jnp
     from brax.training.agents.ppo import networks as ppo_networks
 
-    return functools.partial(
-        ppo_networks.make_ppo_networks,
+    settings = dict(
         policy_hidden_layer_sizes=tuple(config.policy_hidden),
         value_hidden_layer_sizes=tuple(config.value_hidden),
         activation=mlp.activation(config.activation, jnp),
@@ -304,6 +310,49 @@ def network_factory(config: PPOConfig):
         mean_kernel_init_fn=jax.nn.initializers.variance_scaling,
         mean_kernel_init_kwargs=dict(scale=1e-4, mode="fan_in", distribution="uniform"),
     )
+    if not config.mirror_symmetric:
+        return functools.partial(ppo_networks.make_ppo_networks, **settings)
+    obs_signs, action_signs = mirror_signs(robot)
+    return functools.partial(symmetric_ppo_networks, observation_signs=tuple(obs_signs.tolist()), action_signs=tuple(action_signs.tolist()), **settings)
+
+
+def mirror_signs(robot):
+    """(observation signs (42,), action signs (6,)) of ``robot``'s left-right mirror image (``cueing.
+    mirror_signs``); ``ValueError`` if the robot has none (or is None)."""
+    from jaxmca import cueing, kinematics
+
+    joint_signs = None if robot is None else kinematics.mirror_joint_signs(robot)
+    if joint_signs is None:
+        raise ValueError("PPO config 'mirror_symmetric': the robot is not its own mirror image about its neutral pose")
+    return cueing.mirror_signs(joint_signs)
+
+
+def symmetric_ppo_networks(observation_size, action_size, preprocess_observations_fn=None, *, observation_signs, action_signs, **settings):
+    """Brax's PPO networks made exactly left-right symmetric: the policy's action mean is the mean of the
+    network's at the observation o and, mirrored back, at its image M o, ``(f(o) + S f(M o)) / 2`` (the
+    learned std is the same for both sides); the value is ``(v(o) + v(M o)) / 2``."""
+    import jax.numpy as jnp
+    from brax.training import types
+    from brax.training.agents.ppo import networks as ppo_networks
+
+    networks = ppo_networks.make_ppo_networks(observation_size, action_size,
+                                              preprocess_observations_fn=preprocess_observations_fn or types.identity_observation_preprocessor,
+                                              **settings)
+    obs_signs, out_signs = jnp.asarray(observation_signs), jnp.asarray(action_signs)
+    policy, value = networks.policy_network, networks.value_network
+
+    def policy_apply(processor_params, params, obs):
+        direct, image = policy.apply(processor_params, params, obs), policy.apply(processor_params, params, obs * obs_signs)
+        if isinstance(direct, tuple):  # 'normal': (mean, std)
+            return (0.5 * (direct[0] + out_signs * image[0]),) + tuple(direct[1:])
+        n = out_signs.shape[0]  # 'tanh_normal': (loc, scale) concatenated; the scale is even
+        return jnp.concatenate([0.5 * (direct[..., :n] + out_signs * image[..., :n]), 0.5 * (direct[..., n:] + image[..., n:])], axis=-1)
+
+    def value_apply(processor_params, params, obs):
+        return 0.5 * (value.apply(processor_params, params, obs) + value.apply(processor_params, params, obs * obs_signs))
+
+    return networks.replace(policy_network=dataclasses.replace(policy, apply=policy_apply),
+                            value_network=dataclasses.replace(value, apply=value_apply))
 
 
 def train(env, config: PPOConfig, num_timesteps: int, seed: int, progress_fn, policy_params_fn, restore_checkpoint_path=None,
@@ -340,7 +389,7 @@ def train(env, config: PPOConfig, num_timesteps: int, seed: int, progress_fn, po
             reward_scaling=config.reward_scaling,
             normalize_observations=True,
             normalize_observations_std_eps=config.obs_std_eps,
-            network_factory=network_factory(config),
+            network_factory=network_factory(config, env.robot),
             num_evals=config.num_evals,
             run_evals=False,
             log_training_metrics=True,

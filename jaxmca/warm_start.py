@@ -463,7 +463,7 @@ def _networks(env, config: PPOConfig):
 
     from jaxmca import ppo
 
-    return ppo.network_factory(config)(env.observation_size, env.action_size, preprocess_observations_fn=running_statistics.normalize)
+    return ppo.network_factory(config, env.robot)(env.observation_size, env.action_size, preprocess_observations_fn=running_statistics.normalize)
 
 
 def load_teacher(path: str = TEACHER) -> FeedbackWashoutParams:

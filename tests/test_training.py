@@ -99,7 +99,7 @@ def test_numpy_mca_matches_the_jax_policy_rollout(smoke_run, validation_refs):
 
     config = run_folder.read_config(str(smoke_run))
     step = run_folder.read_best(str(smoke_run))["step"]
-    policy = brax_checkpoint.load_policy(run_folder.checkpoint_path(str(smoke_run), step), ppo.network_factory(config.ppo))
+    policy = brax_checkpoint.load_policy(run_folder.checkpoint_path(str(smoke_run), step), ppo.network_factory(config.ppo, config.robot))
     refs = validation_refs[:1, :200]
     env = MotionCueingEnv(validation_refs, window_steps=50)
     _, q_jax, _, _ = rollout_drives(env, lambda obs: policy(obs, jax.random.PRNGKey(0))[0], refs)
@@ -107,6 +107,32 @@ def test_numpy_mca_matches_the_jax_policy_rollout(smoke_run, validation_refs):
     q_np, _ = mca.run_drive(refs[0, :, :3], refs[0, :, 3:])
     assert np.abs(np.asarray(q_jax[0]) - q_np).max() <= 1e-4
     assert np.ptp(q_np, axis=0).max() > 1e-3  # the policy really moves the platform
+
+
+def test_a_mirror_symmetric_policy_trains_exports_and_answers_left_as_right(tmp_path, validation_refs, rng):
+    """``mirror_symmetric``: Brax's policy and the exported NumPy MCA agree along a drive, and the exported
+    policy answers every mirrored observation with the mirrored action (exactly, not only where trained)."""
+    from brax.training.agents.ppo import checkpoint as brax_checkpoint
+
+    from jaxmca import ppo
+
+    out = tmp_path / "mirror"
+    subprocess.run(train_cmd(out, "--set", "mirror_symmetric=true"), check=True, cwd=ROOT, timeout=600, capture_output=True)
+    config = run_folder.read_config(str(out))
+    step = run_folder.read_best(str(out))["step"]
+    policy = brax_checkpoint.load_policy(run_folder.checkpoint_path(str(out), step), ppo.network_factory(config.ppo, config.robot))
+    refs = validation_refs[:1, :200]
+    _, q_jax, _, _ = rollout_drives(MotionCueingEnv(validation_refs, window_steps=50), lambda obs: policy(obs, jax.random.PRNGKey(0))[0], refs)
+    mca = NumpyMCA.load(out / "policy.npz")
+    q_np, _ = mca.run_drive(refs[0, :, :3], refs[0, :, 3:])
+    assert np.abs(np.asarray(q_jax[0]) - q_np).max() <= 1e-4
+    obs_signs, action_signs = mca.policy.mirror
+    obs = rng.normal(0.0, 1.0, (100, cueing.OBSERVATION_SIZE))
+    actions = mca.policy.action(obs)
+    np.testing.assert_allclose(mca.policy.action(obs * obs_signs), actions * action_signs, atol=1e-12)
+    assert np.abs(actions).max() > 1e-6  # not symmetric by being zero
+    with pytest.raises(ValueError, match="mirror image"):
+        ppo.network_factory(config.ppo, config.robot.replace(q_neutral_rad=config.robot.q_neutral_rad + np.array([0.3, 0, 0, 0, 0, 0])))
 
 
 def test_numpy_mca_is_safe_for_any_reference(smoke_run, rng):

@@ -55,6 +55,10 @@ class Policy:
     base: FeedbackWashoutParams | None = None
     """A residual policy's base (its action = the base's + the network's; a separate variant of the MCA,
     reported as such); None: a pure policy, the network alone."""
+    mirror: tuple[np.ndarray, np.ndarray] | None = None
+    """(observation signs (42,), action signs (6,)) of a left-right symmetric network
+    (``PPOConfig.mirror_symmetric``): its output is the mean of the network's at the observation and,
+    mirrored back, at its mirror image; None: the network as it is."""
 
     def __post_init__(self):
         if self.output not in OUTPUTS:
@@ -64,6 +68,9 @@ class Policy:
         n_in, n_out = self.layers[0][0].shape[0], self.layers[-1][0].shape[1]
         if n_in != cueing.OBSERVATION_SIZE or n_out != OUTPUTS[self.output]:
             raise PolicyFileError(f"network shape {n_in} -> {n_out} does not fit {cueing.OBSERVATION_SIZE} -> {OUTPUTS[self.output]}")
+        if self.mirror is not None and (np.shape(self.mirror[0]) != (n_in,) or np.shape(self.mirror[1]) != (ACTION_SIZE,)
+                                        or not all(np.all(np.abs(s) == 1) for s in self.mirror)):
+            raise PolicyFileError(f"mirror signs: expected +-1 entries of shapes ({n_in},) and ({ACTION_SIZE},)")
 
     @property
     def variant(self) -> str:
@@ -72,9 +79,17 @@ class Policy:
 
     def action(self, obs, xp=np):
         """The deterministic action (..., 42) -> (..., 6) (a residual policy's: the base's plus the network's)."""
-        x = mlp.forward(self.layers, self.activation, (obs - self.obs_mean) / self.obs_std, xp)
-        x = xp.tanh(x[..., :ACTION_SIZE]) if self.output == "tanh" else x
+        x = self._mean(obs, xp)
+        if self.mirror is not None:
+            obs_signs, action_signs = self.mirror
+            x = 0.5 * (x + action_signs * self._mean(obs * obs_signs, xp))
+        x = xp.tanh(x) if self.output == "tanh" else x
         return x if self.base is None else x + action_from_observation(self.base, self.robot, self.platform, obs, xp)
+
+
+    def _mean(self, obs, xp):
+        """The network's action mean (..., 6), before a 'tanh' output's squashing."""
+        return mlp.forward(self.layers, self.activation, (obs - self.obs_mean) / self.obs_std, xp)[..., :ACTION_SIZE]
 
 
 def to_arrays(policy: Policy) -> dict:
@@ -99,6 +114,8 @@ def to_arrays(policy: Policy) -> dict:
     out |= {f"reward/{k}": np.asarray(v) for k, v in policy.reward_weights.items()}
     if policy.base is not None:
         out |= {f"base/{k}": np.asarray(v) for k, v in policy.base.to_dict().items()}
+    if policy.mirror is not None:
+        out |= {"mirror/observation_signs": np.asarray(policy.mirror[0], np.float64), "mirror/action_signs": np.asarray(policy.mirror[1], np.float64)}
     return out
 
 
@@ -138,8 +155,9 @@ def read(path) -> Policy:
         if missing:
             raise PolicyFileError(f"{path}: a residual policy without base gain(s) {', '.join(missing)}")
         base = FeedbackWashoutParams.from_dict(base_gains) if base_gains else None
+        mirror = (files["mirror/observation_signs"].astype(np.float64), files["mirror/action_signs"].astype(np.float64)) if "mirror/action_signs" in files else None
         return Policy(layers, str(files["activation"]), str(files["output"]), files["obs_mean"].astype(np.float64),
-                      files["obs_std"].astype(np.float64), robot, config, prep, weights, json.loads(str(files["metadata"])), base)
+                      files["obs_std"].astype(np.float64), robot, config, prep, weights, json.loads(str(files["metadata"])), base, mirror)
     except KeyError as e:
         raise PolicyFileError(f"{path}: missing entry {e.args[0]!r} (truncated or not a jaxmca policy file)") from None
     except PolicyFileError as e:
