@@ -3,6 +3,7 @@
     python benchmarks/warm_start_quality.py                                   # the warm_start preset's clone
     python benchmarks/warm_start_quality.py --set warm_start_dagger_rounds=2  # with DAgger rounds
     python benchmarks/warm_start_quality.py --set 'policy_hidden=[64,64]' --out clone.json
+    python benchmarks/warm_start_quality.py --train-drives 84                 # 3 x the training cars and manoeuvres
 
 Builds the warm start exactly as ``python -m jaxmca.train --preset warm_start`` does before PPO (the
 training env of the generated split, seed ``--seed``; ``--set`` overrides PPOConfig fields as in train),
@@ -16,6 +17,7 @@ J / |zero-motion J| ratio; on the validation drives, each against the tuned wash
 from __future__ import annotations
 
 import argparse
+import dataclasses
 import json
 import os
 import sys
@@ -30,6 +32,9 @@ def main(argv=None) -> int:
     parser.add_argument("--preset", default="warm_start")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="override a PPOConfig field")
     parser.add_argument("--seed", type=int, default=0, help="the generated training drives' and the fit's seed")
+    parser.add_argument("--train-drives", type=int, default=None,
+                        help="generate this many training drives (the training split's spec, seed offsets 0..N-1, N < 500) instead of its 28, "
+                             "for the clone and its 'train' row")
     parser.add_argument("--foreign", default=os.path.join(ROOT, "..", "shared", "data", "foreign"))
     parser.add_argument("--out", default=None, help="write the figures as JSON")
     parser.add_argument("--cw-report", default=os.path.join(ROOT, "reports", "validation", "report.json"),
@@ -55,8 +60,14 @@ def main(argv=None) -> int:
 
     from jaxmca import warm_start
     from jaxmca.env import MotionCueingEnv, objective_per_drive
+    from jaxmca.reference import datasets
     from jaxmca.reference.datasets import split_arrays
 
+    if args.train_drives is not None:
+        if not 1 <= args.train_drives < 500:  # the test split's seed offset is 500
+            parser.error(f"--train-drives {args.train_drives}: choose 1..499")
+        spec = datasets.SPLITS["train"][0]
+        datasets.SPLITS["train"] = [dataclasses.replace(spec, offset=i) for i in range(args.train_drives)]
     train, _ = split_arrays(None, args.seed)
     env = MotionCueingEnv(train, window_steps=config.window_steps, min_window_steps=config.min_window_steps,
                           perturbed_start_fraction=config.perturbed_start_fraction)
