@@ -244,7 +244,8 @@ PRESETS["robust"] = dict(window_steps=4250, min_window_steps=300, perturbed_star
 # demonstrations from whole drives and from the env's own episodes, two relabelled copies of them, each
 # action entry fitted in units of its own std: the teacher's yaw and heave actions are a tenth of its roll
 # and pitch; the rate decayed to 1e-5; one DAgger round), kept near it by the imitation term,
-# a 2 x 256 policy, a fixed small learning rate on 32,768 transitions per update, the platform in float64
+# a 2 x 256 policy made exactly left-right symmetric (the plain network rendered roll and yaw from
+# braking, BENCHMARKS.md), a fixed small learning rate on 32,768 transitions per update, the platform in float64
 # as deployed, and exploration noise 0.005, a fifth of the teacher's own action std (0.024): with 0.05 PPO
 # made the clone worse on the bank at every checkpoint, with 0.005 it improved it (README, Training).
 PRESETS["warm_start"] = PRESETS["robust"] | dict(
@@ -257,6 +258,7 @@ PRESETS["warm_start"] = PRESETS["robust"] | dict(
     warm_start_final_learning_rate=1e-5,
     warm_start_dagger_rounds=1,
     policy_hidden=(256, 256),
+    mirror_symmetric=True,
     init_noise_std=0.005,
     imitation_coef=0.1,
     learning_rate=3e-5,
