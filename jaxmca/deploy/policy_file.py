@@ -86,7 +86,6 @@ class Policy:
         x = xp.tanh(x) if self.output == "tanh" else x
         return x if self.base is None else x + action_from_observation(self.base, self.robot, self.platform, obs, xp)
 
-
     def _mean(self, obs, xp):
         """The network's action mean (..., 6), before a 'tanh' output's squashing."""
         return mlp.forward(self.layers, self.activation, (obs - self.obs_mean) / self.obs_std, xp)[..., :ACTION_SIZE]
