@@ -34,7 +34,7 @@ def main(argv=None) -> int:
     import jax.numpy as jnp
     import numpy as np
 
-    from jaxmca import cueing, kinematics, warm_start
+    from jaxmca import ppo, warm_start
     from jaxmca.deploy.policy_file import read
     from jaxmca.env import MotionCueingEnv
     from jaxmca.reference.datasets import VALIDATION_NAMES, _stacked, simulate_split
@@ -45,7 +45,7 @@ def main(argv=None) -> int:
     teacher = warm_start.load_teacher()
     demo = warm_start.demonstrations(env, teacher, refs)
     obs, taught = demo.observations.reshape(-1, env.observation_size), demo.actions
-    obs_signs, action_signs = cueing.mirror_signs(kinematics.mirror_joint_signs(env.robot))
+    obs_signs, action_signs = ppo.mirror_signs(env.robot)
     teacher_image = np.asarray(jax.jit(warm_start.teacher_from_observation(env, teacher))(jnp.asarray(obs * obs_signs)))
     print(f"teacher: largest |a(o) - S a(M o)| {np.abs(teacher_image.reshape(taught.shape) * action_signs - taught).max():.1e}")
     for path in args.policies:

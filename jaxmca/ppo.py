@@ -318,14 +318,15 @@ def network_factory(config: PPOConfig, robot=None):
     return functools.partial(symmetric_ppo_networks, observation_signs=tuple(obs_signs.tolist()), action_signs=tuple(action_signs.tolist()), **settings)
 
 
-def mirror_signs(robot):
+def mirror_signs(robot, field: str = "mirror_symmetric"):
     """(observation signs (42,), action signs (6,)) of ``robot``'s left-right mirror image (``cueing.
-    mirror_signs``); ``ValueError`` if the robot has none (or is None)."""
+    mirror_signs``); ``ValueError`` naming the PPO config ``field`` that needs it if the robot has none
+    (or is None)."""
     from jaxmca import cueing, kinematics
 
     joint_signs = None if robot is None else kinematics.mirror_joint_signs(robot)
     if joint_signs is None:
-        raise ValueError("PPO config 'mirror_symmetric': the robot is not its own mirror image about its neutral pose")
+        raise ValueError(f"PPO config {field!r}: the robot is not its own mirror image about its neutral pose")
     return cueing.mirror_signs(joint_signs)
 
 

@@ -34,7 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmca import cueing, kinematics, metrics
+from jaxmca import cueing, metrics, ppo
 from jaxmca import jax_backend as jb
 from jaxmca.baselines import feedback_washout
 from jaxmca.baselines.feedback_washout import FeedbackWashoutParams
@@ -150,11 +150,8 @@ def mirrored(env, params: FeedbackWashoutParams, demonstrations: list) -> list:
     (the platform model is its own mirror image: ``kinematics.mirror_joint_signs`` checks the robot and
     its limits). The clone then sees every state on both sides and cannot learn a left-right
     asymmetry the training drives happen to hold (crosstalk from braking into roll and yaw)."""
-    joint_signs = kinematics.mirror_joint_signs(env.robot)
-    if joint_signs is None:
-        raise ValueError("PPO config 'warm_start_mirrored': the robot is not its own mirror image about its neutral pose")
-    obs_signs, _ = cueing.mirror_signs(joint_signs)
-    felt_signs = np.concatenate([obs_signs[:3], obs_signs[3:6]])  # the references' signs: f then omega
+    obs_signs, _ = ppo.mirror_signs(env.robot, "warm_start_mirrored")
+    felt_signs = obs_signs[:6]  # the references' signs: f then omega, as the felt cues
     teacher = jax.jit(teacher_from_observation(env, params))
     images = []
     for d in demonstrations:
@@ -460,8 +457,6 @@ def clone(env, config: PPOConfig, demonstrations: Demonstrations | list, seed: i
 def _networks(env, config: PPOConfig):
     """The PPO networks exactly as Brax PPO builds them for this env and config."""
     from brax.training.acme import running_statistics
-
-    from jaxmca import ppo
 
     return ppo.network_factory(config, env.robot)(env.observation_size, env.action_size, preprocess_observations_fn=running_statistics.normalize)
 
