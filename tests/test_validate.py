@@ -1,6 +1,9 @@
 """The comparison report (python -m jaxmca.validate), the amplitude ratio and the vestibular model."""
 
 import json
+import os
+import subprocess
+import sys
 
 import numpy as np
 import pytest
@@ -83,6 +86,18 @@ def test_validate_compares_all_mcas_on_a_user_drive(short_drive, tmp_path, capsy
     supervised = json.loads((tmp_path / "supervised" / "report.json").read_text())["rows"][0]["mca"]
     assert supervised["drl"]["supervised_steps"] == 0 == supervised["cw"]["supervised_steps"]  # nothing to catch on an ordinary drive
     assert supervised["drl"]["J"] == pytest.approx(report["rows"][0]["mca"]["drl"]["J"])
+
+
+def test_nmpc_cache_key_covers_every_module_a_run_imports():
+    """The cache key's sources (read from import statements) hold every jaxmca module the NMPC run's modules
+    import when run (a fresh interpreter's ``sys.modules``, package ``__init__`` files aside)."""
+    code = ("import json, sys; import " + ", ".join(nmpc_runs._RUN_MODULES) +
+            "; print(json.dumps([m.__file__ for n, m in sys.modules.items() if n.startswith('jaxmca') and getattr(m, '__file__', None)]))")
+    loaded = json.loads(subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout)
+    modules = {os.path.realpath(p) for p in loaded if not p.endswith("__init__.py")}
+    sources = {os.path.realpath(p) for p in nmpc_runs._SOURCES}
+    assert modules and modules <= sources
+    assert {"supervisor.py", "loop.py", "so3.py", "envelope.py"} <= {os.path.basename(p) for p in sources}
 
 
 def test_validate_names_a_bad_drive_or_mca(tmp_path, capsys):

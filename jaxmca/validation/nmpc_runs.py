@@ -2,12 +2,13 @@
 (drive, NMPC configuration, code) so a rerun does not re-solve.
 
 The cache key hashes the drive's cues, the ``NMPCConfig``, the solver, whether the supervisor runs, the
-robot and platform configuration, and the source of the NMPC and the platform model: any change to
-them solves again.
+robot and platform configuration, and the source of every jaxmca module a run executes (the NMPC, the
+platform model, the loop, the supervisor and what they import): any change to them solves again.
 """
 
 from __future__ import annotations
 
+import ast
 import dataclasses
 import hashlib
 import json
@@ -22,7 +23,43 @@ from jaxmca.deploy import run_loop
 from jaxmca.deploy.loop import LoopReport
 from jaxmca.files import atomic_path
 
-_SOURCES = (nmpc.__file__, platform.__file__, os.path.join(os.path.dirname(platform.__file__), "kinematics.py"))
+_PACKAGE_DIR = os.path.dirname(os.path.dirname(os.path.abspath(__file__)))
+_RUN_MODULES = ("jaxmca.baselines.nmpc", "jaxmca.platform", "jaxmca.deploy.loop", "jaxmca.deploy.supervisor")
+"""The modules an NMPC run calls into (``_run``); their jaxmca imports are followed."""
+
+
+def module_sources(modules=_RUN_MODULES) -> list[str]:
+    """The source files (sorted) of ``modules`` and of every jaxmca module they import, directly or not, at
+    any depth (read from the import statements, so it needs no import; a package counts as its
+    ``__init__.py`` only where it is imported by name)."""
+    pending, seen = list(modules), set()
+    while pending:
+        name = pending.pop()
+        path = _module_path(name)
+        if name in seen or path is None:
+            continue
+        seen.add(name)
+        with open(path) as f:
+            tree = ast.parse(f.read(), path)
+        for node in ast.walk(tree):
+            if isinstance(node, ast.Import):
+                pending += [a.name for a in node.names if a.name.split(".")[0] == "jaxmca"]
+            elif isinstance(node, ast.ImportFrom) and node.module and node.module.split(".")[0] == "jaxmca":
+                submodules = [f"{node.module}.{a.name}" for a in node.names if _module_path(f"{node.module}.{a.name}")]
+                pending += submodules if len(submodules) == len(node.names) else [node.module, *submodules]
+    return sorted(_module_path(name) for name in seen)
+
+
+def _module_path(name: str) -> str | None:
+    """The file of jaxmca module ``name`` (a package's ``__init__.py``), None if there is none."""
+    base = os.path.join(os.path.dirname(_PACKAGE_DIR), *name.split("."))
+    for path in (base + ".py", os.path.join(base, "__init__.py")):
+        if os.path.isfile(path):
+            return path
+    return None
+
+
+_SOURCES = tuple(module_sources())
 _WORKER = {}
 
 
