@@ -1,6 +1,6 @@
 """What a stronger translation costs in J: the warm start's teacher with its f and tilt gains scaled up.
 
-    python benchmarks/amplitude_frontier.py [--teacher FILE] [--scales 1.5,2,3,4,6] [--out FILE.json]
+    python benchmarks/amplitude_frontier.py [--teacher FILE] [--scales 1.5,2,3,4,6] [--out FILE.json] [--save DIR]
 
 The issue asks for both a J better than the tuned washout and an f_x, f_y RMSE of at most 0.85 x zero
 motion's. Every J-tuned teacher so far is faint (RMSE 0.97-0.98 x zero motion's). This scores, on the 15
@@ -44,6 +44,7 @@ def main(argv=None) -> int:
     parser.add_argument("--scales", default="1.5,2,3,4,6", help="comma-separated gain scales")
     parser.add_argument("--cw-report", default=os.path.join(ROOT, "reports", "validation", "report.json"))
     parser.add_argument("--out", default=None, help="write the figures as JSON")
+    parser.add_argument("--save", default=None, help="write each variant as a teacher file DIR/<gains>_x<scale>.json (for teacher_quality.py)")
     args = parser.parse_args(argv)
     scales = [float(s) for s in args.scales.split(",")]
     import jax
@@ -77,6 +78,10 @@ def main(argv=None) -> int:
     rows = []
     for family, scale in tqdm(variants, desc="variants"):
         params = teacher if family == "teacher" else scaled(teacher, FAMILIES[family], scale, bounds)
+        if args.save and family != "teacher":
+            os.makedirs(args.save, exist_ok=True)
+            with open(os.path.join(args.save, f"{family}_x{scale:g}.json"), "w") as f:
+                json.dump({"params": params.to_dict(), "bounds": bounds, "provenance": {"scaled_from": path, "gains": family, "scale": scale}}, f, indent=1)
         j, exited, _, rmse, pcc = scores(params)
         terms = np.asarray(metrics.RMSE_WEIGHTS) * rmse - pcc
         rows.append({"family": family, "scale": scale, "J": float(j.mean()),
