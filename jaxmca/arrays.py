@@ -98,3 +98,17 @@ def _cholesky_solve_unrolled(a, b, xp):
         rest = sum(lower[k][i][..., None] * x[k] for k in range(i + 1, n))
         x[i] = (y[i] - rest) / lower[i][i][..., None]
     return xp.stack(x, axis=-2)
+
+
+def scan(step, carry, xs, xp):
+    """``step(carry, x) -> (carry, y)`` over the leading axis of ``xs``; returns (carry, stacked y).
+    JAX: ``lax.scan`` (one loop in the compiled program); NumPy: a Python loop."""
+    if xp is not np:
+        import jax
+
+        return jax.lax.scan(step, carry, xs)
+    ys = []
+    for x in xs:
+        carry, y = step(carry, x)
+        ys.append(y)
+    return carry, np.stack(ys)

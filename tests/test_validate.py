@@ -1,4 +1,4 @@
-"""The comparison report (python -m jaxmca.validate), the amplitude ratio and the vestibular model."""
+"""The comparison report (python -m jaxmca.validate) and the amplitude ratio."""
 
 import json
 import os
@@ -13,7 +13,7 @@ from jaxmca.baselines.zero_motion import zero_motion
 from jaxmca.reference.cuelog import CueLog, read_csv, write_csv
 from jaxmca.reference.datasets import REAL_DRIVE
 from jaxmca.reference.preprocessing import ReferencePreprocessing
-from jaxmca.validation import nmpc_runs, validate, vestibular
+from jaxmca.validation import nmpc_runs, validate
 
 
 def test_amplitude_ratio_is_the_gain_of_felt_on_reference(rng):
@@ -21,23 +21,6 @@ def test_amplitude_ratio_is_the_gain_of_felt_on_reference(rng):
     np.testing.assert_allclose(metrics.amplitude_ratio(ref, 0.5 * ref + 3.0), 0.5, rtol=1e-12)
     np.testing.assert_allclose(metrics.amplitude_ratio(ref, np.zeros_like(ref)), 0.0, atol=1e-15)
     np.testing.assert_allclose(metrics.pcc(ref, 0.01 * ref), 1.0)  # what PCC alone cannot tell
-
-
-def sine_gain(channel, hz, seconds=120.0):
-    t = np.arange(int(seconds / 0.012)) * 0.012
-    cues = np.zeros((len(t), 6))
-    cues[:, channel] = np.sin(2 * np.pi * hz * t)
-    out = vestibular.perceived(cues)[len(t) // 2:, channel]
-    return np.abs(out).max()
-
-
-def test_vestibular_models_have_their_published_gains():
-    assert sine_gain(3, 0.5) == pytest.approx(1.0, abs=0.01)  # canals: unit gain in the pass band
-    assert sine_gain(3, 0.002, 2000.0) < 0.2  # ... and none for a sustained rotation
-    constant = np.tile([1.0, 0.0, 9.81, 0.2, 0.0, 0.0], (3000, 1))
-    out = vestibular.perceived(constant)
-    np.testing.assert_allclose(out[[0, -1], 0], 0.4, rtol=1e-9)  # otoliths: DC gain 0.4, from the start
-    np.testing.assert_allclose(out[:, 3], 0.0, atol=1e-12)  # canals: a constant rate, from rest, is not felt
 
 
 @pytest.fixture(scope="module")
@@ -52,9 +35,9 @@ def short_drive(tmp_path_factory):
 def test_validate_compares_all_mcas_on_a_user_drive(short_drive, tmp_path, capsys, monkeypatch):
     out, cache = tmp_path / "report", tmp_path / "cache"
     nmpc = ["--nmpc-horizon", "25", "--cache", str(cache), "--workers", "1"]  # a short horizon: 1.2 s
-    assert validate.main(["--mca", "drl,cw,nmpc,zero", "--data", str(short_drive), "--out", str(out)] + nmpc) == 0
+    assert validate.main(["--mca", "drl,cw,cw_felt,nmpc,zero", "--data", str(short_drive), "--out", str(out)] + nmpc) == 0
     report = json.loads((out / "report.json").read_text())
-    assert report["mcas"] == ["drl", "cw", "nmpc", "zero"] and [r["drive"] for r in report["rows"]] == ["short.csv"]
+    assert report["mcas"] == ["drl", "cw", "cw_felt", "nmpc", "zero"] and [r["drive"] for r in report["rows"]] == ["short.csv"]
     from jaxmca.reference.cuelog import resample
 
     ref = ReferencePreprocessing().apply(resample(read_csv(short_drive))).cues
@@ -62,19 +45,22 @@ def test_validate_compares_all_mcas_on_a_user_drive(short_drive, tmp_path, capsy
     assert zero["J"] == pytest.approx(float(metrics.objective(ref, zero_motion(ref))))  # independent of the MCA code
     assert zero["amplitude"] == pytest.approx([0.0] * 6, abs=1e-9)
     assert zero["envelope_margin_min"] == pytest.approx(1.0)  # held at neutral
-    for name in ("drl", "cw", "nmpc"):
+    assert zero["perceived_error"] == pytest.approx(1.0, abs=1e-9) and zero["false_cues"] == pytest.approx([0.0] * 6, abs=1e-9)
+    assert zero["tilt_max_deg"] == pytest.approx(0.0, abs=1e-6) and zero["head_excursion_max_m"] == pytest.approx(0.0, abs=1e-9)
+    for name in ("drl", "cw", "cw_felt", "nmpc"):
         row = report["rows"][0]["mca"][name]
-        assert np.isfinite(row["J"]) and np.isfinite(row["J_perceived"]) and len(row["pcc"]) == 6
+        assert np.isfinite(row["J"]) and np.isfinite(row["perceived_error"]) and len(row["pcc"]) == 6 and len(row["false_cues"]) == 6
         assert report["timing_ms"][name]["steps"] == len(ref)
         assert row["envelope_exits"] == 0 and 0.0 < row["envelope_margin_min"] <= 1.0
-    assert set(report["summary"]["wilcoxon"]) == {"cw", "nmpc", "zero"}
+    assert set(report["summary"]["wilcoxon"]) == set(report["summary"]["wilcoxon_perceived"]) == {"cw", "cw_felt", "nmpc", "zero"}
     solves = report["rows"][0]["mca"]["nmpc"]["solves"]
     assert solves["solves"] == -(-len(ref) // 4) and solves["failed"] == 0 and solves["fallback_brake"] == 0
     assert report["rows"][0]["mca"]["nmpc"]["J"] < zero["J"]
     text = (out / "report.md").read_text()
-    assert "| short.csv |" in text and "Wilcoxon" in text and "CW (tuned)" in text and "NMPC solves" in text
+    assert "| short.csv |" in text and "Wilcoxon" in text and "CW (perception-tuned)" in text and "Perception score per drive" in text and "NMPC solves" in text
     for kind in ("cues", "head", "joints"):
         assert (out / f"short_{kind}.png").stat().st_size > 10_000
+    assert (out / "felt_f_xy.png").stat().st_size > 10_000
     assert "# Validation report" in capsys.readouterr().out
     # A rerun takes the NMPC from the cache: nothing is solved again, the figures are the same.
     monkeypatch.setattr(nmpc_runs, "_run", lambda job: pytest.fail("the NMPC solved again despite the cache"))

@@ -1,0 +1,75 @@
+"""What the driver perceives: a vestibular model applied to specific force and angular velocity (array
+code for numpy and jax.numpy), and the perception thresholds in its output units.
+
+Telban and Cardullo's models as used in MATMPC's driving-simulator example (``examples/DiM.m``):
+semicircular canals ``5.73 * 80 s^2 / ((5.73 s + 1)(80 s + 1))`` on each angular-velocity axis (rad/s in,
+perceived rad/s out: unit gain between about 0.2 and 80 rad/s, none for a sustained rotation), otoliths
+``0.4 (10 s + 1) / ((5 s + 1)(0.016 s + 1))`` on each specific-force axis (m/s^2 in; DC gain 0.4, 0.8
+between 0.2 and 60 rad/s: the onset of a step is perceived twice as strongly as its sustained part).
+Chosen because it is linear and second order per axis (12 states in all, cheap in a ``lax.scan`` and as
+NMPC states), it is the model of a published driving-simulator NMPC, and its canal time constant (5.73 s)
+is the MPI observer model's (5.7 s). Discretised by the Tustin transform at the MCA's 12 ms, run from
+rest: each filter starts in the steady state of its first input sample (the driver has been sitting in
+that state), so a constant input is perceived as constant from the first sample, at any sampling.
+
+Thresholds: Benson et al. (1986, 1989) as collected in ``shared/reference/baselines_notes.md``: linear
+x 0.063, y 0.057, z 0.154 m/s^2 (3 s stimuli), angular roll 2.04, pitch 2.07, yaw 1.5 deg/s (3.3 s
+stimuli). ``perceived_thresholds`` maps each into the model's output units: the peak perceived response
+to a step at the threshold (0.8 x for the otoliths, 1 x for the canals), so a stimulus at the threshold
+just reaches it at its onset.
+"""
+
+from __future__ import annotations
+
+import functools
+import math
+
+import numpy as np
+
+from jaxmca.arrays import scan
+from jaxmca.constants import DT_S
+from jaxmca.filters import discrete_filter, filter_step
+
+CANAL_NUM = (0.0, 0.0, 5.73 * 80.0)
+CANAL_DEN = (1.0, 5.73 + 80.0, 5.73 * 80.0)
+OTOLITH_NUM = (0.4, 0.4 * 10.0, 0.0)
+OTOLITH_DEN = (1.0, 5.0 + 0.016, 5.0 * 0.016)
+
+THRESHOLDS = (0.063, 0.057, 0.154, math.radians(2.04), math.radians(2.07), math.radians(1.5))
+"""Benson's absolute thresholds of the physical cues: f_x, f_y, f_z in m/s^2, then omega_x (roll),
+omega_y (pitch), omega_z (yaw) in rad/s."""
+
+
+@functools.cache
+def _coefficients(dt_s: float):
+    num = np.array([OTOLITH_NUM] * 3 + [CANAL_NUM] * 3)
+    den = np.array([OTOLITH_DEN] * 3 + [CANAL_DEN] * 3)
+    b, a = discrete_filter(num, den, dt_s)
+    return b, a, b.sum(axis=-1) / a.sum(axis=-1)
+
+
+def perceived(cues, dt_s: float = DT_S, xp=np):
+    """Perceived cues (..., T, 6) of physical cues (..., T, 6): otoliths on f (m/s^2), canals on omega
+    (rad/s), each filter from the steady state of its first sample."""
+    b, a, dc = _coefficients(float(dt_s))
+    cues = xp.asarray(cues)
+    x0 = cues[..., 0, :]
+    # the state that holds a constant input x0 at the output dc * x0 (transposed direct form II)
+    hold = (b[:, 1:] - a[:, 1:] * dc[:, None])[:, ::-1].cumsum(axis=1)[:, ::-1]
+    state = hold * x0[..., None]
+
+    def step(state, x):
+        y, state = filter_step(b, a, state, x, xp)
+        return state, y
+
+    _, out = scan(step, state, xp.moveaxis(cues, -2, 0), xp)
+    return xp.moveaxis(out, 0, -2)
+
+
+@functools.cache
+def perceived_thresholds(dt_s: float = DT_S) -> np.ndarray:
+    """The thresholds (6,) in perceived units: the peak of the model's response to a step at each
+    threshold (f in m/s^2, omega in rad/s)."""
+    steps = np.zeros((int(round(10.0 / dt_s)), 6))
+    steps[1:] = THRESHOLDS
+    return np.abs(perceived(steps, dt_s)).max(axis=0)
