@@ -82,7 +82,7 @@ def main(argv=None) -> int:
             os.makedirs(args.save, exist_ok=True)
             with open(os.path.join(args.save, f"{family}_x{scale:g}.json"), "w") as f:
                 json.dump({"params": params.to_dict(), "bounds": bounds, "provenance": {"scaled_from": path, "gains": family, "scale": scale}}, f, indent=1)
-        j, exited, _, rmse, pcc = scores(params)
+        j, exited, rmse, pcc = (scores(params)[k] for k in ("J", "exits", "rmse", "pcc"))
         terms = np.asarray(metrics.RMSE_WEIGHTS) * rmse - pcc
         rows.append({"family": family, "scale": scale, "J": float(j.mean()),
                      "rmse_f_xy_ratio": float(rmse[:, :2].mean() / rmse0[:, :2].mean()),

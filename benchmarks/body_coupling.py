@@ -66,7 +66,7 @@ def main(argv=None) -> int:
             for drives in sets["foreign"]:
                 flipped = np.array(drives, copy=True)
                 flipped[..., channels] *= -1.0
-                j += list(np.asarray(warm_start.teacher_scores(env, jnp.asarray(flipped))(teacher)[0]))
+                j += list(np.asarray(warm_start.teacher_scores(env, jnp.asarray(flipped))(teacher)["J"]))
             row.append(f"{np.mean(j):.3f}")
         print(f"| {path or warm_start.TEACHER} | " + " | ".join(row) + " |")
     return 0

@@ -9,7 +9,8 @@ sessions; a folder some other recipe started is refused), then ``python -m jaxmc
 supervisor OFF on the 15 validation drives, the comma2k19 minute and the 45 robustness-bank drives.
 
 Per seed (``OUT/quality.json``, ``OUT/quality.md``, rewritten after every seed): validation mean J
-(zero motion's beside it), drives better than zero motion, the worst J / zero-motion ratio over all
+(zero motion's beside it), validation and bank mean perception score (``metrics.perception``; zero
+motion 1) and the largest false cue, drives better than zero motion, the worst J / zero-motion ratio over all
 61 drives, drives on which the cockpit left its envelope, the validation drives on which it is better than
 the tuned washout of ``reports/validation/report.json``, and the training time to the chosen checkpoint
 and in all.
@@ -41,9 +42,13 @@ def seed_figures(run_dir: str) -> dict:
         rows = json.load(f)
     validation = [r for r in rows if r["drive"] in {name + ".csv" for name in VALIDATION_NAMES}]
     ratios = [r["J"] / r["J_zero_motion"] for r in rows]
+    bank = [r for r in rows if r["drive"].startswith("bank/")]
     return {
         "validation_mean_J": float(np.mean([r["J"] for r in validation])),
         "validation_mean_J_zero_motion": float(np.mean([r["J_zero_motion"] for r in validation])),
+        "validation_mean_perceived_error": float(np.mean([r["perceived_error"] for r in validation])),
+        "bank_mean_perceived_error": float(np.mean([r["perceived_error"] for r in bank])) if bank else None,
+        "largest_false_cue": float(max(max(r["false_cues"]) for r in rows)),
         "drives": len(rows),
         "better_than_zero_motion": int(sum(r["J"] < r["J_zero_motion"] for r in rows)),
         "worst_ratio_to_zero_motion": float(max(ratios)),
@@ -114,11 +119,15 @@ def check_same_recipe(run_dir: str, train_args: list[str]) -> None:
 
 
 def table(figures: dict) -> str:
-    lines = ["| seed | validation mean J (zero motion) | better than zero motion | worst J / zero motion (drive) | drives leaving the envelope | "
-             "better than the tuned washout (of 15) | best step | s to best / total |", "|---|---|---|---|---|---|---|---|"]
+    lines = ["| seed | validation mean J (zero motion) | perception score validation / bank (zero motion 1) | largest false cue | "
+             "better than zero motion | worst J / zero motion (drive) | drives leaving the envelope | "
+             "better than the tuned washout (of 15) | best step | s to best / total |", "|---|---|---|---|---|---|---|---|---|---|"]
     for seed, f in figures.items():
         to_best = "?" if f["seconds_to_best"] is None else f"{f['seconds_to_best']:.0f}"
-        lines.append(f"| {seed} | {f['validation_mean_J']:.3f} ({f['validation_mean_J_zero_motion']:.3f}) | {f['better_than_zero_motion']} of {f['drives']} | "
+        bank = "?" if f.get("bank_mean_perceived_error") is None else f"{f['bank_mean_perceived_error']:.3f}"
+        lines.append(f"| {seed} | {f['validation_mean_J']:.3f} ({f['validation_mean_J_zero_motion']:.3f}) | "
+                     f"{f.get('validation_mean_perceived_error', float('nan')):.3f} / {bank} | {f.get('largest_false_cue', float('nan')):.2f} | "
+                     f"{f['better_than_zero_motion']} of {f['drives']} | "
                      f"{f['worst_ratio_to_zero_motion']:.2f} ({f['worst_drive']}) | {f['drives_leaving_envelope']} | "
                      f"{'?' if f.get('better_than_tuned_washout') is None else f['better_than_tuned_washout']} | {f['best_step']} | "
                      f"{to_best} / {f['seconds_total']:.0f} |")

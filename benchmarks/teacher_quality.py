@@ -91,7 +91,7 @@ def main(argv=None) -> int:
             j, j0, exited, limited, rmse, rmse0, pcc = [], [], [], [], [], [], []
             for refs in arrays:
                 scores = warm_start.teacher_scores(env, jnp.asarray(refs))
-                a, e, lim, err, corr = scores(teacher)
+                a, e, lim, err, corr = (scores(teacher)[k] for k in ("J", "exits", "limited", "rmse", "pcc"))
                 j, exited, limited, rmse, pcc = j + list(a), exited + list(e), limited + list(lim), rmse + list(err), pcc + list(corr)
                 j0 += [float(metrics.objective(r, zero_motion(r))) for r in np.asarray(refs)]
                 rmse0 += [metrics.objective_terms(r, zero_motion(r))[0] for r in np.asarray(refs)]

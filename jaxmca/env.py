@@ -245,11 +245,20 @@ def rollout_drives(env: MotionCueingEnv, policy, references):
     return tuple(jnp.swapaxes(x, 0, 1) for x in outputs)
 
 
-def objective_per_drive(env: MotionCueingEnv, policy, references):
-    """A deterministic policy on each of the drives (N, T, 6), all at once: J (N,), the returns (N,), and
-    whether the cockpit left its envelope on the drive (N,)."""
+def drive_scores(env: MotionCueingEnv, policy, references) -> dict:
+    """A deterministic policy on each of the drives (N, T, 6), all at once: ``J`` (N,), ``returns`` (N,),
+    ``exits`` (N,) (the cockpit left its envelope on the drive) and ``perceived_error`` (N,)
+    (``metrics.perception``)."""
     from jaxmca import metrics
 
     references = jnp.asarray(references)
     felt, _, reward, outside = rollout_drives(env, policy, references)
-    return metrics.objective(references, felt, jnp), jnp.sum(reward, axis=1), jnp.any(outside, axis=1)
+    return {"J": metrics.objective(references, felt, jnp), "returns": jnp.sum(reward, axis=1), "exits": jnp.any(outside, axis=1),
+            "perceived_error": metrics.perceived_error(references, felt, env.platform_config.dt_s, jnp)}
+
+
+def objective_per_drive(env: MotionCueingEnv, policy, references):
+    """A deterministic policy on each of the drives (N, T, 6), all at once: J (N,), the returns (N,), and
+    whether the cockpit left its envelope on the drive (N,)."""
+    scores = drive_scores(env, policy, references)
+    return scores["J"], scores["returns"], scores["exits"]

@@ -73,11 +73,14 @@ def margin(envelope: CockpitEnvelope, head_origin_m, head_rot0, head_pos_m, head
 
 def run_check(robot, q_rad, felt, cockpit: CockpitEnvelope = CockpitEnvelope()) -> dict:
     """Over a run of joint positions (T, 6) and felt cues (T, 6) (NumPy): the steps outside the cockpit
-    envelope and the smallest relative ``margin``."""
+    envelope, the smallest relative ``margin``, the largest cockpit tilt (roll or pitch from neutral, deg)
+    and the largest head excursion from its neutral position (m, Euclidean)."""
     from jaxmca import kinematics
 
     pos, rot = kinematics.head_pose(robot, q_rad)
     pos0, rot0 = kinematics.head_pose(robot, robot.q_neutral_rad)
     m = margin(cockpit, pos0, rot0, pos, rot, felt[:, :3])
-    return {"envelope_exits": int(np.sum(m < 0.0)), "envelope_margin_min": float(m.min())}
+    tilt = np.abs(euler_zyx(matmul(np.swapaxes(rot0, -1, -2), rot, np), np)[:, :2]).max()
+    return {"envelope_exits": int(np.sum(m < 0.0)), "envelope_margin_min": float(m.min()), "tilt_max_deg": float(np.degrees(tilt)),
+            "head_excursion_max_m": float(np.linalg.norm(pos - pos0, axis=-1).max())}
 

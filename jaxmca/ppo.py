@@ -15,6 +15,8 @@ from jaxmca import mlp
 
 PRESETS: dict[str, dict] = {}
 WARM_START_TEACHERS = ("feedback_washout",)
+SELECTIONS = ("J", "perceived")
+"""What ``PPOConfig.selection`` may rank checkpoints by."""
 """What ``PPOConfig.warm_start`` may name: the tuned feedback washout (``baselines/feedback_washout_tuned.json``)."""
 
 
@@ -109,6 +111,10 @@ class PPOConfig:
     bank_every: int = 1
     """Model selection scores every ``bank_every``-th drive of the robustness bank (``datasets.SPLITS["bank"]``)
     besides the test drive (0: the test drive alone)."""
+    selection: str = "J"
+    """What model selection ranks checkpoints by after the envelope exits (``training.selection_key``), as
+    the mean over the test drive and the bank: ``J`` (the paper's objective) or ``perceived`` (the
+    perception score, ``metrics.perception``). The sweep optimises the same figure."""
     imitation_coef: float = 0.0
     """Weight of the imitation term added to PPO's loss (0: none): the squared distance of the policy's
     mean action from the ``warm_start`` teacher's action at the states PPO visits, per action entry in
@@ -130,6 +136,8 @@ class PPOConfig:
         if self.min_window_steps is not None and (isinstance(self.min_window_steps, bool) or not isinstance(self.min_window_steps, int)
                                                   or not 1 <= self.min_window_steps <= self.window_steps):
             raise ValueError(f"PPO config 'min_window_steps': must be null or an int in 1..window_steps ({self.window_steps}), got {self.min_window_steps!r}")
+        if self.selection not in SELECTIONS:
+            raise ValueError(f"PPO config 'selection': {self.selection!r} is neither of {', '.join(SELECTIONS)}")
         if self.warm_start is not None and self.warm_start not in WARM_START_TEACHERS:
             raise ValueError(f"PPO config 'warm_start': {self.warm_start!r} is neither null nor one of {WARM_START_TEACHERS}")
         for name in ("float64_platform", "residual", "warm_start_standardise_actions", "warm_start_mirrored", "mirror_symmetric"):

@@ -7,9 +7,10 @@
 The TOML config holds the search space (log-uniform ranges), the per-trial preset and budget, the
 training seeds, the sampler seed and the pruner; the command line overrides trials, workers, study,
 storage, preset, steps. Each trial trains an agent with its weights once per training seed
-(``jaxmca.training.run``, the same code path as training), reports the selection J (the test drive and
-the robustness bank, ``training.selection_key``) at every evaluation (so the pruner can stop bad trials
-early) and returns the mean over the seeds of the best checkpoint's selection J. A
+(``jaxmca.training.run``, the same code path as training), reports the selection figure (the test drive
+and the robustness bank, ``training.selection_key``: J, or the perception score with ``selection =
+"perceived"`` in the config's ``[training]`` table) at every evaluation (so the pruner can stop bad
+trials early) and returns the mean over the seeds of the best checkpoint's selection figure. A
 diverging trial (non-finite parameters) is recorded as failed with the reason; the study goes on.
 
 Storage: an SQLite file in the sweep folder by default, any Optuna RDB URL (``--storage``: PostgreSQL,
@@ -205,10 +206,10 @@ def objective(trial, config: SweepConfig, out_dir: str) -> float:
     except ValueError as e:  # a sampled PPO config that is invalid
         fail(e)
 
-    def report(run_index, step, selection_j):
-        trial.report(selection_j, run_index * ppo_config.num_timesteps + step)  # the seeds' runs, one after another
+    def report(run_index, step, selection):
+        trial.report(selection, run_index * ppo_config.num_timesteps + step)  # the seeds' runs, one after another
         if trial.should_prune():
-            raise optuna.TrialPruned(f"selection J {selection_j:.3f} at step {step} of training seed {config.training_seeds[run_index]}")
+            raise optuna.TrialPruned(f"selection {ppo_config.selection} {selection:.3f} at step {step} of training seed {config.training_seeds[run_index]}")
 
     trial_dir = os.path.join(out_dir, "trials", f"{trial.number:04d}")
     trial.set_user_attr("run_dir", trial_dir)
@@ -219,8 +220,8 @@ def objective(trial, config: SweepConfig, out_dir: str) -> float:
                                 on_evaluation=functools.partial(report, run_index))
         except FloatingPointError as e:  # diverged
             fail(e)
-        best_js.append(float(summary["selection_J"]))
-        trial.set_user_attr("selection_J_per_seed", best_js)
+        best_js.append(float(summary.get("selection", summary["selection_J"])))
+        trial.set_user_attr("selection_per_seed", best_js)
     return float(np.mean(best_js))
 
 
@@ -276,21 +277,24 @@ def write_results(config: SweepConfig, out_dir: str) -> dict:
     import optuna
     from optuna.visualization import matplotlib as ovm
 
+    from jaxmca.ppo import preset
+
     study = open_study(config, out_dir)
     best = study.best_trial
-    result = {"trial": best.number, "selection_J": best.value, "params": best.params,
+    selection = preset(config.preset, **config.training).selection
+    result = {"trial": best.number, "selection": selection, "selection_value": best.value, "params": best.params,
               "reward_weights": dataclasses.asdict(reward_weights(best.params))}
     write_json(os.path.join(out_dir, "best_reward_weights.json"), result)
     names = list(config.search_space)
-    lines = ["| trial | state | selection J | " + " | ".join(names) + " | note |", "|---" * (len(names) + 4) + "|"]
+    lines = [f"| trial | state | selection ({selection}) | " + " | ".join(names) + " | note |", "|---" * (len(names) + 4) + "|"]
     for t in study.trials:
         value = "" if t.value is None or not math.isfinite(t.value) else f"{t.value:.3f}"
         params = " | ".join(f"{t.params[n]:.3g}" if n in t.params else "" for n in names)
-        per_seed = t.user_attrs.get("selection_J_per_seed", [])
+        per_seed = t.user_attrs.get("selection_per_seed", [])
         note = t.user_attrs.get("fail_reason", "") or (f"per seed: {', '.join(f'{j:.3f}' for j in per_seed)}" if len(per_seed) > 1 else "")
         lines.append(f"| {t.number} | {t.state.name} | {value} | {params} | {note} |")
     write_text(os.path.join(out_dir, "trials.md"), "\n".join(lines) + "\n")
-    write_best_validation(best, os.path.join(out_dir, "best_validation.md"))
+    write_best_validation(best, os.path.join(out_dir, "best_validation.md"), selection)
     completed = [t for t in study.trials if t.state == optuna.trial.TrialState.COMPLETE]
     plots = {"optimization_history": ovm.plot_optimization_history, "slice": ovm.plot_slice}
     if len(completed) >= 2:
@@ -304,7 +308,7 @@ def write_results(config: SweepConfig, out_dir: str) -> dict:
     return result
 
 
-def write_best_validation(best, path: str) -> None:
+def write_best_validation(best, path: str, selection: str = "J") -> None:
     """The best trial's policies (one per training seed) on the validation drives and the real one,
     against zero motion: the sweep scores the test drive only, and a checkpoint picked by it can fail
     elsewhere."""
@@ -315,7 +319,7 @@ def write_best_validation(best, path: str) -> None:
     if not policies:
         return
     logs = evaluate.drives(None)
-    sections = [f"# Trial {best.number} (mean best selection J {best.value:.3f}) on the validation drives\n"]
+    sections = [f"# Trial {best.number} (mean best selection {selection} {best.value:.3f}) on the validation drives\n"]
     for policy in policies:
         rows = evaluate.evaluate(NumpyMCA.load(policy), logs)
         better = sum(r["J"] < r["J_zero_motion"] for r in rows)

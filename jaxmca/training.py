@@ -58,9 +58,10 @@ def parameters_finite(params) -> bool:
 
 def selection_key(scores: dict) -> tuple:
     """How checkpoints are ranked (lower is better): first the number of whole drives (test and bank)
-    on which the cockpit left its envelope, then ``selection_J``, the mean of the test drive's J and the
-    bank's mean J. A record without them (a run from before the bank) ranks by its test J alone."""
-    return scores.get("envelope_exits", 0), scores.get("selection_J", scores["test_J"])
+    on which the cockpit left its envelope, then ``selection``, the figure ``PPOConfig.selection`` names
+    as the mean of the test drive's and the bank's mean (``selection_J`` or ``selection_perceived_error``).
+    A record from before ``selection`` ranks by ``selection_J``, one from before the bank by its test J."""
+    return scores.get("envelope_exits", 0), scores.get("selection", scores.get("selection_J", scores["test_J"]))
 
 
 def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, data_dir: str | None = None,
@@ -72,7 +73,7 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
     ``robot``, ``platform_config``, ``preprocessing``: the platform and the reference pre-processing
     (defaults: ``kr500()``, ``PlatformConfig()``, ``ReferencePreprocessing()``), recorded in the run's
     config so that export rebuilds the same MCA. With ``resume`` everything comes from the run's config.
-    ``on_evaluation(step, selection_J)`` is called after every evaluation (the sweep reports to Optuna there;
+    ``on_evaluation(step, selection)`` is called after every evaluation (the sweep reports to Optuna there;
     an exception it raises, such as ``optuna.TrialPruned``, ends the run). ``provenance`` (the command, the
     preset) goes into the run's provenance.json with the git revision, the date and the machine.
     """
@@ -82,7 +83,7 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
     from tqdm import tqdm
 
     from jaxmca import export
-    from jaxmca.env import MotionCueingEnv, objective_per_drive
+    from jaxmca.env import MotionCueingEnv, drive_scores, objective_per_drive
 
     run_dir = os.path.abspath(run_dir)  # orbax wants absolute paths
     os.makedirs(run_dir, exist_ok=True)
@@ -117,7 +118,7 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
     earlier_s = max((r["wall_s"] for r in run_folder.read_records(run_dir, run_folder.METRICS) if r["step"] <= done_steps), default=0.0)
     clock = {"start": time.perf_counter() - (earlier_s if restore is not None else 0.0), "last_step": done_steps, "last_time": time.perf_counter()}
     bank_refs = datasets.bank_array(run_config.data_dir, seed, run_config.preprocessing, config.bank_every) if config.bank_every else None
-    nothing_yet = {"step": None, "test_J": float("inf"), "selection_J": float("inf"), "envelope_exits": float("inf")}  # ranks last
+    nothing_yet = {"step": None, "test_J": float("inf"), "selection_J": float("inf"), "selection": float("inf"), "envelope_exits": float("inf")}  # ranks last
     best = (run_folder.read_best(run_dir) if resume else None) or nothing_yet
     ckpt_config = brax_checkpoint.network_config(env.observation_size, env.action_size, True, ppo.network_factory(config, env.robot))
     compiled = {}
@@ -128,22 +129,25 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
 
             def scores(p, refs):
                 policy = make_policy(p, deterministic=True)
-                return objective_per_drive(policy_env, lambda obs: policy(obs, jax.random.PRNGKey(0))[0], refs)
+                return drive_scores(policy_env, lambda obs: policy(obs, jax.random.PRNGKey(0))[0], refs)
 
             compiled["scores"] = jax.jit(scores)
             if bank_refs is not None:
                 zero = lambda obs: jnp.zeros(obs.shape[:-1] + (env.action_size,))  # noqa: E731
                 compiled["bank_zero_J"] = np.asarray(jax.jit(lambda r: objective_per_drive(env, zero, r)[0])(jnp.asarray(bank_refs)))
-        test_j, test_return, test_exit = (np.asarray(x) for x in compiled["scores"](params, jnp.asarray(test_refs)))
-        record = {"test_J": float(test_j.mean()), "test_reward": float(test_return.mean())}
-        exits, selection = int(test_exit.sum()), [record["test_J"]]
+        test = {k: np.asarray(v) for k, v in compiled["scores"](params, jnp.asarray(test_refs)).items()}
+        record = {"test_J": float(test["J"].mean()), "test_reward": float(test["returns"].mean()), "test_perceived_error": float(test["perceived_error"].mean())}
+        exits, selection_j, selection_felt = int(test["exits"].sum()), [record["test_J"]], [record["test_perceived_error"]]
         if bank_refs is not None:
-            bank_j, _, bank_exit = (np.asarray(x) for x in compiled["scores"](params, jnp.asarray(bank_refs)))
-            record |= {"bank_J": float(bank_j.mean()), "bank_worst_ratio": float(np.max(bank_j / compiled["bank_zero_J"])),
-                       "bank_beats_zero": int(np.sum(bank_j < compiled["bank_zero_J"])), "bank_drives": len(bank_j)}
-            exits += int(bank_exit.sum())
-            selection.append(record["bank_J"])
-        return record | {"selection_J": float(np.mean(selection)), "envelope_exits": exits}
+            bank = {k: np.asarray(v) for k, v in compiled["scores"](params, jnp.asarray(bank_refs)).items()}
+            record |= {"bank_J": float(bank["J"].mean()), "bank_worst_ratio": float(np.max(bank["J"] / compiled["bank_zero_J"])),
+                       "bank_beats_zero": int(np.sum(bank["J"] < compiled["bank_zero_J"])), "bank_drives": len(bank["J"]),
+                       "bank_perceived_error": float(bank["perceived_error"].mean())}
+            exits += int(bank["exits"].sum())
+            selection_j.append(record["bank_J"])
+            selection_felt.append(record["bank_perceived_error"])
+        record |= {"selection_J": float(np.mean(selection_j)), "selection_perceived_error": float(np.mean(selection_felt))}
+        return record | {"selection": record["selection_J" if config.selection == "J" else "selection_perceived_error"], "envelope_exits": exits}
 
     def policy_params_fn(step, make_policy, params):
         global_step = done_steps + int(step)
@@ -163,10 +167,10 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
             best.update({"step": global_step} | scores | {"wall_s": record["wall_s"]})
             run_folder.write_best(run_dir, best)
         bar.update(global_step - bar.n)
-        bar.set_postfix(sps=f"{sps:,.0f}", test_J=f"{scores['test_J']:.3f}", selection_J=f"{scores['selection_J']:.3f}",
+        bar.set_postfix(sps=f"{sps:,.0f}", test_J=f"{scores['test_J']:.3f}", selection=f"{scores['selection']:.3f}",
                         exits=scores["envelope_exits"], best=f"{selection_key(best)[1]:.3f}")
         if on_evaluation is not None:
-            on_evaluation(global_step, scores["selection_J"])
+            on_evaluation(global_step, scores["selection"])
 
     def progress_fn(step, training_metrics):
         """Brax's training metrics (episode returns and reward terms; PPO's losses, KL, learning rate), one line per evaluation."""

@@ -99,6 +99,17 @@ class TeacherTuning:
     washout must move the driver: PCC is blind to scale, and J alone tunes towards faint motion)..."""
     rmse_penalty: float = 0.0
     """... or this is added per unit of the excess (J units; 0 leaves the bound out)."""
+    objective: str = "J"
+    """What is minimised over the drives, besides the penalties: ``J`` (the mean J) or ``perceived`` (the
+    mean perception score, ``metrics.perception``, plus ``false_cue_penalty``)."""
+    false_cue_penalty: float = 1.0
+    """``perceived``: added per threshold unit (RMS) of false cue above 1, summed over the channels, mean
+    over the drives."""
+
+
+TEACHER_OBJECTIVES = ("J", "perceived")
+TEACHER_FELT = os.path.join(os.path.dirname(os.path.abspath(__file__)), "baselines", "feedback_washout_felt.json")
+"""The feedback washout tuned on the perception score (``python -m jaxmca.warm_start --objective perceived``)."""
 
 
 def stressed(references, scale: float):
@@ -222,20 +233,24 @@ def env_demonstrations(env, params: FeedbackWashoutParams, n_envs: int, steps: i
 
 
 def teacher_scores(env, references):
-    """``scores(params) -> (J (N,), left the envelope (N,) bool, fraction of steps limited (N,), RMSE (N, 6)
-    and PCC (N, 6) per channel in J's units)`` of the teacher on drives (N, T, 6), compiled once."""
+    """``scores(params) -> dict`` of the teacher on drives (N, T, 6), NumPy arrays, compiled once: ``J``
+    (N,), ``exits`` (N,) bool (left the envelope), ``limited`` (N,) (fraction of steps the joint limiter
+    acts), ``rmse`` and ``pcc`` (N, 6) per channel in J's units, ``perceived_error`` (N,) and
+    ``false_cues`` (N, 6) (``metrics.perception``)."""
     jb.register_dataclasses(FeedbackWashoutParams)
     references = jnp.asarray(references)
 
     @jax.jit
     def per_drive(params, refs):  # the drives as an argument: as a constant, XLA would fold them for minutes
         _, _, _, felt, exited, limited = jax.vmap(lambda r: _rollout(env, params, r, jnp.zeros_like(r)))(refs)
-        return (metrics.objective(refs, felt, jnp), jnp.any(exited, axis=1), jnp.mean(limited, axis=1),
-                *metrics.objective_terms(refs, felt, jnp))
+        rmse, pcc = metrics.objective_terms(refs, felt, jnp)
+        p = metrics.perception(refs, felt, env.platform_config.dt_s, jnp)
+        return {"J": metrics.objective(refs, felt, jnp), "exits": jnp.any(exited, axis=1), "limited": jnp.mean(limited, axis=1),
+                "rmse": rmse, "pcc": pcc, "perceived_error": p["perceived_error"], "false_cues": p["false_cues"]}
 
     def scores(params):
         params = jax.tree_util.tree_map(lambda v: jnp.asarray(v, references.dtype), params)
-        return tuple(np.asarray(x) for x in per_drive(params, references))
+        return {k: np.asarray(v) for k, v in per_drive(params, references).items()}
 
     return scores
 
@@ -243,13 +258,15 @@ def teacher_scores(env, references):
 def teacher_objective(env, references):
     """``J(params)`` per drive (N,) of the teacher on drives (N, T, 6), compiled once."""
     scores = teacher_scores(env, references)
-    return lambda params: scores(params)[0]
+    return lambda params: scores(params)["J"]
 
 
 def tuning_objective(env, references, tuning: TeacherTuning = TeacherTuning()):
     """``objective(params) -> (value, figures)``: ``tuning``'s objective on drives (N, T, 6), and per set
-    of drives (the drives, and their stressed copies) the mean J, the exits, the limited fraction and the
-    mean f_x, f_y RMSE as a fraction of zero motion's."""
+    of drives (the drives, and their stressed copies) the mean J, the mean perception score, the exits,
+    the limited fraction, the mean f_x, f_y RMSE as a fraction of zero motion's and the largest false cue."""
+    if tuning.objective not in TEACHER_OBJECTIVES:
+        raise ValueError(f"teacher objective {tuning.objective!r}: expected one of {', '.join(TEACHER_OBJECTIVES)}")
     drives = {"drives": np.asarray(references)}
     if tuning.stress_scale != 1.0:
         drives["stressed"] = stressed(references, tuning.stress_scale)
@@ -259,12 +276,19 @@ def tuning_objective(env, references, tuning: TeacherTuning = TeacherTuning()):
     def objective(params):
         figures, value = {}, 0.0
         for name, scores in sets.items():
-            j, exited, limited, rmse, _ = scores(params)
-            figures[name] = {"J": float(np.mean(j)), "exits": int(np.sum(exited)), "limited_fraction": float(np.mean(limited)),
-                             "rmse_f_xy_ratio": float(np.mean(rmse[:, :2])) / zero_rmse_f_xy[name]}
-            value += tuning.exit_penalty * float(np.mean(exited)) + tuning.limited_penalty * float(np.mean(limited))
+            s = scores(params)
+            figures[name] = {"J": float(np.mean(s["J"])), "perceived_error": float(np.mean(s["perceived_error"])), "exits": int(np.sum(s["exits"])),
+                             "limited_fraction": float(np.mean(s["limited"])),
+                             "rmse_f_xy_ratio": float(np.mean(s["rmse"][:, :2])) / zero_rmse_f_xy[name], "false_cues_max": float(np.max(s["false_cues"]))}
+            value += tuning.exit_penalty * float(np.mean(s["exits"])) + tuning.limited_penalty * float(np.mean(s["limited"]))
+            if name == "drives":
+                false_excess = float(np.mean(np.maximum(s["false_cues"] - 1.0, 0.0).sum(axis=-1)))
         ratio = figures["drives"]["rmse_f_xy_ratio"]
-        value += figures["drives"]["J"] + tuning.rmse_penalty * max(0.0, ratio - tuning.rmse_ratio_max)
+        value += tuning.rmse_penalty * max(0.0, ratio - tuning.rmse_ratio_max)
+        if tuning.objective == "J":
+            value += figures["drives"]["J"]
+        else:
+            value += figures["drives"]["perceived_error"] + tuning.false_cue_penalty * false_excess
         return (value if np.isfinite(value) else 1e6), figures
 
     return objective
@@ -559,8 +583,9 @@ def main(argv=None) -> int:
     parser.add_argument("--method", default="powell", choices=TUNING_METHODS, help="see tune_teacher")
     parser.add_argument("--search-seed", type=int, default=0, help="the random search's seed")
     for field in dataclasses.fields(TeacherTuning):
-        parser.add_argument(f"--{field.name.replace('_', '-')}", type=float, default=field.default)
-    parser.add_argument("--out", default=TEACHER)
+        choices = {"choices": TEACHER_OBJECTIVES} if field.name == "objective" else {}
+        parser.add_argument(f"--{field.name.replace('_', '-')}", type=type(field.default), default=field.default, **choices)
+    parser.add_argument("--out", default=None, help="default: the shipped teacher of the objective (feedback_washout_tuned.json, or _felt.json)")
     args = parser.parse_args(argv)
     if not args.float32:
         jax.config.update("jax_enable_x64", True)  # before any array is made
@@ -574,7 +599,8 @@ def main(argv=None) -> int:
     start = time.perf_counter()
     params, before, after, evaluations, figures = tune_teacher(env, train, args.max_evals, start_params, tuning, method=args.method,
                                                                seed=args.search_seed)
-    j_test = teacher_objective(env, test)
+    test_scores = teacher_scores(env, test)
+    start_test, after_test = test_scores(start_params), test_scores(params)
     record = {
         "params": params.to_dict(), "bounds": {k: list(v) for k, v in TEACHER_BOUNDS.items()},
         "tuning": dataclasses.asdict(tuning),
@@ -587,9 +613,10 @@ def main(argv=None) -> int:
                        "evaluations": evaluations, "wall_s": round(time.perf_counter() - start, 1)},
         "objective": {"before": before, "after": after},
         "train": figures,
-        "J_test": {"start": float(np.mean(j_test(start_params))), "after": float(np.mean(j_test(params)))},
+        "J_test": {"start": float(np.mean(start_test["J"])), "after": float(np.mean(after_test["J"]))},
+        "perceived_error_test": {"start": float(np.mean(start_test["perceived_error"])), "after": float(np.mean(after_test["perceived_error"]))},
     }
-    write_json(args.out, record)
+    write_json(args.out or (TEACHER if tuning.objective == "J" else TEACHER_FELT), record)
     print(json.dumps(record, indent=1))
     return 0
 

@@ -12,7 +12,8 @@ from jaxmca import deploy, baselines, validation, reference, mlp, constants
 from jaxmca.deploy import cli, loop, mca, policy_file
 from jaxmca.reference import cuelog, datasets, plots, preprocessing
 from jaxmca.baselines import tune_washout, washout, zero_motion
-from jaxmca.validation import evaluate, validate, vestibular
+from jaxmca.validation import evaluate, validate
+from jaxmca import vestibular
 from jaxmca import envelope, filters, records
 from jaxmca.robot import kr500
 robot, config = kr500(), platform.PlatformConfig()

@@ -196,7 +196,7 @@ def test_smoke_sweep_with_two_workers_on_postgresql(tmp_path, postgres_url):
     assert [t.state for t in trials] == [optuna.trial.TrialState.COMPLETE] * 4
     assert len({tuple(sorted(t.params.items())) for t in trials}) == 4
     best = json.loads((tmp_path / "pg" / "best_reward_weights.json").read_text())
-    assert best["selection_J"] == min(t.value for t in trials)
+    assert best["selection"] == "J" and best["selection_value"] == min(t.value for t in trials)
 
 
 def test_a_diverging_trial_is_recorded_as_failed_and_the_study_goes_on(tmp_path, monkeypatch):

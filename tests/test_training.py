@@ -83,6 +83,8 @@ def test_smoke_training_writes_run_folder_and_policy(smoke_run):
     assert [r["step"] for r in records] == sorted({r["step"] for r in records}) and len(records) >= 3
     assert all(np.isfinite(r["test_J"]) and np.isfinite(r["bank_J"]) for r in records)
     assert all(r["bank_drives"] == 3 and r["selection_J"] == pytest.approx((r["test_J"] + r["bank_J"]) / 2) for r in records)
+    assert all(r["selection_perceived_error"] == pytest.approx((r["test_perceived_error"] + r["bank_perceived_error"]) / 2) for r in records)
+    assert all(r["selection"] == r["selection_J"] and 0.0 <= r["test_perceived_error"] for r in records)  # the default: select on J
     assert (summary["envelope_exits"], summary["selection_J"]) == min((r["envelope_exits"], r["selection_J"]) for r in records)
     mca = NumpyMCA.load(smoke_run / "policy.npz")
     assert mca.metadata["step"] == summary["step"]
@@ -422,6 +424,17 @@ def test_checkpoints_rank_by_envelope_exits_then_selection_j():
     safe_better = {"test_J": 2.5, "selection_J": 2.0, "envelope_exits": 0}
     assert sorted([unsafe_better, safe_worse, safe_better], key=selection_key) == [safe_better, safe_worse, unsafe_better]
     assert selection_key({"step": 5, "test_J": 4.0}) == (0, 4.0)  # a best.json from before the bank
+    felt_better = {"test_J": 3.0, "selection_J": 3.0, "selection_perceived_error": 0.4, "selection": 0.4, "envelope_exits": 0}
+    felt_worse = {"test_J": 2.0, "selection_J": 2.0, "selection_perceived_error": 0.9, "selection": 0.9, "envelope_exits": 0}
+    assert sorted([felt_worse, felt_better], key=selection_key) == [felt_better, felt_worse]  # PPOConfig.selection 'perceived'
+
+
+def test_selection_is_j_or_the_perception_score():
+    from jaxmca.ppo import PPOConfig
+
+    assert PPOConfig().selection == "J" and PPOConfig(selection="perceived").selection == "perceived"
+    with pytest.raises(ValueError, match="'selection': 'felt'"):
+        PPOConfig(selection="felt")
 
 
 

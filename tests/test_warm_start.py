@@ -136,7 +136,8 @@ def test_teacher_scores_agree_with_the_env_rollout_and_the_penalties_count_exits
     (past the envelope's 30 deg) is penalised for it in ``tune_teacher``'s objective."""
     env = MotionCueingEnv(drives[:2], window_steps=100)
     teacher = warm_start.load_teacher()
-    j, exited, limited, _, _ = warm_start.teacher_scores(env, drives[:3, :1500])(teacher)
+    scores = warm_start.teacher_scores(env, drives[:3, :1500])(teacher)
+    j, exited, limited = scores["J"], scores["exits"], scores["limited"]
     policy = warm_start.teacher_from_observation(env, teacher)
     j_env, _, exited_env = objective_per_drive(env, policy, jnp.asarray(drives[:3, :1500]))
     np.testing.assert_allclose(j, j_env, atol=1e-4)
@@ -144,7 +145,7 @@ def test_teacher_scores_agree_with_the_env_rollout_and_the_penalties_count_exits
     assert np.all((limited >= 0) & (limited <= 1))
     tilting = teacher.replace(k_tilt_pitch=1.0, k_tilt_roll=1.0, tilt_max_rad=0.6, tilt_rate_max_rad_s=0.2, tilt_gain_1_s=10.0)
     steady = np.tile([6.0, 0.0, 9.81, 0.0, 0.0, 0.0], (1, 600, 1))  # a sustained 6 m/s^2: tilt coordination goes to 0.6 rad
-    _, exited, _, _, _ = warm_start.teacher_scores(env, steady)(tilting)
+    exited = warm_start.teacher_scores(env, steady)(tilting)["exits"]
     assert exited.all()
     value, figures = warm_start.tuning_objective(env, steady, warm_start.TeacherTuning(10.0, 2.0, 1.5))(tilting)
     assert figures["drives"]["exits"] == 1 and figures["stressed"]["exits"] == 1
@@ -165,6 +166,25 @@ def test_the_rmse_bound_penalises_a_teacher_that_does_not_move_the_driver(drives
     assert np.isclose(value, figures["drives"]["J"] + 3.0 * 0.5)
     value, figures = warm_start.tuning_objective(env, refs, bounded.__class__(0.0, 0.0, 1.0, rmse_ratio_max=1.0, rmse_penalty=3.0))(still)
     assert np.isclose(value, figures["drives"]["J"])
+
+
+def test_the_perceived_objective_is_the_perception_score_plus_the_false_cue_penalty(drives):
+    """Holding still scores 1 with no false cue; a teacher that pitches at 11 deg/s to render a steady
+    braking makes a false pitch cue, and the objective adds the penalty per threshold unit above 1."""
+    env = MotionCueingEnv(drives[:2], window_steps=100)
+    teacher = warm_start.load_teacher()
+    still = teacher.replace(k_f_x=0.0, k_f_y=0.0, k_f_z=0.0, k_tilt_pitch=0.0, k_tilt_roll=0.0, k_omega_roll=0.0, k_omega_pitch=0.0, k_omega_yaw=0.0)
+    felt = warm_start.TeacherTuning(0.0, 0.0, 1.0, objective="perceived", false_cue_penalty=3.0)
+    value, figures = warm_start.tuning_objective(env, drives[:2, :600], felt)(still)
+    assert figures["drives"]["perceived_error"] == pytest.approx(1.0, abs=1e-6) and value == pytest.approx(1.0, abs=1e-6)
+    tilting = teacher.replace(k_tilt_pitch=0.5, tilt_max_rad=0.4, tilt_rate_max_rad_s=0.2, tilt_gain_1_s=10.0)
+    braking = np.tile([-5.0, 0.0, 9.81, 0.0, 0.0, 0.0], (1, 600, 1))
+    false_cues = warm_start.teacher_scores(env, braking)(tilting)["false_cues"]
+    assert false_cues[0, 4] > 1.0  # the pitch rate the car does not have
+    value, figures = warm_start.tuning_objective(env, braking, felt)(tilting)
+    assert value == pytest.approx(figures["drives"]["perceived_error"] + 3.0 * np.maximum(false_cues - 1.0, 0.0).sum(), rel=1e-9)
+    with pytest.raises(ValueError, match="teacher objective 'felt'"):
+        warm_start.tuning_objective(env, braking, warm_start.TeacherTuning(objective="felt"))
 
 
 def test_the_random_search_keeps_the_best_inside_the_bounds_and_repeats_with_its_seed(drives):

@@ -117,14 +117,43 @@ def test_tilt_coordination_through_the_platform_renders_a_sustained_lateral_forc
     assert command.specific_force_m_s2[2] > 9.0
 
 
-def test_the_shipped_tuned_washout_loads_and_a_bad_file_is_named(tmp_path):
-    params = tune_washout.load_tuned()
+@pytest.mark.parametrize("path", [tune_washout.TUNED, tune_washout.TUNED_FELT])
+def test_the_shipped_tuned_washouts_load_inside_their_bounds(path):
+    params = tune_washout.load_tuned(path)
     assert isinstance(params, WashoutParams)
-    record = json.loads(open(tune_washout.TUNED).read())
-    assert set(record["tuned"]) == set(tune_washout.BOUNDS)
-    for name, (lo, hi) in tune_washout.BOUNDS.items():
+    record = json.loads(open(path).read())
+    assert set(record["tuned"]) <= set(tune_washout.BOUNDS) and set(record["bounds"]) == set(record["tuned"])
+    for name, (lo, hi) in record["bounds"].items():
         assert lo <= getattr(params, name) <= hi
+        assert tune_washout.BOUNDS[name][0] <= lo and hi <= tune_washout.BOUNDS[name][1]  # today's box holds the file's
+
+
+def test_a_bad_washout_file_is_named(tmp_path):
     bad = tmp_path / "cw.json"
     bad.write_text('{"params": {"k_f_xy": "much"}}')
     with pytest.raises(ValueError, match="cw.json: not a tuned-washout file"):
         tune_washout.load_tuned(str(bad))
+
+
+def test_the_perceived_objective_adds_the_exit_and_false_cue_penalties():
+    scores = {"J": np.array([1.0, 3.0]), "perceived_error": np.array([0.5, 0.7]), "exits": np.array([False, True]),
+              "false_cues": np.array([[0.5, 2.0, 0, 0, 0, 0], [1.5, 0, 0, 0, 0, 3.0]])}
+    assert tune_washout.objective_value(scores, "j") == pytest.approx(2.0)
+    penalties = tune_washout.Penalties(exit=10.0, false_cue=2.0)
+    # 0.6 + 10 * 1/2 + 2 * mean(1.0, 0.5 + 2.0)
+    assert tune_washout.objective_value(scores, "perceived", penalties) == pytest.approx(0.6 + 5.0 + 2.0 * 1.75)
+    with pytest.raises(ValueError, match="objective 'felt'"):
+        tune_washout.objective_value(scores, "felt")
+
+
+def test_the_tuning_scores_agree_with_the_numpy_washout(robot, config, drive):
+    """``scores_per_drive`` (JAX, vmapped) gives the J and perception score of the NumPy washout run."""
+    from jaxmca import metrics
+    from jaxmca.deploy import run_loop
+
+    params = WashoutParams(k_f_xy=0.3, k_f_z=0.3, k_omega=0.3)
+    scores = tune_washout.scores_per_drive(robot, config, drive[None])(params)
+    felt = run_loop(WashoutMCA(params, robot, config), drive[:, :3], drive[:, 3:]).felt
+    assert scores["J"][0] == pytest.approx(float(metrics.objective(drive, felt)), abs=1e-5)
+    assert scores["perceived_error"][0] == pytest.approx(float(metrics.perceived_error(drive, felt)), abs=1e-5)
+    assert not scores["exits"][0]

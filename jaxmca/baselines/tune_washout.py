@@ -1,7 +1,15 @@
-"""Tune the classical washout with SHGO (the paper's optimiser) on the objective J over training drives.
+"""Tune the classical washout with SHGO (the paper's optimiser) on J or on the perception score over
+training drives.
 
-    python -m jaxmca.baselines.tune_washout                      # writes jaxmca/baselines/washout_tuned.json
+    python -m jaxmca.baselines.tune_washout                      # J: writes jaxmca/baselines/washout_tuned.json
+    python -m jaxmca.baselines.tune_washout --objective perceived  # writes jaxmca/baselines/washout_felt.json
     python -m jaxmca.baselines.tune_washout --windows 1 --window-s 5 --max-evals 80 --out runs/cw.json   # a quick look
+
+Objectives (``OBJECTIVES``): ``j``, the mean J (the paper's); ``perceived``, the mean perception score
+(``metrics.perception``) plus ``Penalties.exit`` per unit fraction of windows on which the cockpit leaves
+its envelope (``jaxmca.envelope``, defaults) and ``Penalties.false_cue`` per threshold unit of false cue
+above 1 on any channel (mean over windows of the sum over channels): a washout the driver feels, kept
+inside the passenger envelope, without false cues.
 
 One evaluation of J runs the washout through the platform model (``washout.rollout``, one ``lax.scan``)
 over every tuning window at once (vmapped): ``--windows`` windows of ``--window-s`` spread over each of
@@ -29,21 +37,41 @@ from jaxmca.baselines.washout import WashoutParams
 from jaxmca.files import git_revision, write_json
 
 TUNED = os.path.join(os.path.dirname(__file__), "washout_tuned.json")
-"""The shipped tuned parameters (``python -m jaxmca.baselines.tune_washout`` writes it)."""
+"""The shipped J-tuned parameters (``python -m jaxmca.baselines.tune_washout`` writes it)."""
+TUNED_FELT = os.path.join(os.path.dirname(__file__), "washout_felt.json")
+"""The shipped perception-tuned parameters (``--objective perceived``)."""
+OBJECTIVES = {"j": TUNED, "perceived": TUNED_FELT}
+"""The objectives and the file each writes by default."""
+
+
+@dataclasses.dataclass(frozen=True)
+class Penalties:
+    """What the ``perceived`` objective adds to the mean perception score."""
+
+    exit: float = 10.0
+    """Per unit fraction of windows that leave the cockpit envelope."""
+    false_cue: float = 1.0
+    """Per threshold unit (RMS) of false cue above 1, summed over the channels, mean over the windows."""
+
 
 BOUNDS = {
-    # name: (low, high); the other fields keep their defaults (limits, zeta 1, tilt_max 20 deg)
+    # name: (low, high); the other fields keep their defaults (limits, zeta 1)
     "k_f_xy": (0.01, 1.0),
     "k_f_z": (0.01, 1.0),
     "k_omega": (0.01, 1.0),
-    "hp_f_omega_xy_rad_s": (0.3, 6.0),
-    "hp_f_omega_z_rad_s": (0.3, 6.0),
+    "hp_f_omega_xy_rad_s": (0.3, 12.0),
+    "hp_f_omega_z_rad_s": (0.3, 12.0),
     "hp_f_break_rad_s": (0.0, 1.0),
-    "lp_tilt_omega_rad_s": (0.3, 6.0),
+    "lp_tilt_omega_rad_s": (0.3, 12.0),
     "tilt_rate_max_rad_s": (math.radians(0.5), math.radians(10.0)),
-    "hp_omega_rad_s": (0.05, 6.0),
+    "hp_omega_rad_s": (0.05, 12.0),
+    "tilt_max_rad": (math.radians(5.0), math.radians(28.0)),
 }
-"""SHGO's box: gains (-), break frequencies (rad/s), the tilt-rate limit (rad/s, 0.5-10 deg/s)."""
+"""SHGO's box: gains (-), break frequencies (rad/s), the tilt-rate limit (rad/s, 0.5-10 deg/s), the
+largest tilt (rad, 5-28 deg: inside the envelope's 30 deg). A file records the box it was tuned in: the
+J-tuned file's was 0.3-6 rad/s for the frequencies and left the largest tilt at 20 deg; the frequencies'
+upper bounds were widened to 12 rad/s and the largest tilt added for the perception score, whose good
+points sat near 6 rad/s."""
 
 
 def params_from_vector(x, base: WashoutParams = WashoutParams()) -> WashoutParams:
@@ -61,8 +89,10 @@ def load_tuned(path: str = TUNED) -> WashoutParams:
         raise ValueError(f"{path}: not a tuned-washout file ({type(e).__name__}: {e})") from None
 
 
-def j_per_drive(robot, config, references):
-    """``J(params)`` of the washout on each drive (N, T, 6): a NumPy array (N,), compiled once.
+def scores_per_drive(robot, config, references):
+    """``scores(params) -> dict`` of the washout on each drive (N, T, 6), NumPy arrays, compiled once: ``J``
+    (N,), ``perceived_error`` (N,), ``false_cues`` (N, 6) (``metrics.perception``) and ``exits`` (N,) bool
+    (the cockpit left its envelope).
 
     In float64 (``jax.enable_x64``), as the NumPy washout runs: the third-order high-pass has its poles
     within 0.2 % of z = 1, where float32 coefficients misplace them and the filter leaks DC (the first
@@ -70,23 +100,40 @@ def j_per_drive(robot, config, references):
     import jax
     import jax.numpy as jnp
 
-    from jaxmca import metrics
+    from jaxmca import envelope, metrics
+    from jaxmca import jax_backend as jb
     from jaxmca.baselines import washout
 
     washout.register_jax_pytrees()
     with jax.enable_x64(True):
         refs = jnp.asarray(np.asarray(references), jnp.float64)
+        origin, rot0 = jb.head_pose(robot, jnp.asarray(robot.q_neutral_rad))
 
     @jax.jit
     def per_drive(params, refs):
-        felt, _ = jax.vmap(lambda r: washout.rollout(robot, config, params, r))(refs)
-        return metrics.objective(refs, felt, jnp)
+        felt, q = jax.vmap(lambda r: washout.rollout(robot, config, params, r))(refs)
+        pos, rot = jb.head_pose(robot, q)
+        inside = envelope.margin(envelope.CockpitEnvelope(), origin, rot0, pos, rot, felt[..., :3], jnp) >= 0.0
+        p = metrics.perception(refs, felt, config.dt_s, jnp)
+        return {"J": metrics.objective(refs, felt, jnp), "perceived_error": p["perceived_error"], "false_cues": p["false_cues"],
+                "exits": ~jnp.all(inside, axis=-1)}
 
     def evaluate(params):
         with jax.enable_x64(True):
-            return np.asarray(per_drive(jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float64), params), refs))
+            out = per_drive(jax.tree_util.tree_map(lambda v: jnp.asarray(v, jnp.float64), params), refs)
+            return {k: np.asarray(v) for k, v in out.items()}
 
     return evaluate
+
+
+def objective_value(scores: dict, objective: str, penalties: Penalties = Penalties()) -> float:
+    """The value SHGO minimises for the per-drive ``scores`` (``scores_per_drive``)."""
+    if objective == "j":
+        return float(np.mean(scores["J"]))
+    if objective == "perceived":
+        false_excess = np.maximum(scores["false_cues"] - 1.0, 0.0).sum(axis=-1)
+        return float(np.mean(scores["perceived_error"]) + penalties.exit * np.mean(scores["exits"]) + penalties.false_cue * np.mean(false_excess))
+    raise ValueError(f"objective {objective!r}: expected one of {', '.join(OBJECTIVES)}")
 
 
 class _Budget(Exception):
@@ -94,30 +141,32 @@ class _Budget(Exception):
 
 
 def tune(references, robot, config, n: int = 64, local: int = 3, max_evals: int = 500, start: WashoutParams = WashoutParams(),
-         progress: bool = True) -> dict:
-    """SHGO over ``BOUNDS`` (stopped after ``max_evals`` evaluations of J, keeping the best point seen);
-    returns the best parameters, J before (``start``) and after, the count of evaluations and the wall time."""
+         progress: bool = True, objective: str = "j", penalties: Penalties = Penalties()) -> dict:
+    """SHGO over ``BOUNDS`` on ``objective`` (stopped after ``max_evals`` evaluations, keeping the best
+    point seen); returns the best parameters, the objective before (``start``) and after, the count of
+    evaluations and the wall time."""
     from scipy.optimize import shgo
     from tqdm import tqdm
 
-    per_drive = j_per_drive(robot, config, references)
-    j_of = lambda params: float(np.mean(per_drive(params)))  # noqa: E731
-    bar = tqdm(desc="J evaluations", unit="eval", total=max_evals, disable=not progress, mininterval=2.0)
-    best = {"J": math.inf, "x": None}
+    objective_value({"J": np.zeros(1), "perceived_error": np.zeros(1), "false_cues": np.zeros((1, 6)), "exits": np.zeros(1, bool)}, objective, penalties)
+    per_drive = scores_per_drive(robot, config, references)
+    value_of = lambda params: objective_value(per_drive(params), objective, penalties)  # noqa: E731
+    bar = tqdm(desc=f"{objective} evaluations", unit="eval", total=max_evals, disable=not progress, mininterval=2.0)
+    best = {"value": math.inf, "x": None}
 
     def f(x):
         if bar.n >= max_evals:
             raise _Budget
-        j = j_of(params_from_vector(x, start))
-        j = j if math.isfinite(j) else 1e6
-        if j < best["J"]:
-            best.update(J=j, x=np.array(x))
+        value = value_of(params_from_vector(x, start))
+        value = value if math.isfinite(value) else 1e6
+        if value < best["value"]:
+            best.update(value=value, x=np.array(x))
         bar.update()
-        bar.set_postfix(best_J=f"{best['J']:.3f}")
-        return j
+        bar.set_postfix(best=f"{best['value']:.3f}")
+        return value
 
     t0 = time.perf_counter()
-    j_before = j_of(start)
+    before = value_of(start)
     try:
         result = shgo(f, list(BOUNDS.values()), n=n, iters=1, sampling_method="sobol",
                       minimizer_kwargs={"method": "Powell", "bounds": list(BOUNDS.values()), "options": {"xtol": 1e-3, "ftol": 1e-4}},
@@ -128,10 +177,15 @@ def tune(references, robot, config, n: int = 64, local: int = 3, max_evals: int 
     bar.close()
     if best["x"] is None:
         raise RuntimeError(f"SHGO evaluated nothing ({message}); raise --n")
-    x = best["x"]
-    tuned = params_from_vector(x, start)
-    return {"params": tuned, "J_before": j_before, "J_after": j_of(tuned), "evaluations": bar.n, "wall_s": round(time.perf_counter() - t0, 1),
+    tuned = params_from_vector(best["x"], start)
+    return {"params": tuned, "before": before, "after": value_of(tuned), "evaluations": bar.n, "wall_s": round(time.perf_counter() - t0, 1),
             "shgo_message": message}
+
+
+def summary(scores: dict) -> dict:
+    """Means over the drives of ``scores_per_drive``'s figures, for the file's record."""
+    return {"J": float(np.mean(scores["J"])), "perceived_error": float(np.mean(scores["perceived_error"])),
+            "false_cues_max": float(np.max(scores["false_cues"])), "exits": int(np.sum(scores["exits"]))}
 
 
 def main(argv=None) -> int:
@@ -140,9 +194,13 @@ def main(argv=None) -> int:
     parser.add_argument("--windows", type=int, default=3, help="windows per training drive, spread over it (default 3)")
     parser.add_argument("--n", type=int, default=64, help="SHGO's Sobol sampling points (default 64)")
     parser.add_argument("--local", type=int, default=3, help="local (Powell) searches from the best sampling points (default 3)")
-    parser.add_argument("--max-evals", type=int, default=500, help="evaluations of J in all (default 500)")
+    parser.add_argument("--max-evals", type=int, default=500, help="evaluations of the objective in all (default 500)")
+    parser.add_argument("--objective", choices=list(OBJECTIVES), default="j", help="j (the paper's, default) or perceived (the perception score, see above)")
+    for field in dataclasses.fields(Penalties):
+        parser.add_argument(f"--{field.name.replace('_', '-')}-penalty", dest=f"{field.name}_penalty", type=float, default=field.default,
+                            help=f"perceived: {field.name} penalty (default {field.default}; see Penalties)")
     parser.add_argument("--seed", type=int, default=0, help="the generated datasets' seed")
-    parser.add_argument("--out", default=TUNED, help="JSON to write (default: the shipped jaxmca/baselines/washout_tuned.json)")
+    parser.add_argument("--out", default=None, help="JSON to write (default: the shipped file of the objective, washout_tuned.json or washout_felt.json)")
     args = parser.parse_args(argv)
     if args.window_s <= 0 or min(args.windows, args.n, args.local, args.max_evals) < 1:
         parser.error("--window-s must be > 0; --windows, --n, --local and --max-evals >= 1")
@@ -162,34 +220,40 @@ def main(argv=None) -> int:
     starts = np.linspace(0, length - steps, args.windows).astype(int)
     train = np.stack([log.cues[s:s + steps] for log in logs for s in starts])
     print(f"tuning on {train.shape[0]} windows of {steps * config.dt_s:.0f} s ({args.windows} per training drive)")
-    result = tune(train, robot, config, args.n, args.local, args.max_evals)
+    penalties = Penalties(**{f.name: getattr(args, f"{f.name}_penalty") for f in dataclasses.fields(Penalties)})
+    result = tune(train, robot, config, args.n, args.local, args.max_evals, objective=args.objective, penalties=penalties)
+    out = args.out or OBJECTIVES[args.objective]
 
     validation = [log for log in drives(None, args.seed, prep)][:-1]  # the 15 generated drives (equal lengths)
-    validation_j = j_per_drive(robot, config, np.stack([log.cues for log in validation]))
+    validation_scores = scores_per_drive(robot, config, np.stack([log.cues for log in validation]))
     names = [log.name for log in validation]
-    before = dict(zip(names, validation_j(WashoutParams()).tolist()))
-    after = dict(zip(names, validation_j(result["params"]).tolist()))
+    per_drive = lambda scores: {n: {"J": float(j), "perceived_error": float(p)} for n, j, p in zip(names, scores["J"], scores["perceived_error"])}  # noqa: E731
+    before, after = validation_scores(WashoutParams()), validation_scores(result["params"])
+    train_scores = scores_per_drive(robot, config, train)
     record = {
         "params": result["params"].to_dict(),
+        "objective": args.objective,
+        **({"penalties": dataclasses.asdict(penalties)} if args.objective == "perceived" else {}),
         "tuned": list(BOUNDS),
         "bounds": {k: list(v) for k, v in BOUNDS.items()},
         "provenance": {
             "date": datetime.date.today().isoformat(), "git_revision": revision,
             "data": f"generated training split (seed {args.seed}), pre-processed: {args.windows} windows of {steps * config.dt_s:.0f} s from each of its {len(logs)} drives (starts {starts.tolist()} steps), each from rest",
             "arithmetic": "float64 (jax.enable_x64), as the NumPy washout",
-            "optimiser": f"scipy.optimize.shgo, sobol n={args.n}, iters=1, bounded Powell from the best {args.local}, at most {args.max_evals} evaluations",
+            "optimiser": f"scipy.optimize.shgo on {args.objective}, sobol n={args.n}, iters=1, bounded Powell from the best {args.local}, at most {args.max_evals} evaluations",
             "evaluations": result["evaluations"], "wall_s": result["wall_s"], "shgo_message": result["shgo_message"],
         },
-        "J_train_subset": {"before": result["J_before"], "after": result["J_after"]},
-        "J_validation": {"before": before, "after": after},
+        "train_subset": {"objective_before": result["before"], "objective_after": result["after"],
+                         "before": summary(train_scores(WashoutParams())), "after": summary(train_scores(result["params"]))},
+        "validation": {"before": summary(before), "after": summary(after), "per_drive_before": per_drive(before), "per_drive_after": per_drive(after)},
     }
-    write_json(args.out, record)
-    print(f"J on the tuning subset: {result['J_before']:.3f} (defaults) -> {result['J_after']:.3f} (tuned)")
-    print(f"J on the validation drives, mean: {np.mean(list(before.values())):.3f} -> {np.mean(list(after.values())):.3f}")
+    write_json(out, record)
+    print(f"{args.objective} on the tuning subset: {result['before']:.3f} (defaults) -> {result['after']:.3f} (tuned)")
+    print(f"validation drives (means): {record['validation']['before']} -> {record['validation']['after']}")
     at_bound = [k for k, (lo, hi) in BOUNDS.items() if min(abs(getattr(result["params"], k) - lo), abs(getattr(result["params"], k) - hi)) < 1e-3 * (hi - lo)]
     print(f"parameters at a bound: {', '.join(at_bound) or 'none'}")
     print(json.dumps(record["params"], indent=2))
-    print(f"wrote {args.out}")
+    print(f"wrote {out}")
     return 0
 
 

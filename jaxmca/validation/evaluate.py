@@ -4,8 +4,9 @@
 
 Runs the NumPy MCA (the deployment path) through each drive from rest and prints a Markdown table of
 the objective J per drive, next to the zero-motion MCA (the platform held at the neutral pose, so the
-driver feels (0, 0, 9.81) and no rotation), with the steps outside the cockpit envelope and those the
-supervisor took. ``--bank`` adds the robustness bank's 45 drives. With --out, writes
+driver feels (0, 0, 9.81) and no rotation), the perception score (``metrics.perception``: 1 is holding
+still's), its largest false cue, the f_x, f_y amplitude, the largest tilt, the steps outside the cockpit
+envelope and those the supervisor took. ``--bank`` adds the robustness bank's 45 drives. With --out, writes
 ``evaluation.json`` and one PNG per drive (felt against reference cues).
 """
 
@@ -48,8 +49,11 @@ def evaluate(mca: NumpyMCA, logs: list[CueLog], out_dir: str | None = None, prog
         ref = log.cues
         report = run_loop(mca, ref[:, :3], ref[:, 3:])
         felt = report.felt
+        perception = metrics.perception(ref, felt)
         row = {"drive": log.name, "variant": mca.policy.variant, "J": float(metrics.objective(ref, felt)),
                "J_zero_motion": float(metrics.objective(ref, zero_motion(ref))),
+               "perceived_error": float(perception["perceived_error"]), "false_cues": perception["false_cues"].tolist(),
+               "amplitude": metrics.amplitude_ratio(ref, felt).tolist(),
                "supervised_steps": int(report.supervised.sum())} | envelope.run_check(mca.robot, report.q_rad, felt)
         rows.append(row)
         if out_dir is not None:
@@ -60,12 +64,17 @@ def evaluate(mca: NumpyMCA, logs: list[CueLog], out_dir: str | None = None, prog
 
 def table(rows: list[dict]) -> str:
     variant = rows[0]["variant"] if rows else "pure"
-    lines = [f"| drive | J ({'policy' if variant == 'pure' else 'residual policy on the feedback washout'}) | J (zero motion) | better | steps outside the envelope | steps the supervisor took |", "|---|---|---|---|---|---|"]
+    lines = [f"| drive | J ({'policy' if variant == 'pure' else 'residual policy on the feedback washout'}) | J (zero motion) | better | "
+             "perception score (zero motion 1) | largest false cue | f_x / f_y amplitude | largest tilt (deg) | steps outside the envelope | "
+             "steps the supervisor took |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['drive']} | {r['J']:.3f} | {r['J_zero_motion']:.3f} | {'yes' if r['J'] < r['J_zero_motion'] else 'no'} | {r['envelope_exits']} | "
-                     f"{r['supervised_steps']} |")
+        lines.append(f"| {r['drive']} | {r['J']:.3f} | {r['J_zero_motion']:.3f} | {'yes' if r['J'] < r['J_zero_motion'] else 'no'} | "
+                     f"{r['perceived_error']:.3f} | {max(r['false_cues']):.2f} | {r['amplitude'][0]:.2f} / {r['amplitude'][1]:.2f} | "
+                     f"{r['tilt_max_deg']:.1f} | {r['envelope_exits']} | {r['supervised_steps']} |")
     better = sum(r["J"] < r["J_zero_motion"] for r in rows)
-    lines.append(f"\nBetter than zero motion on {better} of {len(rows)} drives; the cockpit left its envelope on "
+    felt = sum(r["perceived_error"] < 1.0 for r in rows)
+    lines.append(f"\nBetter than zero motion on {better} of {len(rows)} drives on J, on {felt} on the perception score (mean "
+                 f"{sum(r['perceived_error'] for r in rows) / max(len(rows), 1):.3f}); the cockpit left its envelope on "
                  f"{sum(r['envelope_exits'] > 0 for r in rows)}.")
     return "\n".join(lines)
 

@@ -5,18 +5,23 @@
     python -m jaxmca.validate --data ../shared/data/foreign --out runs/foreign     # a folder of CSV logs
 
 MCAs: ``drl`` (the policy file, ``--policy``, default the shipped one), ``cw`` (the classical washout
-with the shipped SHGO-tuned parameters, or ``--cw-params FILE``), ``nmpc`` (``jaxmca.baselines.nmpc``: the
+with the shipped parameters SHGO-tuned on J, or ``--cw-params FILE``), ``cw_felt`` (the same washout
+SHGO-tuned on the perception score, or ``--cw-felt-params FILE``), ``nmpc`` (``jaxmca.baselines.nmpc``: the
 real-time iteration, or ``--nmpc-solver ipopt``, knowing each drive's future reference over its
 horizon; drives in ``--workers`` processes, results cached per drive, configuration and code), ``zero``
 (the platform held still). With ``--replies`` (one replies CSV of ``python -m jaxmca.serve.replay``
 per drive) what an MCA server sent back is scored too, as ``replies``: its joint commands played through
 the platform model, timed by the server's own compute times.
+Every MCA is scored on J and on the perception score (``metrics.perception``: 0 a perfect match, 1 no
+better than holding still), with its false-cue part, the amplitude, the largest tilt and head excursion.
 Every MCA runs step by step through its real-time NumPy code from rest, and its commands through the
 platform model; each step is timed. Writes ``report.md`` and ``report.json``: J per drive and MCA with
 means; per-axis RMSE, PCC and amplitude ratio (the least-squares gain of felt on reference cue: PCC is
-blind to scale); the same J on perceived cues (``vestibular``); the Wilcoxon signed-rank test of DRL
-against each other MCA; the compute time per 12 ms step; and PNGs per drive (cues of every MCA against
-the reference; head position and orientation; joints against their limits). With ``--supervisor`` every
+blind to scale); the perception score per drive and per channel and the false cues per channel; the
+Wilcoxon signed-rank test of DRL against each other MCA on J and on the perception score; the compute
+time per 12 ms step; PNGs per drive (cues of every MCA against the reference; head position and
+orientation; joints against their limits) and ``felt_f_xy.png`` (f_x, f_y of every MCA on one braking
+and one slalom drive). With ``--supervisor`` every
 MCA runs with the supervisor (``jaxmca.deploy.supervisor``), and the steps it took are counted.
 """
 
@@ -42,11 +47,10 @@ from jaxmca.reference.preprocessing import ReferencePreprocessing
 from jaxmca.so3 import euler_zyx
 from jaxmca.validation.nmpc_runs import NMPCRunner, default_cache_dir
 from jaxmca.validation.replies import CommandPlayback
-from jaxmca.validation.vestibular import perceived
 
 SHIPPED_POLICY = os.path.join(os.path.dirname(__file__), "..", "..", "policies", "kr500.npz")
-MCA_NAMES = {"drl": "DRL", "cw": "CW (tuned)", "nmpc": "NMPC", "zero": "zero motion", "replies": "server replies"}
-CHOICES = ("drl", "cw", "nmpc", "zero")
+MCA_NAMES = {"drl": "DRL", "cw": "CW (J-tuned)", "cw_felt": "CW (perception-tuned)", "nmpc": "NMPC", "zero": "zero motion", "replies": "server replies"}
+CHOICES = ("drl", "cw", "cw_felt", "nmpc", "zero")
 
 
 def load_drives(sources: list[str], preprocessing: ReferencePreprocessing, seed: int = 0):
@@ -69,7 +73,8 @@ def load_drives(sources: list[str], preprocessing: ReferencePreprocessing, seed:
     return logs
 
 
-def make_mcas(names: list[str], robot, config, policy: str | None, cw_params: str | None, nmpc: NMPCRunner | None = None) -> dict:
+def make_mcas(names: list[str], robot, config, policy: str | None, cw_params: str | None, nmpc: NMPCRunner | None = None,
+              cw_felt_params: str | None = None) -> dict:
     """The MCAs by name; with ``drl`` the baselines run on the policy file's robot and platform config.
     ``nmpc``: how to run the NMPC (default: the RTI with the default horizon, one worker, no cache)."""
     unknown = [n for n in names if n not in CHOICES]
@@ -84,6 +89,8 @@ def make_mcas(names: list[str], robot, config, policy: str | None, cw_params: st
             mcas[name] = drl
         elif name == "cw":
             mcas[name] = WashoutMCA(tune_washout.load_tuned(cw_params or tune_washout.TUNED), robot, config)
+        elif name == "cw_felt":
+            mcas[name] = WashoutMCA(tune_washout.load_tuned(cw_felt_params or tune_washout.TUNED_FELT), robot, config)
         elif name == "nmpc":
             mcas[name] = dataclasses.replace(nmpc or NMPCRunner(robot, config), robot=robot, config=config)
         else:
@@ -106,14 +113,15 @@ def replies_mcas(paths: list[str], logs, robot, config) -> list:
 
 
 def score(ref, felt) -> dict:
+    """J with its terms, the amplitude and the perception score with its parts (``metrics.perception``)."""
     rmse, pcc = metrics.objective_terms(ref, felt)
+    perception = {k: np.asarray(v).tolist() for k, v in metrics.perception(ref, felt).items()}
     return {
         "J": float(metrics.objective(ref, felt)),
         "rmse": rmse.tolist(),  # m/s^2 and deg/s
         "pcc": pcc.tolist(),
         "amplitude": metrics.amplitude_ratio(ref, felt).tolist(),
-        "J_perceived": float(metrics.objective(perceived(ref), perceived(felt))),
-    }
+    } | perception
 
 
 def validate(mcas: dict, logs, out_dir: str | None = None, progress: bool = True) -> dict:
@@ -124,6 +132,7 @@ def validate(mcas: dict, logs, out_dir: str | None = None, progress: bool = True
     from tqdm import tqdm
 
     rows, timing = [], {name: [] for name in mcas}
+    shown, picked = [], showcase([log.name for log in logs])
     with tqdm(total=len(logs) * len(mcas), desc="drives x MCAs", disable=not progress) as bar:
         solved = {}  # the NMPC's runs, all drives at once (workers, cache)
         for name, mca in mcas.items():
@@ -151,29 +160,49 @@ def validate(mcas: dict, logs, out_dir: str | None = None, progress: bool = True
             rows.append(row)
             if out_dir is not None:
                 plot_drive(log, runs, mca.robot, out_dir)
+                if len(rows) - 1 in picked:
+                    shown.append((log, runs))
     result = {"rows": rows, "mcas": list(mcas), "summary": summarise(rows, list(mcas)), "timing_ms": timing_table(timing)}
     if "drl" in mcas:
         result["drl_variant"] = mcas["drl"].policy.variant
     if out_dir is not None:
+        plot_felt_forces(shown, os.path.join(out_dir, "felt_f_xy.png"))
         result["provenance"] = provenance()
         write_json(os.path.join(out_dir, "report.json"), result)
         write_text(os.path.join(out_dir, "report.md"), markdown(result))
     return result
 
 
-def summarise(rows, names) -> dict:
+def wilcoxon_against(values: dict, reference: str) -> dict:
+    """For each other MCA: the drives on which ``reference`` is lower (better), and the two-sided Wilcoxon
+    signed-rank p-value of the paired per-drive values (NaN when fewer than two drives or all equal)."""
     from scipy.stats import wilcoxon
 
-    j = {n: np.array([r["mca"][n]["J"] for r in rows]) for n in names}
-    jp = {n: np.array([r["mca"][n]["J_perceived"] for r in rows]) for n in names}
-    out = {"mean_J": {n: float(j[n].mean()) for n in names}, "mean_J_perceived": {n: float(jp[n].mean()) for n in names}, "wilcoxon": {}}
-    for key in ("rmse", "pcc", "amplitude"):
-        out[f"mean_{key}"] = {n: np.mean([r["mca"][n][key] for r in rows], axis=0).tolist() for n in names}
-    if "drl" in names:
-        for other in (n for n in names if n != "drl"):
-            wins = int(np.sum(j["drl"] < j[other]))
-            p = float(wilcoxon(j["drl"], j[other]).pvalue) if len(rows) >= 2 and np.any(j["drl"] != j[other]) else float("nan")
-            out["wilcoxon"][other] = {"wins": wins, "drives": len(rows), "p_value": p}
+    out = {}
+    for other in (n for n in values if n != reference):
+        a, b = values[reference], values[other]
+        p = float(wilcoxon(a, b).pvalue) if len(a) >= 2 and np.any(a != b) else float("nan")
+        out[other] = {"wins": int(np.sum(a < b)), "drives": len(a), "p_value": p}
+    return out
+
+
+PER_CHANNEL = ("rmse", "pcc", "amplitude", "perceived_error_channels", "false_cues")
+PER_DRIVE = ("tilt_rate_excess_deg_s", "tilt_max_deg", "head_excursion_max_m")
+
+
+def summarise(rows, names) -> dict:
+    per = lambda key: {n: np.array([r["mca"][n][key] for r in rows]) for n in names}  # noqa: E731
+    j, felt = per("J"), per("perceived_error")
+    out = {"mean_J": {n: float(j[n].mean()) for n in names}, "mean_perceived_error": {n: float(felt[n].mean()) for n in names},
+           "envelope_exit_drives": {n: int(np.sum(per("envelope_exits")[n] > 0)) for n in names}}
+    for key in PER_CHANNEL:
+        out[f"mean_{key}"] = {n: v.mean(axis=0).tolist() for n, v in per(key).items()}
+    out["max_false_cues"] = {n: v.max(axis=0).tolist() for n, v in per("false_cues").items()}
+    for key in PER_DRIVE:
+        out[f"mean_{key}"] = {n: float(v.mean()) for n, v in per(key).items()}
+        out[f"max_{key}"] = {n: float(v.max()) for n, v in per(key).items()}
+    out["wilcoxon"] = wilcoxon_against(j, "drl") if "drl" in names else {}
+    out["wilcoxon_perceived"] = wilcoxon_against(felt, "drl") if "drl" in names else {}
     return out
 
 
@@ -185,6 +214,16 @@ def timing_table(timing) -> dict:
     return out
 
 
+def _per_drive_table(names, rows, labels, key, mean) -> list[str]:
+    head = " | ".join(labels[n] for n in names)
+    lines = [f"| drive | {head} |", "|---" * (len(names) + 1) + "|"]
+    for r in rows:
+        best = min(names, key=lambda n: r["mca"][n][key])
+        cells = [f"**{r['mca'][n][key]:.3f}**" if n == best else f"{r['mca'][n][key]:.3f}" for n in names]
+        lines.append(f"| {r['drive']} | " + " | ".join(cells) + " |")
+    return lines + ["| **mean** | " + " | ".join(f"{mean[n]:.3f}" for n in names) + " |"]
+
+
 def markdown(result) -> str:
     names, rows, s = result["mcas"], result["rows"], result["summary"]
     labels = MCA_NAMES | ({"drl": "DRL residual on the feedback washout"} if result.get("drl_variant") == "residual" else {})
@@ -193,19 +232,25 @@ def markdown(result) -> str:
     if "provenance" in result:
         p = result["provenance"]
         lines += [f"{p['date']}, git {p['git_revision']}, {p['machine']}.", ""]
-    lines += ["Every MCA runs from rest through the same platform model (IK, joint limits, FK). The classical washout",
-              "uses the shipped SHGO-tuned parameters. J: the paper's objective (lower is better, -6 perfect).", "",
-              "## Objective J per drive", "", f"| drive | {head} |", "|---" * (len(names) + 1) + "|"]
-    for r in rows:
-        best = min(names, key=lambda n: r["mca"][n]["J"])
-        cells = [f"**{r['mca'][n]['J']:.3f}**" if n == best else f"{r['mca'][n]['J']:.3f}" for n in names]
-        lines.append(f"| {r['drive']} | " + " | ".join(cells) + " |")
-    lines.append("| **mean** | " + " | ".join(f"{s['mean_J'][n]:.3f}" for n in names) + " |")
-    lines.append("| mean J on perceived cues | " + " | ".join(f"{s['mean_J_perceived'][n]:.3f}" for n in names) + " |")
+    lines += ["Every MCA runs from rest through the same platform model (IK, joint limits, FK). The classical washouts",
+              "use the shipped SHGO-tuned parameters (on J; on the perception score). J: the paper's objective (lower is",
+              "better, -6 perfect). Perception score: 0 a perfect match, 1 no better than holding still, above 1 worse.", "",
+              "## Summary (mean over the drives)", "",
+              "| MCA | J | perception score | f_x / f_y amplitude | largest false cue (threshold units) | tilt rate above threshold (deg/s) "
+              "| largest tilt (deg) | largest head excursion (m) | drives leaving the envelope |", "|---|---|---|---|---|---|---|---|---|"]
+    for n in names:
+        amp = s["mean_amplitude"][n]
+        lines.append(f"| {labels[n]} | {s['mean_J'][n]:.3f} | {s['mean_perceived_error'][n]:.3f} | {amp[0]:.2f} / {amp[1]:.2f} | "
+                     f"{max(s['max_false_cues'][n]):.2f} | {s['mean_tilt_rate_excess_deg_s'][n]:.2f} | {s['max_tilt_max_deg'][n]:.1f} | "
+                     f"{s['max_head_excursion_max_m'][n]:.2f} | {s['envelope_exit_drives'][n]} of {len(rows)} |")
+    lines += ["", "## Objective J per drive", ""] + _per_drive_table(names, rows, labels, "J", s["mean_J"])
+    lines += ["", "## Perception score per drive", ""] + _per_drive_table(names, rows, labels, "perceived_error", s["mean_perceived_error"])
     if s["wilcoxon"]:
-        lines += ["", "## DRL against the other MCAs (Wilcoxon signed-rank test on J, two-sided)", "", "| against | DRL better on | p-value |", "|---|---|---|"]
+        lines += ["", "## DRL against the other MCAs (Wilcoxon signed-rank test, two-sided)", "",
+                  "| against | DRL better on J | p-value (J) | DRL better on the perception score | p-value (perception) |", "|---|---|---|---|---|"]
         for other, w in s["wilcoxon"].items():
-            lines.append(f"| {labels[other]} | {w['wins']} of {w['drives']} | {w['p_value']:.3g} |")
+            wp = s["wilcoxon_perceived"][other]
+            lines.append(f"| {labels[other]} | {w['wins']} of {w['drives']} | {w['p_value']:.3g} | {wp['wins']} of {wp['drives']} | {wp['p_value']:.3g} |")
     lines += ["", "## Cockpit envelope (`jaxmca.envelope`, defaults): steps outside / smallest relative margin / steps the supervisor took", "",
               f"| drive | {head} |", "|---" * (len(names) + 1) + "|"]
     for r in rows:
@@ -215,6 +260,11 @@ def markdown(result) -> str:
               "| MCA | " + " | ".join(CUE_COLUMNS) + " |", "|---" * 7 + "|"]
     for n in names:
         cells = [f"{e:.2f} / {c:.2f} / {a:.2f}" for e, c, a in zip(s["mean_rmse"][n], s["mean_pcc"][n], s["mean_amplitude"][n])]
+        lines.append(f"| {labels[n]} | " + " | ".join(cells) + " |")
+    lines += ["", "## Per axis, perceived: error above threshold (threshold units RMS, mean over the drives) / false cues (mean / worst drive)", "",
+              "| MCA | " + " | ".join(CUE_COLUMNS) + " |", "|---" * 7 + "|"]
+    for n in names:
+        cells = [f"{e:.2f} / {f:.2f} / {w:.2f}" for e, f, w in zip(s["mean_perceived_error_channels"][n], s["mean_false_cues"][n], s["max_false_cues"][n])]
         lines.append(f"| {labels[n]} | " + " | ".join(cells) + " |")
     lines += ["", "## Compute time per 12 ms step (ms, this machine, one NumPy step each)", "", "| MCA | mean | std | p99 |", "|---|---|---|---|"]
     for n, t in result["timing_ms"].items():
@@ -227,10 +277,48 @@ def markdown(result) -> str:
             v = r["mca"][n]["solves"]
             lines.append(f"| {r['drive']} | {v['solves']} | {v['failed']} | {v['fallback_plan']} / {v['fallback_brake']} | "
                          f"{v['ms_mean']:.1f} / {v['ms_p99']:.1f} / {v['ms_max']:.1f} |")
-    lines += ["", "Perceived cues: Telban/Cardullo otolith and semicircular-canal models (`jaxmca.validation.vestibular`)",
-              "applied to reference and felt cues alike. Amplitude ratio: least-squares gain of felt on reference", "(1 full scale, 0 no motion).",
-              "", "Plots per drive: `<drive>_cues.png`, `<drive>_head.png`, `<drive>_joints.png`."]
+    lines += ["", "Perception score (`jaxmca.metrics.perception`): reference and felt cues through the Telban/Cardullo otolith and",
+              "semicircular-canal models (`jaxmca.vestibular`); their difference counted only above Benson's thresholds",
+              "(0.063, 0.057, 0.154 m/s^2; 2.04, 2.07, 1.5 deg/s), in threshold units; RMS over time and channels; divided by the",
+              "same for holding still. False cues: the error above threshold where the reference is below it. Tilt rate above",
+              "threshold: the roll and pitch rate error above 2.04 / 2.07 deg/s where the car does not roll or pitch perceptibly.",
+              "Amplitude ratio: least-squares gain of felt on reference (1 full scale, 0 no motion).", "",
+              "Plots: `felt_f_xy.png` (f_x, f_y of every MCA on one braking and one slalom drive); per drive",
+              "`<drive>_cues.png`, `<drive>_head.png`, `<drive>_joints.png`."]
     return "\n".join(lines) + "\n"
+
+
+def plot_felt_forces(drives: list, out_path: str) -> None:
+    """One PNG: reference and felt f_x and f_y of every MCA on each of ``drives`` ((log, runs) pairs)."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(2, len(drives), figsize=(7 * len(drives), 6), sharex="col", squeeze=False)
+    for col, (log, runs) in enumerate(drives):
+        for row, channel in enumerate((0, 1)):
+            ax = axes[row, col]
+            ax.plot(log.time_s, log.cues[:, channel], color="0.55", lw=1.8, label="reference")
+            for name, report in runs.items():
+                ax.plot(log.time_s, report.felt[:, channel], lw=1.0, label=MCA_NAMES[name])
+            ax.set_ylabel(f"{CUE_COLUMNS[channel]} (m/s^2)")
+            ax.grid(alpha=0.3)
+        axes[0, col].set_title(log.name)
+        axes[-1, col].set_xlabel("t (s)")
+    axes[0, 0].legend(loc="upper right", fontsize=8)
+    fig.tight_layout()
+    os.makedirs(os.path.dirname(out_path) or ".", exist_ok=True)
+    fig.savefig(out_path, dpi=90)
+    plt.close(fig)
+
+
+def showcase(names: list[str]) -> list[int]:
+    """Indices of the drives ``felt_f_xy.png`` shows: the first braking and the first slalom drive by name
+    (``brak``, ``slalom``), else the first one or two drives."""
+    picks = [next((i for i, n in enumerate(names) if word in n.lower()), None) for word in ("brak", "slalom")]
+    picks = [i for i in picks if i is not None]
+    return picks or list(range(min(2, len(names))))
 
 
 def plot_drive(log, runs: dict, robot, out_dir: str) -> None:
@@ -294,9 +382,10 @@ def plot_drive(log, runs: dict, robot, out_dir: str) -> None:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m jaxmca.validate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("--mca", default="drl,cw,zero", help="comma-separated: drl, cw, nmpc, zero (default drl,cw,zero)")
+    parser.add_argument("--mca", default="drl,cw,zero", help="comma-separated: drl, cw, cw_felt, nmpc, zero (default drl,cw,zero)")
     parser.add_argument("--policy", default=None, help="policy file for drl (default: policies/kr500.npz)")
-    parser.add_argument("--cw-params", default=None, help="tuned-washout JSON (default: the shipped one)")
+    parser.add_argument("--cw-params", default=None, help="tuned-washout JSON for cw (default: the shipped J-tuned one)")
+    parser.add_argument("--cw-felt-params", default=None, help="tuned-washout JSON for cw_felt (default: the shipped perception-tuned one)")
     parser.add_argument("--data", nargs="+", default=["validation"], help="'validation', 'bank' (the robustness bank), folders of CSV logs, or CSV files")
     parser.add_argument("--supervisor", action="store_true", help="every MCA with the supervisor (jaxmca.deploy.supervisor); default off: the MCAs alone")
     parser.add_argument("--replies", nargs="+", default=None,
@@ -316,7 +405,7 @@ def main(argv=None) -> int:
     try:
         settings = NMPCConfig(horizon_stages=args.nmpc_horizon, stage_steps=args.nmpc_stage_steps)
         runner = NMPCRunner(kr500(), PlatformConfig(), settings, args.nmpc_solver, None if args.no_cache else args.cache, max(args.workers, 1))
-        mcas = make_mcas(names, kr500(), PlatformConfig(), args.policy, args.cw_params, runner)
+        mcas = make_mcas(names, kr500(), PlatformConfig(), args.policy, args.cw_params, runner, args.cw_felt_params)
         prep = mcas["drl"].preprocessing if "drl" in mcas else ReferencePreprocessing()
         if args.supervisor:
             for mca in mcas.values():
