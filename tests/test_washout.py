@@ -147,13 +147,13 @@ def test_the_perceived_objective_adds_the_exit_and_false_cue_penalties():
 
 
 def test_the_tuning_scores_agree_with_the_numpy_washout(robot, config, drive):
-    """``scores_per_drive`` (JAX, vmapped) gives the J and perception score of the NumPy washout run."""
-    from jaxmca import metrics
+    """``scores_per_drive`` (JAX, vmapped) gives the J, perception score and envelope exit of the NumPy washout run."""
+    from jaxmca import envelope, metrics
     from jaxmca.deploy import run_loop
 
     params = WashoutParams(k_f_xy=0.3, k_f_z=0.3, k_omega=0.3)
     scores = tune_washout.scores_per_drive(robot, config, drive[None])(params)
-    felt = run_loop(WashoutMCA(params, robot, config), drive[:, :3], drive[:, 3:]).felt
-    assert scores["J"][0] == pytest.approx(float(metrics.objective(drive, felt)), abs=1e-5)
-    assert scores["perceived_error"][0] == pytest.approx(float(metrics.perceived_error(drive, felt)), abs=1e-5)
-    assert not scores["exits"][0]
+    report = run_loop(WashoutMCA(params, robot, config), drive[:, :3], drive[:, 3:])
+    assert scores["J"][0] == pytest.approx(float(metrics.objective(drive, report.felt)), abs=1e-5)
+    assert scores["perceived_error"][0] == pytest.approx(float(metrics.perceived_error(drive, report.felt)), abs=1e-5)
+    assert scores["exits"][0] == (envelope.run_check(robot, report.q_rad, report.felt)["envelope_exits"] > 0)

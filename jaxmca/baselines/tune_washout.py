@@ -7,9 +7,8 @@ training drives.
 
 Objectives (``OBJECTIVES``): ``j``, the mean J (the paper's); ``perceived``, the mean perception score
 (``metrics.perception``) plus ``Penalties.exit`` per unit fraction of windows on which the cockpit leaves
-its envelope (``jaxmca.envelope``, defaults) and ``Penalties.false_cue`` per threshold unit of false cue
-above 1 on any channel (mean over windows of the sum over channels): a washout the driver feels, kept
-inside the passenger envelope, without false cues.
+its envelope (``jaxmca.envelope``, defaults) and, optionally, ``Penalties.false_cue`` per threshold unit
+of false cue above 1 on any channel (mean over windows of the sum over channels).
 
 One evaluation of J runs the washout through the platform model (``washout.rollout``, one ``lax.scan``)
 over every tuning window at once (vmapped): ``--windows`` windows of ``--window-s`` spread over each of
@@ -50,8 +49,9 @@ class Penalties:
 
     exit: float = 10.0
     """Per unit fraction of windows that leave the cockpit envelope."""
-    false_cue: float = 1.0
-    """Per threshold unit (RMS) of false cue above 1, summed over the channels, mean over the windows."""
+    false_cue: float = 0.0
+    """Per threshold unit (RMS) of false cue above 1, summed over the channels, mean over the windows (the
+    shipped perception-tuned washout: 0, the perception score alone; BENCHMARKS.md has the frontier)."""
 
 
 BOUNDS = {
@@ -62,16 +62,17 @@ BOUNDS = {
     "hp_f_omega_xy_rad_s": (0.3, 12.0),
     "hp_f_omega_z_rad_s": (0.3, 12.0),
     "hp_f_break_rad_s": (0.0, 1.0),
-    "lp_tilt_omega_rad_s": (0.3, 12.0),
-    "tilt_rate_max_rad_s": (math.radians(0.5), math.radians(10.0)),
+    "lp_tilt_omega_rad_s": (0.3, 30.0),
+    "tilt_rate_max_rad_s": (math.radians(0.5), math.radians(20.0)),
     "hp_omega_rad_s": (0.05, 12.0),
     "tilt_max_rad": (math.radians(5.0), math.radians(28.0)),
 }
-"""SHGO's box: gains (-), break frequencies (rad/s), the tilt-rate limit (rad/s, 0.5-10 deg/s), the
+"""SHGO's box: gains (-), break frequencies (rad/s), the tilt-rate limit (rad/s, 0.5-20 deg/s), the
 largest tilt (rad, 5-28 deg: inside the envelope's 30 deg). A file records the box it was tuned in: the
-J-tuned file's was 0.3-6 rad/s for the frequencies and left the largest tilt at 20 deg; the frequencies'
-upper bounds were widened to 12 rad/s and the largest tilt added for the perception score, whose good
-points sat near 6 rad/s."""
+J-tuned file's was 0.3-6 rad/s for the frequencies, 0.5-10 deg/s for the tilt rate, and left the largest
+tilt at 20 deg. For the perception score the frequencies' upper bounds were widened to 12 rad/s and the
+largest tilt added (its good points sat near 6 rad/s), then the tilt low-pass to 30 rad/s and the tilt
+rate to 20 deg/s (its optimum sat on 12 rad/s and 10 deg/s)."""
 
 
 def params_from_vector(x, base: WashoutParams = WashoutParams()) -> WashoutParams:
