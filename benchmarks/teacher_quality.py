@@ -6,7 +6,8 @@ Through the training env's platform model (``step_jerk``, float64 unless ``--flo
 set: the teacher's mean J, zero motion's, the drives on which the teacher is not better than zero
 motion, the drives on which the cockpit leaves its envelope, the worst J / |zero-motion J| ratio and the
 fraction of steps on which the joint limiter acts, the mean f_x, f_y RMSE as a fraction of zero motion's
-and the mean PCC per channel. Sets: the training drives (the teacher is tuned on
+the mean PCC per channel, and the mean perception score (``metrics.perception``; zero motion 1) with the
+largest false cue (threshold units). Sets: the training drives (the teacher is tuned on
 them), the test drive, the 15 validation drives, the 45 bank drives, the nine drives of
 ``../shared/data/foreign`` and the comma2k19 minute (the last four are never tuned on); then each teacher
 against the tuned classical washout per validation drive, from ``--cw-report`` (a validate report).
@@ -88,11 +89,12 @@ def main(argv=None) -> int:
         teacher = warm_start.load_teacher(path or warm_start.TEACHER)
         rows = {}
         for name, arrays in tqdm(sets.items(), desc=os.path.basename(path or warm_start.TEACHER), leave=False):
-            j, j0, exited, limited, rmse, rmse0, pcc = [], [], [], [], [], [], []
+            j, j0, exited, limited, rmse, rmse0, pcc, felt, false_cues = [], [], [], [], [], [], [], [], []
             for refs in arrays:
-                scores = warm_start.teacher_scores(env, jnp.asarray(refs))
-                a, e, lim, err, corr = (scores(teacher)[k] for k in ("J", "exits", "limited", "rmse", "pcc"))
-                j, exited, limited, rmse, pcc = j + list(a), exited + list(e), limited + list(lim), rmse + list(err), pcc + list(corr)
+                scores = warm_start.teacher_scores(env, jnp.asarray(refs))(teacher)
+                j, exited, limited, rmse, pcc = j + list(scores["J"]), exited + list(scores["exits"]), limited + list(scores["limited"]), \
+                    rmse + list(scores["rmse"]), pcc + list(scores["pcc"])
+                felt, false_cues = felt + list(scores["perceived_error"]), false_cues + list(scores["false_cues"])
                 j0 += [float(metrics.objective(r, zero_motion(r))) for r in np.asarray(refs)]
                 rmse0 += [metrics.objective_terms(r, zero_motion(r))[0] for r in np.asarray(refs)]
             j, j0 = np.array(j), np.array(j0)
@@ -102,15 +104,17 @@ def main(argv=None) -> int:
                           "envelope_exits": int(np.sum(exited)), "worst_ratio": float(np.max(j / np.abs(j0))),
                           "limited_fraction": float(np.mean(limited)),
                           "rmse_f_xy_ratio": float(np.mean(np.array(rmse)[:, :2]) / np.mean(np.array(rmse0)[:, :2])),
-                          "pcc": np.mean(pcc, axis=0).round(3).tolist()}
+                          "pcc": np.mean(pcc, axis=0).round(3).tolist(), "perceived_error": float(np.mean(felt)),
+                          "false_cues_max": float(np.max(false_cues))}
         results[path or warm_start.TEACHER] = rows
         print(f"\n{path or warm_start.TEACHER} ({'float32' if args.float32 else 'float64'})")
         print("| set | drives | J | zero motion J | not better | envelope exits | worst ratio | limited | f_x, f_y RMSE / zero motion's | "
-              "PCC f_x f_y f_z w_x w_y w_z |")
-        print("|---|---|---|---|---|---|---|---|---|---|")
+              "PCC f_x f_y f_z w_x w_y w_z | perception score | largest false cue |")
+        print("|---|---|---|---|---|---|---|---|---|---|---|---|")
         for name, r in rows.items():
             print(f"| {name} | {r['drives']} | {r['J']:.3f} | {r['zero_motion_J']:.3f} | {r['not_better']} | {r['envelope_exits']} | "
-                  f"{r['worst_ratio']:.3f} | {r['limited_fraction']:.3f} | {r['rmse_f_xy_ratio']:.3f} | {' '.join(f'{v:.2f}' for v in r['pcc'])} |")
+                  f"{r['worst_ratio']:.3f} | {r['limited_fraction']:.3f} | {r['rmse_f_xy_ratio']:.3f} | {' '.join(f'{v:.2f}' for v in r['pcc'])} | "
+                  f"{r['perceived_error']:.3f} | {r['false_cues_max']:.2f} |")
         if os.path.exists(args.cw_report):
             rows["against_cw"] = against_cw(per_drive_j, args.cw_report)
     if args.out:

@@ -92,8 +92,8 @@ def load_tuned(path: str = TUNED) -> WashoutParams:
 
 def scores_per_drive(robot, config, references):
     """``scores(params) -> dict`` of the washout on each drive (N, T, 6), NumPy arrays, compiled once: ``J``
-    (N,), ``perceived_error`` (N,), ``false_cues`` (N, 6) (``metrics.perception``) and ``exits`` (N,) bool
-    (the cockpit left its envelope).
+    (N,), ``perceived_error`` (N,), ``false_cues`` (N, 6) (``metrics.perception``), ``amplitude`` (N, 6)
+    (``metrics.amplitude_ratio``) and ``exits`` (N,) bool (the cockpit left its envelope).
 
     In float64 (``jax.enable_x64``), as the NumPy washout runs: the third-order high-pass has its poles
     within 0.2 % of z = 1, where float32 coefficients misplace them and the filter leaks DC (the first
@@ -117,7 +117,7 @@ def scores_per_drive(robot, config, references):
         inside = envelope.margin(envelope.CockpitEnvelope(), origin, rot0, pos, rot, felt[..., :3], jnp) >= 0.0
         p = metrics.perception(refs, felt, config.dt_s, jnp)
         return {"J": metrics.objective(refs, felt, jnp), "perceived_error": p["perceived_error"], "false_cues": p["false_cues"],
-                "exits": ~jnp.all(inside, axis=-1)}
+                "amplitude": metrics.amplitude_ratio(refs, felt, jnp), "exits": ~jnp.all(inside, axis=-1)}
 
     def evaluate(params):
         with jax.enable_x64(True):
