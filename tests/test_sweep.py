@@ -1,6 +1,7 @@
 """The reward-weight sweep: smoke sweeps with two workers on SQLite and on a real PostgreSQL server,
 a killed worker, a journal file, and bad input failing at once."""
 
+import dataclasses
 import importlib.util
 import json
 import os
@@ -85,6 +86,22 @@ def test_search_space_may_hold_ppo_knobs(tmp_path, monkeypatch):
     assert isinstance(params["unroll_length"], int) and seen["config"].num_timesteps == 1234
     assert seen["weights"] == RewardWeights(omega=params["omega"])
     assert seen["seeds"] == [3, 8] and study.best_value == 5.5  # one run per training seed, scored by the mean
+
+
+def test_a_sweep_on_the_perception_score_scores_trials_by_it(tmp_path, monkeypatch):
+    """``selection = "perceived"`` in [training] reaches the trial's PPO config, and the trial is scored by the
+    runs' ``selection`` (their best perception score), not by their J."""
+    import optuna
+
+    def fake_run(run_dir, config, weights, seed, **kwargs):
+        assert config.selection == "perceived"
+        return {"selection_J": -3.0, "selection_perceived_error": 0.5 + seed, "selection": 0.5 + seed}
+
+    monkeypatch.setattr(training, "run", fake_run)
+    config = sweep.SweepConfig.from_file(os.path.join(ROOT, "sweeps", "reward_weights_perceived.toml"))
+    study = optuna.create_study()
+    study.optimize(lambda t: sweep.objective(t, dataclasses.replace(config, training_seeds=[0, 1]), str(tmp_path)), n_trials=1)
+    assert study.best_value == 1.0  # mean of 0.5 and 1.5
 
 
 def test_killed_worker_leaves_completed_trials_and_a_rerun_finishes(tmp_path):
