@@ -94,5 +94,5 @@ def test_validate_names_a_bad_drive_or_mca(tmp_path, capsys):
     assert exit_info.value.code == 2 and "bad.csv:1: missing column(s)" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         validate.main(["--mca", "drl,nmpcx", "--data", str(bad), "--out", str(tmp_path / "r")])
-    assert "choose from drl, cw, nmpc, zero" in capsys.readouterr().err
+    assert "choose from drl, cw, cw_felt, nmpc, zero" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()
