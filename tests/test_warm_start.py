@@ -23,9 +23,11 @@ def drives():
 
 
 def test_the_shipped_teacher_loads_within_its_bounds_and_a_bad_file_is_named(tmp_path):
-    teacher = warm_start.load_teacher()
-    for name, (lo, hi) in warm_start.TEACHER_BOUNDS.items():
-        assert lo <= getattr(teacher, name) <= hi
+    for path, objective in ((warm_start.TEACHER, "J"), (warm_start.TEACHER_FELT, "perceived")):
+        teacher = warm_start.load_teacher(path)
+        for name, (lo, hi) in warm_start.TEACHER_BOUNDS.items():
+            assert lo <= getattr(teacher, name) <= hi
+        assert json.loads(open(path).read())["tuning"].get("objective", "J") == objective
     bad = tmp_path / "teacher.json"
     bad.write_text('{"params": {"k_tilt": "steep"}}')
     with pytest.raises(ValueError, match="teacher.json: not a tuned-teacher file"):
