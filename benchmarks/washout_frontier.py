@@ -52,7 +52,7 @@ def main(argv=None) -> int:
         with open(path) as f:
             record = json.load(f)
         params = tune_washout.load_tuned(path)
-        label = f"{record.get('objective', 'j')}, {record.get('penalties', {}).get('false_cue', '-')}"
+        label = f"{record.get('objective', 'J')}, {record.get('penalties', {}).get('false_cue', '-')}"
         rows = {}
         for name in sets:
             felt_error, false_cues, amplitude, j, exits = [], [], [], [], []

@@ -138,7 +138,7 @@ def test_a_bad_washout_file_is_named(tmp_path):
 def test_the_perceived_objective_adds_the_exit_and_false_cue_penalties():
     scores = {"J": np.array([1.0, 3.0]), "perceived_error": np.array([0.5, 0.7]), "exits": np.array([False, True]),
               "false_cues": np.array([[0.5, 2.0, 0, 0, 0, 0], [1.5, 0, 0, 0, 0, 3.0]])}
-    assert tune_washout.objective_value(scores, "j") == pytest.approx(2.0)
+    assert tune_washout.objective_value(scores, "J") == pytest.approx(2.0)
     penalties = tune_washout.Penalties(exit=10.0, false_cue=2.0)
     # 0.6 + 10 * 1/2 + 2 * mean(1.0, 0.5 + 2.0)
     assert tune_washout.objective_value(scores, "perceived", penalties) == pytest.approx(0.6 + 5.0 + 2.0 * 1.75)

@@ -5,7 +5,7 @@ training drives.
     python -m jaxmca.baselines.tune_washout --objective perceived  # writes jaxmca/baselines/washout_felt.json
     python -m jaxmca.baselines.tune_washout --windows 1 --window-s 5 --max-evals 80 --out runs/cw.json   # a quick look
 
-Objectives (``OBJECTIVES``): ``j``, the mean J (the paper's); ``perceived``, the mean perception score
+Objectives (``OBJECTIVES``): ``J``, the mean J (the paper's); ``perceived``, the mean perception score
 (``metrics.perception``) plus ``Penalties.exit`` per unit fraction of windows on which the cockpit leaves
 its envelope (``jaxmca.envelope``, defaults) and, optionally, ``Penalties.false_cue`` per threshold unit
 of false cue above 1 on any channel (mean over windows of the sum over channels).
@@ -39,7 +39,7 @@ TUNED = os.path.join(os.path.dirname(__file__), "washout_tuned.json")
 """The shipped J-tuned parameters (``python -m jaxmca.baselines.tune_washout`` writes it)."""
 TUNED_FELT = os.path.join(os.path.dirname(__file__), "washout_felt.json")
 """The shipped perception-tuned parameters (``--objective perceived``)."""
-OBJECTIVES = {"j": TUNED, "perceived": TUNED_FELT}
+OBJECTIVES = {"J": TUNED, "perceived": TUNED_FELT}
 """The objectives and the file each writes by default."""
 
 
@@ -129,7 +129,7 @@ def scores_per_drive(robot, config, references):
 
 def objective_value(scores: dict, objective: str, penalties: Penalties = Penalties()) -> float:
     """The value SHGO minimises for the per-drive ``scores`` (``scores_per_drive``)."""
-    if objective == "j":
+    if objective == "J":
         return float(np.mean(scores["J"]))
     if objective == "perceived":
         false_excess = np.maximum(scores["false_cues"] - 1.0, 0.0).sum(axis=-1)
@@ -142,7 +142,7 @@ class _Budget(Exception):
 
 
 def tune(references, robot, config, n: int = 64, local: int = 3, max_evals: int = 500, start: WashoutParams = WashoutParams(),
-         progress: bool = True, objective: str = "j", penalties: Penalties = Penalties()) -> dict:
+         progress: bool = True, objective: str = "J", penalties: Penalties = Penalties()) -> dict:
     """SHGO over ``BOUNDS`` on ``objective`` (stopped after ``max_evals`` evaluations, keeping the best
     point seen); returns the best parameters, the objective before (``start``) and after, the count of
     evaluations and the wall time."""
@@ -196,7 +196,7 @@ def main(argv=None) -> int:
     parser.add_argument("--n", type=int, default=64, help="SHGO's Sobol sampling points (default 64)")
     parser.add_argument("--local", type=int, default=3, help="local (Powell) searches from the best sampling points (default 3)")
     parser.add_argument("--max-evals", type=int, default=500, help="evaluations of the objective in all (default 500)")
-    parser.add_argument("--objective", choices=list(OBJECTIVES), default="j", help="j (the paper's, default) or perceived (the perception score, see above)")
+    parser.add_argument("--objective", choices=list(OBJECTIVES), default="J", help="J (the paper's, default) or perceived (the perception score, see above)")
     for field in dataclasses.fields(Penalties):
         parser.add_argument(f"--{field.name.replace('_', '-')}-penalty", dest=f"{field.name}_penalty", type=float, default=field.default,
                             help=f"perceived: {field.name} penalty (default {field.default}; see Penalties)")
