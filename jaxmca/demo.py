@@ -20,7 +20,7 @@ import time
 import numpy as np
 
 from jaxmca import platform as P
-from jaxmca import so3
+from jaxmca import so3, tools
 from jaxmca.files import write_json
 from jaxmca.robot import DEG, kr500
 
@@ -127,7 +127,7 @@ def limit_ratios(robot, log):
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="python -m jaxmca.demo", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter, epilog=tools.epilog("jaxmca.demo"))
     parser.add_argument("--out", default="runs/demo", help="output folder (created)")
     parser.add_argument("--seed", type=int, default=0, help="seed of the random-action phase")
     args = parser.parse_args(argv)

@@ -14,7 +14,7 @@ import sys
 
 import numpy as np
 
-from jaxmca import ppo, run_folder
+from jaxmca import ppo, run_folder, tools
 from jaxmca.deploy import policy_file
 from jaxmca.files import write_json
 
@@ -109,7 +109,7 @@ def provenance_record(run_dir, step: int) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m jaxmca.export", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="python -m jaxmca.export", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter, epilog=tools.epilog("jaxmca.export"))
     parser.add_argument("run_dir")
     parser.add_argument("--step", type=int, default=None, help="checkpoint step (default: the run's best)")
     parser.add_argument("--out", required=True)

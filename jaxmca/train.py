@@ -15,7 +15,7 @@ import argparse
 import json
 import sys
 
-from jaxmca import run_folder, sweep, training
+from jaxmca import run_folder, sweep, tools, training
 from jaxmca.cueing import RewardWeights
 from jaxmca.ppo import PRESETS, preset
 from jaxmca.reference.cuelog import LogError
@@ -38,7 +38,7 @@ def config_overrides(items: list[str]) -> dict:
 def parse_args(argv: list[str]):
     """(args, PPOConfig, RewardWeights) from train's command line (not ``--sweep``); exits with the
     parser's message naming the bad option or field."""
-    parser = argparse.ArgumentParser(prog="python -m jaxmca.train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="python -m jaxmca.train", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter, epilog=tools.epilog("jaxmca.train"))
     parser.add_argument("--preset", default="default", choices=sorted(PRESETS))
     parser.add_argument("--steps", type=int, default=None, help="environment steps (default: the preset's)")
     parser.add_argument("--seed", type=int, default=0)

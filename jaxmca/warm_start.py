@@ -34,7 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmca import cueing, metrics, ppo
+from jaxmca import cueing, metrics, ppo, tools
 from jaxmca import jax_backend as jb
 from jaxmca.baselines import feedback_washout
 from jaxmca.baselines.feedback_washout import FeedbackWashoutParams
@@ -575,7 +575,7 @@ def main(argv=None) -> int:
     from jaxmca.files import git_revision, write_json
     from jaxmca.reference.datasets import split_arrays
 
-    parser = argparse.ArgumentParser(prog="python -m jaxmca.warm_start", description=tune_teacher.__doc__)
+    parser = argparse.ArgumentParser(prog="python -m jaxmca.warm_start", description=tune_teacher.__doc__, formatter_class=argparse.RawDescriptionHelpFormatter, epilog=tools.epilog("jaxmca.warm_start"))
     parser.add_argument("--max-evals", type=int, default=300)
     parser.add_argument("--seed", type=int, default=0, help="the generated datasets' seed")
     parser.add_argument("--start", default=None, help="a teacher file to start from (default: FeedbackWashoutParams())")

@@ -32,6 +32,7 @@ import time
 
 import numpy as np
 
+from jaxmca import tools
 from jaxmca.baselines.washout import WashoutParams
 from jaxmca.files import git_revision, write_json
 
@@ -190,7 +191,7 @@ def summary(scores: dict) -> dict:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m jaxmca.baselines.tune_washout", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="python -m jaxmca.baselines.tune_washout", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter, epilog=tools.epilog("jaxmca.baselines.tune_washout"))
     parser.add_argument("--window-s", type=float, default=20.0, help="length of each tuning window, s (default 20)")
     parser.add_argument("--windows", type=int, default=3, help="windows per training drive, spread over it (default 3)")
     parser.add_argument("--n", type=int, default=64, help="SHGO's Sobol sampling points (default 64)")

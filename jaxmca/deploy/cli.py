@@ -16,7 +16,7 @@ import os
 
 import numpy as np
 
-from jaxmca import metrics
+from jaxmca import metrics, tools
 from jaxmca.baselines.zero_motion import zero_motion
 from jaxmca.deploy.loop import run_loop
 from jaxmca.deploy.mca import NumpyMCA
@@ -29,7 +29,7 @@ from jaxmca.reference.plots import plot_cues
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m jaxmca.deploy", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="python -m jaxmca.deploy", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter, epilog=tools.epilog("jaxmca.deploy"))
     parser.add_argument("policy", help="a policy file written by `python -m jaxmca.export`")
     parser.add_argument("--drive", default=REAL_DRIVE, help="cue log CSV (default: the real comma2k19 minute)")
     parser.add_argument("--lag-steps", type=int, default=None, help="close the loop with a platform this many ticks late (default: open loop)")

@@ -15,13 +15,14 @@ import os
 import sys
 import time
 
+from jaxmca import tools
 from jaxmca.reference.cuelog import LogError, LogLimits, read_csv, resample, summarise, write_csv
 from jaxmca.reference.datasets import coverage, generate
 from jaxmca.reference.plots import plot_cues
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m jaxmca.reference", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="python -m jaxmca.reference", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter, epilog=tools.epilog("jaxmca.reference"))
     sub = parser.add_subparsers(dest="command", required=True)
     g = sub.add_parser("generate", help="write the train, test and validation datasets")
     g.add_argument("--out", required=True)

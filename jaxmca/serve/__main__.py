@@ -16,6 +16,7 @@ import signal
 import socket
 import sys
 
+from jaxmca import tools
 from jaxmca.deploy import policy_file
 from jaxmca.deploy.mca import NumpyMCA
 from jaxmca.deploy.supervisor import Supervisor
@@ -39,7 +40,7 @@ def host_port(text: str, need_port: bool = True):
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m jaxmca.serve", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="python -m jaxmca.serve", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter, epilog=tools.epilog("jaxmca.serve"))
     parser.add_argument("--policy", required=True, help="policy file (.npz) from python -m jaxmca.export")
     parser.add_argument("--listen", required=True, help="HOST:PORT to receive references and joints on")
     parser.add_argument("--robot", default=None, help="HOST:PORT of the robot controller: gets every command; only it may send joints")

@@ -20,6 +20,7 @@ import time
 
 import numpy as np
 
+from jaxmca import tools
 from jaxmca.constants import DT_S
 from jaxmca.files import atomic_path
 from jaxmca.serve import protocol
@@ -119,7 +120,7 @@ def main(argv=None) -> int:
     from jaxmca.reference.cuelog import read_csv, resample
     from jaxmca.serve.__main__ import host_port
 
-    parser = argparse.ArgumentParser(prog="python -m jaxmca.serve.replay", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="python -m jaxmca.serve.replay", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter, epilog=tools.epilog("jaxmca.serve.replay"))
     parser.add_argument("drive", help="cue log CSV (the documented format)")
     parser.add_argument("--to", required=True, help="HOST:PORT of the MCA server")
     parser.add_argument("--out", required=True, help="CSV of the replies")

@@ -16,7 +16,7 @@ import argparse
 import dataclasses
 import os
 
-from jaxmca import envelope, metrics
+from jaxmca import envelope, metrics, tools
 from jaxmca.baselines.zero_motion import zero_motion
 from jaxmca.deploy import NumpyMCA, PolicyFileError, Supervisor, run_loop
 from jaxmca.files import write_json
@@ -80,7 +80,7 @@ def table(rows: list[dict]) -> str:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m jaxmca.evaluate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="python -m jaxmca.evaluate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter, epilog=tools.epilog("jaxmca.evaluate"))
     parser.add_argument("policy")
     parser.add_argument("--data", default=None, help="folder written by `python -m jaxmca.reference generate` (default: generate)")
     parser.add_argument("--out", default=None, help="folder for evaluation.json and plots")

@@ -34,7 +34,7 @@ import sys
 
 import numpy as np
 
-from jaxmca import envelope, kinematics, metrics
+from jaxmca import envelope, kinematics, metrics, tools
 from jaxmca.baselines import tune_washout
 from jaxmca.baselines.nmpc import SOLVERS, NMPCConfig
 from jaxmca.baselines.washout import WashoutMCA
@@ -381,7 +381,7 @@ def plot_drive(log, runs: dict, robot, out_dir: str) -> None:
 
 
 def main(argv=None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m jaxmca.validate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser = argparse.ArgumentParser(prog="python -m jaxmca.validate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter, epilog=tools.epilog("jaxmca.validate"))
     parser.add_argument("--mca", default="drl,cw,zero", help="comma-separated: drl, cw, cw_felt, nmpc, zero (default drl,cw,zero)")
     parser.add_argument("--policy", default=None, help="policy file for drl (default: policies/kr500.npz)")
     parser.add_argument("--cw-params", default=None, help="tuned-washout JSON for cw (default: the shipped J-tuned one)")
