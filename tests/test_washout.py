@@ -52,22 +52,22 @@ def test_the_bilinear_transform_matches_a_first_order_high_pass():
     np.testing.assert_allclose(a, [1.0, (k - 1) / (k + 1)], rtol=1e-12)
 
 
-@pytest.mark.parametrize("axis", [0, 1])
-def test_a_sustained_specific_force_ends_in_the_tilt_that_aligns_gravity(axis):
-    params = WashoutParams(k_f_xy=0.5)
+@pytest.mark.parametrize("axis, ratio", [(0, 1.0), (1, 1.0), (0, 0.5), (1, 1.5)])
+def test_a_sustained_specific_force_ends_in_the_tilt_that_aligns_gravity(axis, ratio):
+    params = WashoutParams(k_f_xy=0.5, k_tilt_ratio=ratio)
     force = 2.0
     f_ref = G.copy()
     f_ref[axis] += force
     out = run_filters(params, f_ref, np.zeros(3), int(60 / DT))
     state, (offset, _, attitude, _) = out[-1]
-    expected = np.arcsin(params.k_f_xy * force / GRAVITY_M_S2)
+    expected = np.arcsin(ratio * params.k_f_xy * force / GRAVITY_M_S2)
     roll, pitch = state.tilt_rad
     if axis == 0:  # forward acceleration: nose up (negative pitch about y left)
         assert pitch == pytest.approx(-expected, abs=1e-6) and roll == pytest.approx(0.0, abs=1e-12)
     else:  # to the left: positive roll about x forward (left side up)
         assert roll == pytest.approx(expected, abs=1e-6) and pitch == pytest.approx(0.0, abs=1e-12)
-    # gravity in the tilted cockpit supplies the scaled force: (T^T g_up)[axis] = k_f * force
-    assert (attitude.T @ G)[axis] == pytest.approx(params.k_f_xy * force, rel=1e-6)
+    # gravity in the tilted cockpit supplies the scaled force: (T^T g_up)[axis] = ratio * k_f * force
+    assert (attitude.T @ G)[axis] == pytest.approx(ratio * params.k_f_xy * force, rel=1e-6)
     assert np.abs(offset).max() < 1e-3  # third-order high-pass: the head is back at neutral
 
 

@@ -67,13 +67,15 @@ BOUNDS = {
     "tilt_rate_max_rad_s": (math.radians(0.5), math.radians(20.0)),
     "hp_omega_rad_s": (0.05, 12.0),
     "tilt_max_rad": (math.radians(5.0), math.radians(28.0)),
+    "k_tilt_ratio": (0.0, 2.0),
 }
 """SHGO's box: gains (-), break frequencies (rad/s), the tilt-rate limit (rad/s, 0.5-20 deg/s), the
 largest tilt (rad, 5-28 deg: inside the envelope's 30 deg). A file records the box it was tuned in: the
 J-tuned file's was 0.3-6 rad/s for the frequencies, 0.5-10 deg/s for the tilt rate, and left the largest
 tilt at 20 deg. For the perception score the frequencies' upper bounds were widened to 12 rad/s and the
 largest tilt added (its good points sat near 6 rad/s), then the tilt low-pass to 30 rad/s and the tilt
-rate to 20 deg/s (its optimum sat on 12 rad/s and 10 deg/s)."""
+rate to 20 deg/s (its optimum sat on 12 rad/s and 10 deg/s); ``k_tilt_ratio`` (tilt coordination's
+gain apart from the translation's, 0-2) came last."""
 
 
 def params_from_vector(x, base: WashoutParams = WashoutParams()) -> WashoutParams:

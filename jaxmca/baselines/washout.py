@@ -7,8 +7,9 @@ vehicle frame:
   in W through the commanded attitude T), high-passed per axis by ``s^2 / (s^2 + 2 zeta w s + w^2)``
   times ``s / (s + w_b)`` (third order: the head returns to its neutral position after a sustained
   input; ``w_b = 0`` is the second-order filter), integrated twice to the head offset and velocity;
-- tilt coordination: the same scaled f_x, f_y low-passed by ``w^2 / (s^2 + 2 w s + w^2)`` and turned into
-  the roll and pitch that align gravity with them (``roll = asin(f_y / g)``, ``pitch = -asin(f_x / g)``,
+- tilt coordination: the same scaled f_x, f_y (times ``k_tilt_ratio``, 1 by default) low-passed by
+  ``w^2 / (s^2 + 2 w s + w^2)`` and turned into the roll and pitch that align gravity with them
+  (``roll = asin(f_y / g)``, ``pitch = -asin(f_x / g)``,
   within ``tilt_max_rad``), their rate limited to ``tilt_rate_max_rad_s`` (the perception threshold);
 - rotational channel: ``k_omega * clip(omega)`` high-passed by ``s / (s + w_r)``, integrated to roll,
   pitch, yaw (small angles: Euler rates = body rates) and added to the tilt.
@@ -63,6 +64,9 @@ class WashoutParams(NumberRecord):
     """Tilt-rate limit: about the perception threshold of 3 deg/s."""
     tilt_max_rad: float = math.radians(20.0)
     """Largest tilt-coordination roll and pitch."""
+    k_tilt_ratio: float = 1.0
+    """Tilt coordination renders this times the translational channel's scaled f_x, f_y (1: the same
+    gain, the textbook washout; files without the field mean 1)."""
     hp_omega_rad_s: float = 1.0
     """Break frequency of the rotational first-order high-pass."""
 
@@ -118,7 +122,7 @@ def washout_step(params: WashoutParams, coeffs: dict, dt_s: float, state: Washou
     # Tilt coordination: low-pass, the angles that align gravity with f, rate limited.
     f_low, lp_state = filter_step(*coeffs["lp_tilt"], state.lp_tilt, f_scaled[..., :2], xp)
     sin_max = xp.sin(p.tilt_max_rad)
-    aligned = xp.arcsin(xp.clip(f_low / GRAVITY_M_S2, -sin_max, sin_max))  # from (f_x, f_y)
+    aligned = xp.arcsin(xp.clip(p.k_tilt_ratio * f_low / GRAVITY_M_S2, -sin_max, sin_max))  # from (f_x, f_y)
     wanted = matmul(aligned, _TILT_FROM_XY, xp)  # (roll, pitch) = (asin f_y/g, -asin f_x/g)
     step = p.tilt_rate_max_rad_s * dt_s
     tilt = state.tilt_rad + xp.clip(wanted - state.tilt_rad, -step, step)
