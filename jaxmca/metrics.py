@@ -108,3 +108,17 @@ def perception(ref, felt, dt_s: float = DT_S, xp=np) -> dict:
 def perceived_error(ref, felt, dt_s: float = DT_S, xp=np):
     """The pooled perception score (...,) of felt against reference cues (..., T, 6) (``perception``)."""
     return perception(ref, felt, dt_s, xp)["perceived_error"]
+
+
+def false_cue_excess(false_cues, xp=np):
+    """The false cues above 1 threshold unit, summed over the channels: (..., 6) -> (...,). What the
+    tunings' false-cue penalties count (0 when every channel's false cue is at most 1 unit)."""
+    return xp.maximum(false_cues - 1.0, 0.0).sum(axis=-1)
+
+
+def cue_scores(ref, felt) -> dict:
+    """One run's scores, JSON-ready (NumPy, (T, 6) cues): J with its RMSE (m/s^2, deg/s) and PCC per
+    channel, the amplitude ratio per channel and the perception score with its parts (``perception``)."""
+    rmse, pcc = objective_terms(ref, felt)
+    return {"J": float(objective(ref, felt)), "rmse": rmse.tolist(), "pcc": pcc.tolist(), "amplitude": amplitude_ratio(ref, felt).tolist()} | {
+        k: np.asarray(v).tolist() for k, v in perception(ref, felt).items()}

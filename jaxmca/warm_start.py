@@ -282,7 +282,7 @@ def tuning_objective(env, references, tuning: TeacherTuning = TeacherTuning()):
                              "rmse_f_xy_ratio": float(np.mean(s["rmse"][:, :2])) / zero_rmse_f_xy[name], "false_cues_max": float(np.max(s["false_cues"]))}
             value += tuning.exit_penalty * float(np.mean(s["exits"])) + tuning.limited_penalty * float(np.mean(s["limited"]))
             if name == "drives":
-                false_excess = float(np.mean(np.maximum(s["false_cues"] - 1.0, 0.0).sum(axis=-1)))
+                false_excess = float(np.mean(metrics.false_cue_excess(s["false_cues"])))
         ratio = figures["drives"]["rmse_f_xy_ratio"]
         value += tuning.rmse_penalty * max(0.0, ratio - tuning.rmse_ratio_max)
         if tuning.objective == "J":

@@ -32,7 +32,7 @@ import time
 
 import numpy as np
 
-from jaxmca import tools
+from jaxmca import metrics, tools
 from jaxmca.baselines.washout import WashoutParams
 from jaxmca.files import git_revision, write_json
 
@@ -104,7 +104,7 @@ def scores_per_drive(robot, config, references):
     import jax
     import jax.numpy as jnp
 
-    from jaxmca import envelope, metrics
+    from jaxmca import envelope
     from jaxmca import jax_backend as jb
     from jaxmca.baselines import washout
 
@@ -135,8 +135,8 @@ def objective_value(scores: dict, objective: str, penalties: Penalties = Penalti
     if objective == "J":
         return float(np.mean(scores["J"]))
     if objective == "perceived":
-        false_excess = np.maximum(scores["false_cues"] - 1.0, 0.0).sum(axis=-1)
-        return float(np.mean(scores["perceived_error"]) + penalties.exit * np.mean(scores["exits"]) + penalties.false_cue * np.mean(false_excess))
+        return float(np.mean(scores["perceived_error"]) + penalties.exit * np.mean(scores["exits"])
+                     + penalties.false_cue * np.mean(metrics.false_cue_excess(scores["false_cues"])))
     raise ValueError(f"objective {objective!r}: expected one of {', '.join(OBJECTIVES)}")
 
 
@@ -152,7 +152,8 @@ def tune(references, robot, config, n: int = 64, local: int = 3, max_evals: int 
     from scipy.optimize import shgo
     from tqdm import tqdm
 
-    objective_value({"J": np.zeros(1), "perceived_error": np.zeros(1), "false_cues": np.zeros((1, 6)), "exits": np.zeros(1, bool)}, objective, penalties)
+    if objective not in OBJECTIVES:
+        raise ValueError(f"objective {objective!r}: expected one of {', '.join(OBJECTIVES)}")
     per_drive = scores_per_drive(robot, config, references)
     value_of = lambda params: objective_value(per_drive(params), objective, penalties)  # noqa: E731
     bar = tqdm(desc=f"{objective} evaluations", unit="eval", total=max_evals, disable=not progress, mininterval=2.0)

@@ -49,12 +49,9 @@ def evaluate(mca: NumpyMCA, logs: list[CueLog], out_dir: str | None = None, prog
         ref = log.cues
         report = run_loop(mca, ref[:, :3], ref[:, 3:])
         felt = report.felt
-        perception = metrics.perception(ref, felt)
-        row = {"drive": log.name, "variant": mca.policy.variant, "J": float(metrics.objective(ref, felt)),
-               "J_zero_motion": float(metrics.objective(ref, zero_motion(ref))),
-               "perceived_error": float(perception["perceived_error"]), "false_cues": perception["false_cues"].tolist(),
-               "amplitude": metrics.amplitude_ratio(ref, felt).tolist(),
-               "supervised_steps": int(report.supervised.sum())} | envelope.run_check(mca.robot, report.q_rad, felt)
+        row = {"drive": log.name, "variant": mca.policy.variant} | metrics.cue_scores(ref, felt) | {
+            "J_zero_motion": float(metrics.objective(ref, zero_motion(ref))), "supervised_steps": int(report.supervised.sum())} | envelope.run_check(
+            mca.robot, report.q_rad, felt)
         rows.append(row)
         if out_dir is not None:
             plot_cues(CueLog(log.time_s, felt[:, :3], felt[:, 3:], name="MCA"), os.path.join(out_dir, log.name.replace("/", "_").replace(".csv", ".png")),

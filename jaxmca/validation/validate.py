@@ -112,18 +112,6 @@ def replies_mcas(paths: list[str], logs, robot, config) -> list:
     return playbacks
 
 
-def score(ref, felt) -> dict:
-    """J with its terms, the amplitude and the perception score with its parts (``metrics.perception``)."""
-    rmse, pcc = metrics.objective_terms(ref, felt)
-    perception = {k: np.asarray(v).tolist() for k, v in metrics.perception(ref, felt).items()}
-    return {
-        "J": float(metrics.objective(ref, felt)),
-        "rmse": rmse.tolist(),  # m/s^2 and deg/s
-        "pcc": pcc.tolist(),
-        "amplitude": metrics.amplitude_ratio(ref, felt).tolist(),
-    } | perception
-
-
 def validate(mcas: dict, logs, out_dir: str | None = None, progress: bool = True) -> dict:
     """Run every MCA over every drive; returns the report (also written, with PNGs, to ``out_dir``).
 
@@ -152,7 +140,7 @@ def validate(mcas: dict, logs, out_dir: str | None = None, progress: bool = True
                     bar.update()
                 runs[name] = report
                 timing[name].append(report.step_ms if getattr(mca, "compute_ms", None) is None else mca.compute_ms[~np.isnan(mca.compute_ms)])
-                row["mca"][name] = score(log.cues, report.felt) | envelope.run_check(mca.robot, report.q_rad, report.felt) | {"supervised_steps": int(report.supervised.sum())}
+                row["mca"][name] = metrics.cue_scores(log.cues, report.felt) | envelope.run_check(mca.robot, report.q_rad, report.felt) | {"supervised_steps": int(report.supervised.sum())}
                 if isinstance(mca, CommandPlayback):
                     row["mca"][name]["lost_replies"] = mca.lost
                 if solves is not None:
