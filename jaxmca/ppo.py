@@ -255,7 +255,7 @@ PRESETS["robust"] = dict(window_steps=4250, min_window_steps=300, perturbed_star
 # a 2 x 256 policy made exactly left-right symmetric (the plain network rendered roll and yaw from
 # braking, BENCHMARKS.md), a fixed small learning rate on 32,768 transitions per update, the platform in float64
 # as deployed, and exploration noise 0.005, a fifth of the teacher's own action std (0.024): with 0.05 PPO
-# made the clone worse on the bank at every checkpoint, with 0.005 it improved it (README, Training).
+# made the clone worse on the bank at every checkpoint, with 0.005 it improved it (docs/training.md).
 PRESETS["warm_start"] = PRESETS["robust"] | dict(
     num_timesteps=1_000_000,
     warm_start="feedback_washout",

@@ -3,7 +3,7 @@
 Plain frozen dataclasses of NumPy arrays, so that the NumPy deployment path needs no JAX;
 ``jaxmca.jax_backend`` registers them as JAX pytrees.
 
-Sources (see ``../shared/reference/robot_kr500.md`` and README "Robot model"):
+Sources (see ``../shared/reference/robot_kr500.md`` and docs/platform.md, "Robot model"):
 
 - Geometry: KUKA KR 500 R2830 standard DH table; joint origins as in KUKA's own ROS 2 descriptions
   of its siblings (kroshu/kuka_robot_descriptions, kr600_r2830_macro.xacro, kr360_r2830_macro.xacro)
@@ -172,7 +172,7 @@ KUKA_KR600 = JointLimits.from_degrees(
 )
 
 # Neutral pose, flange horizontal (A5 = -(A2 + A3)): the best pose by the criterion of
-# `python scripts/neutral_pose.py --search` under the MPI CMS limits (table in README "Neutral pose").
+# `python scripts/neutral_pose.py --search` under the MPI CMS limits (table in docs/platform.md, "Neutral pose").
 KR500_NEUTRAL_DEG = (0.0, -90.0, 65.0, 0.0, 25.0, 0.0)
 
 # Head (driver's eye point) in the KUKA flange frame. At the neutral pose the flange frame is aligned

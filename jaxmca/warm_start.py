@@ -52,7 +52,7 @@ NORMALISER_WEIGHT = 1e9
 """Samples the demonstrations' observation statistics count for when PPO starts: Brax PPO keeps
 updating its running normaliser, and this keeps it on the statistics the clone was fitted with. (It did
 not keep PPO from losing the clone: test J 3.36 -> 38.5 after 1 M steps at the true count, 36.6 with
-this weight; README, Training.)"""
+this weight; docs/training.md.)"""
 
 TEACHER_BOUNDS = {
     "k_f_x": (0.0, 1.0),

@@ -1,4 +1,4 @@
-"""Compare neutral-pose candidates for the cockpit and print the table behind the choice in README.
+"""Compare neutral-pose candidates for the cockpit and print the table behind the choice in docs/platform.md ("Neutral pose").
 
 Criterion, in order: (1) inside the joint limits of the chosen set with every joint at least
 MIN_MARGIN_DEG from its limits (room for translation) and the head Jacobian's smallest singular value

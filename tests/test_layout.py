@@ -1,4 +1,4 @@
-"""The package's shape: no import cycles, and imports running one way (README "Layout")."""
+"""The package's shape: no import cycles, and imports running one way (docs/layout.md)."""
 
 import ast
 import pathlib

@@ -1,7 +1,6 @@
 """The UDP MCA server: loopback replay equals offline NumpyMCA, malformed traffic is counted and
 dropped, the watchdog washes out to neutral inside the limits, and references resume without a jump."""
 
-import os
 import socket
 import struct
 import threading
@@ -12,6 +11,7 @@ from safety import limit_violations
 
 from jaxmca.deploy import NumpyMCA
 from jaxmca.platform import PlatformConfig
+from jaxmca.policies import SHIPPED_POLICY as SHIPPED
 from jaxmca.reference.cuelog import read_csv, resample
 from jaxmca.reference.datasets import REAL_DRIVE
 from jaxmca.reference.preprocessing import ReferencePreprocessing
@@ -21,7 +21,6 @@ from jaxmca.serve.__main__ import main as serve_main
 from jaxmca.serve.server import DROP_REASONS, MCAServer, ServerConfig, serve
 from jaxmca.validation import validate
 
-SHIPPED = os.path.join(os.path.dirname(__file__), "..", "policies", "kr500.npz")
 VEHICLE, ROBOT, STRANGER = ("127.0.0.1", 6001), ("127.0.0.1", 6002), ("10.0.0.9", 6001)
 DT = 0.012
 

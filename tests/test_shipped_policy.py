@@ -2,7 +2,6 @@
 JAX agree on it over 1000 steps."""
 
 import json
-import os
 
 import jax
 import jax.numpy as jnp
@@ -13,12 +12,11 @@ from safety import limit_violations
 from jaxmca.deploy import NumpyMCA, run_loop
 from jaxmca.deploy.cli import main as deploy_main
 from jaxmca.env import MotionCueingEnv, rollout_drives
+from jaxmca.policies import SHIPPED_POLICY as SHIPPED
+from jaxmca.policies import SHIPPED_PROVENANCE as PROVENANCE
 from jaxmca.reference.cuelog import CueLog, read_csv, write_csv
 from jaxmca.reference.datasets import REAL_DRIVE, VALIDATION_NAMES
 from jaxmca.validation import evaluate
-
-SHIPPED = os.path.join(os.path.dirname(__file__), "..", "policies", "kr500.npz")
-PROVENANCE = os.path.join(os.path.dirname(__file__), "..", "policies", "kr500.json")
 
 
 @pytest.fixture(scope="module")

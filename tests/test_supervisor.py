@@ -1,7 +1,6 @@
 """The supervisor keeps any MCA, however it behaves, inside the joint limits and the cockpit envelope,
 and hands back without a jump."""
 
-import os
 
 import numpy as np
 import pytest
@@ -11,8 +10,8 @@ from jaxmca import envelope, kinematics
 from jaxmca.baselines.washout import WashoutMCA, WashoutParams
 from jaxmca.deploy import NumpyMCA, Supervisor
 from jaxmca.deploy.supervisor import SupervisorConfig
+from jaxmca.policies import SHIPPED_POLICY as SHIPPED
 
-SHIPPED = os.path.join(os.path.dirname(__file__), "..", "policies", "kr500.npz")
 AT_REST = (np.array([0.0, 0.0, 9.81]), np.zeros(3))
 
 

@@ -3,7 +3,7 @@
     python -m jaxmca.serve --policy policies/kr500.npz --listen 127.0.0.1:5005
     python -m jaxmca.serve --policy p.npz --listen 0.0.0.0:5005 --robot 192.168.1.20:49152 --allow 192.168.1.10
 
-Packets: ``jaxmca.serve.protocol`` (README, "On the wire"). Silence for ``--watchdog-ms`` washes the
+Packets: ``jaxmca.serve.protocol`` (docs/deployment.md). Silence for ``--watchdog-ms`` washes the
 cockpit out to neutral; Ctrl-C or SIGTERM exits cleanly, with the statistics.
 """
 

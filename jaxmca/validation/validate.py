@@ -41,6 +41,7 @@ from jaxmca.baselines.washout import WashoutMCA
 from jaxmca.baselines.zero_motion import ZeroMotionMCA
 from jaxmca.deploy import NumpyMCA, PolicyFileError, Supervisor, run_loop
 from jaxmca.files import provenance, write_json, write_text
+from jaxmca.policies import SHIPPED_POLICY
 from jaxmca.reference.cuelog import CUE_COLUMNS, LogError, read_csv, resample
 from jaxmca.reference.datasets import real_drive, simulate_split
 from jaxmca.reference.preprocessing import ReferencePreprocessing
@@ -48,7 +49,6 @@ from jaxmca.so3 import euler_zyx
 from jaxmca.validation.nmpc_runs import NMPCRunner, default_cache_dir
 from jaxmca.validation.replies import CommandPlayback
 
-SHIPPED_POLICY = os.path.join(os.path.dirname(__file__), "..", "..", "policies", "kr500.npz")
 MCA_NAMES = {"drl": "DRL", "cw": "CW (J-tuned)", "cw_felt": "CW (perception-tuned)", "nmpc": "NMPC", "zero": "zero motion", "replies": "server replies"}
 CHOICES = ("drl", "cw", "cw_felt", "nmpc", "zero")
 

@@ -1,0 +1,123 @@
+"""The README's headline table and the model card's per-set table, read from the committed reports.
+
+    python scripts/report_tables.py           # print both tables
+    python scripts/report_tables.py --write   # put them between their markers in README.md and the model card
+    python scripts/report_tables.py --check   # exit 1 if either file disagrees with the reports (a test runs this)
+
+Sources: ``reports/validation/report.json`` (``python -m jaxmca.validate --out reports/validation``),
+``reports/foreign/report.json`` (the nine foreign drives) and ``reports/evaluation/supervisor_off.json``
+(``python -m jaxmca.evaluate policies/kr500.npz --bank``). The tables sit between
+``<!-- NAME:start -->`` and ``<!-- NAME:end -->`` lines.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import pathlib
+import sys
+
+import numpy as np
+
+from jaxmca.reference.datasets import VALIDATION_NAMES
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+README = ROOT / "README.md"
+MODEL_CARD = ROOT / "jaxmca" / "policies" / "kr500.md"
+HEADLINE_MCAS = {"drl": "DRL (shipped policy)", "cw": "classical washout, tuned on J", "cw_felt": "classical washout, tuned on perception",
+                 "nmpc": "NMPC (knows the future, no envelope)", "zero": "zero motion"}
+
+
+def _read(relative: str):
+    with open(ROOT / relative) as f:
+        return json.load(f)
+
+
+def _validation_rows(report: dict) -> list[dict]:
+    return [row for row in report["rows"] if row["drive"].removesuffix(".csv") in VALIDATION_NAMES]
+
+
+def headline_table() -> str:
+    """J, perception score, amplitude, envelope exits and step time of every MCA of the validation report."""
+    validation, foreign = _read("reports/validation/report.json"), _read("reports/foreign/report.json")
+    rows = _validation_rows(validation)
+    prov = validation["provenance"]
+    lines = [f"On the {len(rows)} validation drives (means; exits over these, comma2k19 and the 9 foreign drives), "
+             f"`python -m jaxmca.validate`, {prov['date']}, {prov['machine']}:", "",
+             "| MCA | J (lower is better) | perception score (0 perfect, 1 holding still) | perception score, 9 foreign drives "
+             "| f_x / f_y amplitude | drives leaving the envelope | step time mean / p99 (ms) |",
+             "|---|---|---|---|---|---|---|"]
+    for mca, label in HEADLINE_MCAS.items():
+        if mca not in validation["mcas"]:
+            continue
+        scores = [row["mca"][mca] for row in rows]
+        J = np.mean([s["J"] for s in scores])
+        perceived = np.mean([s["perceived_error"] for s in scores])
+        amplitude = np.round(np.mean([s["amplitude"][:2] for s in scores], axis=0), 2) + 0.0  # no -0.00
+        exits = validation["summary"]["envelope_exit_drives"][mca] + foreign["summary"]["envelope_exit_drives"][mca]
+        drives = len(validation["rows"]) + len(foreign["rows"])
+        timing = validation["timing_ms"][mca]
+        lines.append(f"| {label} | {J:.3f} | {perceived:.3f} | {foreign['summary']['mean_perceived_error'][mca]:.3f} "
+                     f"| {amplitude[0]:.2f} / {amplitude[1]:.2f} | {exits} of {drives} | {timing['mean']:.3f} / {timing['p99']:.3f} |")
+    return "\n".join(lines)
+
+
+def model_card_table() -> str:
+    """The shipped policy on every set (supervisor off): J, perception score, amplitude, false cues, envelope."""
+    evaluation = _read("reports/evaluation/supervisor_off.json")
+    foreign = [dict(row["mca"]["drl"], drive=row["drive"]) for row in _read("reports/foreign/report.json")["rows"]]
+    validation = [r for r in evaluation if r["drive"].removesuffix(".csv") in VALIDATION_NAMES]
+    comma = [r for r in evaluation if r["drive"].startswith("drive_segment")]
+    bank = [r for r in evaluation if r not in validation and r not in comma]
+    lines = ["| set | drives | mean J | mean perception score (worst) | mean f_x / f_y amplitude | largest false cue "
+             "(threshold units) | largest tilt (deg) | largest head excursion (m) | drives leaving the envelope |",
+             "|---|---|---|---|---|---|---|---|---|"]
+    for name, runs in (("validation", validation), ("comma2k19 (real)", comma), ("robustness bank", bank), ("foreign vehicle models", foreign)):
+        perceived = [r["perceived_error"] for r in runs]
+        amplitude = np.mean([r["amplitude"][:2] for r in runs], axis=0)
+        lines.append(f"| {name} | {len(runs)} | {np.mean([r['J'] for r in runs]):.3f} | {np.mean(perceived):.3f} ({max(perceived):.3f}) "
+                     f"| {amplitude[0]:.3f} / {amplitude[1]:.3f} | {max(max(r['false_cues']) for r in runs):.2f} "
+                     f"| {max(r['tilt_max_deg'] for r in runs):.1f} | {max(r['head_excursion_max_m'] for r in runs):.2f} "
+                     f"| {sum(r['envelope_exits'] > 0 for r in runs)} |")
+    return "\n".join(lines)
+
+
+TABLES = {"headline": (README, headline_table), "sets": (MODEL_CARD, model_card_table)}
+
+
+def replaced(text: str, name: str, table: str, path) -> str:
+    """``text`` with the block between ``name``'s markers replaced by ``table``; ValueError naming the
+    file if the markers are missing."""
+    start, end = f"<!-- {name}:start -->", f"<!-- {name}:end -->"
+    if text.count(start) != 1 or text.count(end) != 1 or text.index(start) > text.index(end):
+        raise ValueError(f"{path}: expected one '{start}' line followed by one '{end}' line")
+    head, rest = text.split(start)
+    return head + start + "\n" + table + "\n" + end + rest.split(end, 1)[1]
+
+
+def stale() -> list[str]:
+    """The files whose tables disagree with the reports."""
+    return [str(path) for name, (path, make) in TABLES.items() if replaced(path.read_text(), name, make(), path) != path.read_text()]
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    mode = parser.add_mutually_exclusive_group()
+    mode.add_argument("--write", action="store_true", help="write the tables into README.md and the model card")
+    mode.add_argument("--check", action="store_true", help="exit 1 if a file disagrees with the reports")
+    args = parser.parse_args(argv)
+    if args.check:
+        files = stale()
+        for path in files:
+            print(f"{path}: its table disagrees with the reports; run python scripts/report_tables.py --write", file=sys.stderr)
+        return 1 if files else 0
+    for name, (path, make) in TABLES.items():
+        if args.write:
+            path.write_text(replaced(path.read_text(), name, make(), path))
+        else:
+            print(make(), end="\n\n")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,42 @@
+"""A wheel, not the checkout: ``pip install`` of the built wheel into a fresh virtual environment can
+validate the shipped MCA on a drive it was never trained on, with the policy and the tuned baselines found
+through the package. The environment sees the installed dependencies (``--system-site-packages``) but its
+own jaxmca, run from outside the repository, so nothing of the checkout is on its path."""
+
+import json
+import pathlib
+import shutil
+import subprocess
+import sys
+
+import pytest
+
+from jaxmca.reference.datasets import REAL_DRIVE
+
+ROOT = pathlib.Path(__file__).resolve().parent.parent
+
+
+@pytest.mark.slow
+def test_the_wheel_validates_the_shipped_mca_outside_the_checkout(tmp_path):
+    source = tmp_path / "source"  # a copy, so the build leaves nothing in the checkout
+    shutil.copytree(ROOT, source, symlinks=True, ignore=shutil.ignore_patterns(".git", "runs", "site", "build", "dist", "*.egg-info", "__pycache__"))
+    subprocess.run([sys.executable, "-m", "pip", "wheel", "--no-deps", "-q", "--wheel-dir", str(tmp_path / "dist"), str(source)],
+                   check=True, capture_output=True)
+    wheel = next((tmp_path / "dist").glob("jaxmca-*.whl"))
+    subprocess.run([sys.executable, "-m", "venv", "--system-site-packages", str(tmp_path / "venv")], check=True)
+    python = str(tmp_path / "venv" / "bin" / "python")
+    subprocess.run([python, "-m", "pip", "install", "--no-deps", "--no-index", "-q", str(wheel)], check=True, capture_output=True)
+    work = tmp_path / "elsewhere"
+    work.mkdir()
+    where = subprocess.run([python, "-c", "import jaxmca.policies as p; print(p.__file__); print(p.SHIPPED_POLICY)"], cwd=work,
+                           check=True, capture_output=True, text=True).stdout.split()
+    assert all(str(tmp_path / "venv") in path for path in where), where  # the wheel's copy, not the checkout's
+    drive = shutil.copy(REAL_DRIVE, work / "comma2k19_minute.csv")  # a real car: no vehicle model of this repository
+    done = subprocess.run([python, "-m", "jaxmca.validate", "--mca", "drl,cw,zero", "--data", drive, "--out", "report"], cwd=work,
+                          capture_output=True, text=True)
+    assert done.returncode == 0, done.stdout + done.stderr
+    report = json.loads((work / "report" / "report.json").read_text())
+    assert report["mcas"] == ["drl", "cw", "zero"]
+    (row,) = report["rows"]
+    assert row["mca"]["drl"]["envelope_exits"] == 0
+    assert row["mca"]["drl"]["J"] < row["mca"]["zero"]["J"]  # the shipped policy, not an empty one
