@@ -13,14 +13,21 @@ def numbers_to_dict(record) -> dict:
 
 def numbers_from_dict(cls, values: dict, what: str):
     """``cls(**values)`` with each value checked against its field's default (a finite number, an int
-    for ``int`` fields, or a tuple of that length); ``ValueError`` naming ``what`` and the field."""
+    for ``int`` fields, a tuple of that length, or a value of the same type for a ``str`` or ``bool``
+    default); ``ValueError`` naming ``what`` and the field."""
     fields = {f.name: f for f in dataclasses.fields(cls)}
     unknown = sorted(set(values) - set(fields))
     if unknown:
         raise ValueError(f"{what}: unknown field(s) {', '.join(unknown)}; known: {', '.join(fields)}")
     out = {}
     for name, value in values.items():
-        shape = np.shape(fields[name].default)
+        default = fields[name].default
+        if isinstance(default, (str, bool)):
+            if type(value) is not type(default):
+                raise ValueError(f"{what} {name!r}: expected a {type(default).__name__}, got {value!r}")
+            out[name] = value
+            continue
+        shape = np.shape(default)
         try:
             array = np.asarray(value, dtype=np.float64)
         except (TypeError, ValueError):

@@ -36,12 +36,19 @@ import time
 
 import numpy as np
 
-from jaxmca import kinematics, platform
+from jaxmca import envelope, kinematics, platform
 from jaxmca.constants import GRAVITY_M_S2
 from jaxmca.deploy.mca import Command
+from jaxmca.envelope import CockpitEnvelope
 from jaxmca.records import NumberRecord
 
 SOLVERS = ("rti", "ipopt")
+PREVIEWS = ("full", "hold")
+SLACK_QUADRATIC = 1e-2
+"""A small quadratic cost per slack squared, beside the L1 penalty: keeps the QP's Hessian positive definite."""
+UNBOUNDED = 100.0
+"""Stands for no bound in the QP, in bound-room units: far beyond any reachable value (HPIPM wants finite
+bounds, and converges in fewer iterations when they are not vast)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -65,6 +72,30 @@ class NMPCConfig(NumberRecord):
     """Per (rad/s^2)^2 of joint acceleration (the input)."""
     sqp_iterations: int = 1
     """Gauss-Newton SQP iterations per stage for ``"rti"`` (1: the real-time iteration)."""
+    preview: str = "full"
+    """What the horizon knows of the reference: ``"full"`` the recorded future (an offline bound: needs
+    ``NMPCMCA.preview``), ``"hold"`` the current reference held over the horizon (what a live simulator
+    knows; a preview is ignored)."""
+    envelope: bool = False
+    """Keep the cockpit inside ``jaxmca.envelope.CockpitEnvelope`` (roll, pitch, yaw from neutral, the head
+    box, felt f_z) at every stage but the last, as soft constraints (``envelope_margin``, ``slack_weight``)."""
+    envelope_stride: int = 1
+    """The envelope is constrained at every ``envelope_stride``-th stage (from stage 0): fewer QP rows."""
+    envelope_margin: float = 0.1
+    """Share of each envelope bound's room at neutral (``envelope.scales``) kept free for the error of
+    the constraints' linearisation and of the stage model."""
+    slack_weight: float = 1e4
+    """Exact L1 penalty per unit of envelope violation (in units of each bound's room): large enough that
+    the slacks are zero whenever the constraints can be met, so the QP is feasible from any start."""
+    terminal_qd_weight: float = 0.0
+    """Per (rad/s)^2 of joint velocity at the horizon's end, beside ``qd_weight``: ends the plan slow, so
+    the platform can still stop inside the envelope after it."""
+
+    def __post_init__(self):
+        if self.preview not in PREVIEWS:
+            raise ValueError(f"nmpc 'preview': {self.preview!r} is none of {', '.join(PREVIEWS)}")
+        if not 0.0 <= self.envelope_margin < 1.0 or self.slack_weight <= 0.0:
+            raise ValueError(f"nmpc: need 0 <= envelope_margin < 1 and slack_weight > 0, got {self.envelope_margin}, {self.slack_weight}")
 
 
 def head_cue_function(robot):
@@ -93,6 +124,26 @@ def head_cue_function(robot):
     return cues, pose
 
 
+def envelope_function(robot, cockpit: CockpitEnvelope = CockpitEnvelope()):
+    """CasADi ``Function`` (x (12), qdd (6)) -> (7,): the envelope quantities of ``jaxmca.envelope`` divided
+    by their room at neutral (``envelope.scales``): roll, pitch, yaw of the cockpit against its neutral
+    orientation, the head's offset from its neutral position (W), and the felt f_z less its floor; with
+    the bounds (lo (7,), hi (7,)) they must stay inside (-1..1 and f_z >= 0, before any margin)."""
+    import casadi as ca
+
+    cues, pose = head_cue_function(robot)
+    x, qdd = ca.SX.sym("x", 12), ca.SX.sym("qdd", 6)
+    pos0, rot0 = kinematics.head_pose(robot, robot.q_neutral_rad)
+    pos, rot = pose(x[:6])
+    m = ca.mtimes(ca.DM(rot0.T), rot)
+    euler = ca.vertcat(ca.atan2(m[2, 1], m[2, 2]), ca.atan2(-m[2, 0], ca.sqrt(m[2, 1] ** 2 + m[2, 2] ** 2)), ca.atan2(m[1, 0], m[0, 0]))
+    force, _ = cues(x[:6], x[6:], qdd)
+    scales = envelope.scales(cockpit)
+    values = ca.vertcat(euler, pos - ca.DM(pos0), force[2] - cockpit.f_z_min_m_s2) / ca.DM(scales)
+    lo, hi = np.r_[-np.ones(6), 0.0], np.r_[np.ones(6), np.inf]
+    return ca.Function("envelope", [x, qdd], [values]), lo, hi
+
+
 def stage_matrices(config: NMPCConfig, dt_s: float):
     """(A (12, 12), B (12, 6)) of one stage: ``stage_steps`` semi-implicit Euler steps of dt_s at a
     constant qddot, exactly as the platform integrates."""
@@ -118,7 +169,12 @@ def compiled() -> dict:
 
 
 class _Problem:
-    """The NMPC's optimisation problem for one horizon; ``solve`` returns (w, ok, status, iterations)."""
+    """The NMPC's optimisation problem for one horizon; ``solve`` returns (w, ok, status, iterations).
+
+    Decision vector w: per stage k = 0..N-1 the state x_k (q, qd: 12) and the input u_k (qdd: 6, then with
+    the envelope its slack), then x_N. The envelope rows of stage k (on x_k and qdd_k) are soft:
+    ``lo - s_k <= e(x_k, qdd_k) <= hi + s_k`` with one ``s_k >= 0`` for all seven, paid ``slack_weight``
+    per unit."""
 
     def __init__(self, robot, config: NMPCConfig, dt_s: float, solver: str):
         import casadi as ca
@@ -127,53 +183,73 @@ class _Problem:
             raise ValueError(f"nmpc solver {solver!r}: choose from {', '.join(SOLVERS)}")
         self.solver, self.config = solver, config
         n_stages, lim = config.horizon_stages, robot.limits
-        self.nw = 18 * n_stages + 12
+        self.n_envelope = len(envelope.MARGIN_NAMES) if config.envelope else 0
+        self.n_slack = 1 if config.envelope else 0  # one per stage, for its largest violation (an exact L-infinity penalty)
+        self.stage_size = ns = 18 + self.n_slack
+        self.nw = ns * n_stages + 12
         cues, _ = head_cue_function(robot)
         a_stage, b_stage = stage_matrices(config, dt_s)
         q0 = robot.q_neutral_rad
 
-        x, u, ref = ca.SX.sym("x", 12), ca.SX.sym("u", 6), ca.SX.sym("ref", 6)
-        f, omega = cues(x[:6], x[6:], u)
+        x, u, ref = ca.SX.sym("x", 12), ca.SX.sym("u", 6 + self.n_slack), ca.SX.sym("ref", 6)
+        qdd, slack = u[:6], u[6:]
+        f, omega = cues(x[:6], x[6:], qdd)
         root = np.sqrt
         residual = ca.vertcat(root(config.f_weight) * (f - ref[:3]), root(config.omega_weight) * (omega - ref[3:]),
-                              root(config.q_weight) * (x[:6] - q0), root(config.qd_weight) * x[6:], root(config.qdd_weight) * u)
-        terminal = ca.vertcat(root(config.q_weight) * (x[:6] - q0), root(config.qd_weight) * x[6:])
+                              root(config.q_weight) * (x[:6] - q0), root(config.qd_weight) * x[6:], root(config.qdd_weight) * qdd,
+                              root(SLACK_QUADRATIC) * slack)
+        terminal = ca.vertcat(root(config.q_weight) * (x[:6] - q0), root(config.qd_weight + config.terminal_qd_weight) * x[6:])
         brake = x[:6] + x[6:] * ca.fabs(x[6:]) / (2.0 * lim.qdd_max_rad_s2)
+        slack_cost = config.slack_weight * ca.sum1(slack) if self.n_slack else 0.0
+        if self.n_slack:
+            env, env_lo, env_hi = envelope_function(robot)
+            room = 1.0 - config.envelope_margin
+            env_lo, env_hi = np.r_[env_lo[:6] * room, config.envelope_margin], np.r_[env_hi[:6] * room, UNBOUNDED]
 
         def split(w):
-            """(states x_0..x_N (12, N + 1), inputs u_0..u_N-1 (6, N)) of the decision vector."""
-            stages = ca.reshape(w[: 18 * n_stages], 18, n_stages)
-            return ca.horzcat(stages[:12, :], w[18 * n_stages:]), stages[12:, :]
+            """(states x_0..x_N (12, N + 1), inputs u_0..u_N-1 (6 + slacks, N)) of the decision vector."""
+            stages = ca.reshape(w[: ns * n_stages], ns, n_stages)
+            return ca.horzcat(stages[:12, :], w[ns * n_stages:]), stages[12:, :]
 
         def gaps(states, inputs):
             """(12, N): A x_k + B u_k - x_k+1, zero where the plan is continuous."""
-            return ca.mtimes(ca.DM(a_stage), states[:, :-1]) + ca.mtimes(ca.DM(b_stage), inputs) - states[:, 1:]
+            return ca.mtimes(ca.DM(a_stage), states[:, :-1]) + ca.mtimes(ca.DM(b_stage), inputs[:6, :]) - states[:, 1:]
 
         w, refs = ca.MX.sym("w", self.nw), ca.MX.sym("refs", 6, n_stages)
         states, inputs = split(w)
-        self.lbx, self.ubx = self._bounds(lim, n_stages)
+        self.lbx, self.ubx = self._bounds(lim, n_stages, self.n_slack)
         q_lo, q_hi = np.tile(lim.q_min_rad, n_stages), np.tile(lim.q_max_rad, n_stages)
 
         if solver == "ipopt":
-            stage_cost = ca.Function("stage_cost", [x, u, ref], [ca.sumsqr(residual)]).map(n_stages)
+            stage_cost = ca.Function("stage_cost", [x, u, ref], [ca.sumsqr(residual) + slack_cost]).map(n_stages)
             terminal_cost = ca.Function("terminal_cost", [x], [ca.sumsqr(terminal)])
             brakes = ca.Function("brake", [x], [brake]).map(n_stages)
             objective = ca.sum2(stage_cost(states[:, :-1], inputs, refs)) + terminal_cost(states[:, -1])
-            g = ca.vertcat(ca.vec(gaps(states, inputs)), ca.vec(brakes(states[:, 1:])))
-            self.lbg = np.concatenate([np.zeros(12 * n_stages), q_lo])
-            self.ubg = np.concatenate([np.zeros(12 * n_stages), q_hi])
-            nlp = {"x": w, "p": ca.vec(refs), "f": objective, "g": g}
+            g = [ca.vec(gaps(states, inputs)), ca.vec(brakes(states[:, 1:]))]
+            lbg, ubg = [np.zeros(12 * n_stages), q_lo], [np.zeros(12 * n_stages), q_hi]
+            if self.n_slack:
+                kept = list(range(0, n_stages, config.envelope_stride))
+                values = env.map(len(kept))(states[:, kept], inputs[:6, kept])
+                slacks = ca.repmat(inputs[6:, kept], self.n_envelope, 1)
+                g += [ca.vec(values + slacks), ca.vec(values - slacks)]
+                lbg += [np.tile(env_lo, len(kept)), np.full(self.n_envelope * len(kept), -UNBOUNDED)]
+                ubg += [np.full(self.n_envelope * len(kept), UNBOUNDED), np.tile(env_hi, len(kept))]
+            self.lbg, self.ubg = np.concatenate(lbg), np.concatenate(ubg)
+            nlp = {"x": w, "p": ca.vec(refs), "f": objective, "g": ca.vertcat(*g)}
             self.nlp = ca.nlpsol("nmpc", "ipopt", nlp, {"expand": True, "print_time": False, "ipopt": {"print_level": 0, "sb": "yes", "max_iter": 500}})
             return
 
-        # RTI: the Gauss-Newton QP at the linearisation point w, in absolute variables.
+        # RTI: the Gauss-Newton QP at the linearisation point w, in absolute variables; the slacks' L1
+        # penalty is the linear part of their cost.
         z = ca.vertcat(x, u)
         jac, jac_t = ca.jacobian(residual, z), ca.jacobian(terminal, x)
-        stage_qp = ca.Function("stage_qp", [z, ref], [ca.mtimes(jac.T, jac), ca.mtimes(jac.T, residual - ca.mtimes(jac, z))], compiled()).map(n_stages)
+        linear = ca.DM(np.r_[np.zeros(18), np.full(self.n_slack, config.slack_weight)])
+        stage_qp = ca.Function("stage_qp", [z, ref], [ca.mtimes(jac.T, jac), ca.mtimes(jac.T, residual - ca.mtimes(jac, z)) + linear],
+                               compiled()).map(n_stages)
         terminal_qp = ca.Function("terminal_qp", [x], [ca.mtimes(jac_t.T, jac_t), ca.mtimes(jac_t.T, terminal - ca.mtimes(jac_t, x))])
         hess, grad = stage_qp(ca.vertcat(states[:, :-1], inputs), refs)
         hess_t, grad_t = terminal_qp(states[:, -1])
-        h = ca.diagcat(*[hess[:, 18 * k: 18 * k + 18] for k in range(n_stages)], hess_t)
+        h = ca.diagcat(*[hess[:, ns * k: ns * k + ns] for k in range(n_stages)], hess_t)
         g = ca.vertcat(ca.vec(grad), grad_t)
         # The braking rows linearised at x_1..x_N: q + (|qd| / qdd_max) qd inside the range shifted by
         # qd |qd| / (2 qdd_max) (all at the linearisation point).
@@ -183,26 +259,48 @@ class _Problem:
         v_states, v_inputs = split(v)
         gap_rows = gaps(v_states, v_inputs)
         brakes = v_states[:6, 1:] + slope * v_states[6:, 1:]
+        if self.n_slack:  # the envelope linearised at (x_k, qdd_k): e(z) ~ J_k z + c_k
+            zk = ca.SX.sym("zk", 18)
+            e = env(zk[:12], zk[12:])
+            e_jac = ca.jacobian(e, zk)
+            env_lin = ca.Function("env_lin", [zk], [e_jac, e - ca.mtimes(e_jac, zk)], compiled()).map(n_stages)
+            env_jac, env_const = env_lin(ca.vertcat(states[:, :-1], inputs[:6, :]))
+        big = np.full(self.n_envelope, UNBOUNDED)
+
+        def envelope_rows(k):
+            """Stage k's soft envelope rows (J_k z_k + s_k >= lo - c_k, J_k z_k - s_k <= hi - c_k) and bounds."""
+            if not self.n_slack or k % config.envelope_stride:
+                return [], [], []
+            lin = ca.mtimes(env_jac[:, 18 * k: 18 * k + 18], ca.vertcat(v_states[:, k], v_inputs[:6, k]))
+            c = env_const[:, k]
+            slack = ca.repmat(v_inputs[6:, k], self.n_envelope, 1)
+            return [lin + slack, lin - slack], [env_lo - c, -big], [big, env_hi - c]
+
         # HPIPM's order: stage by stage the gap (A_k x_k + B_k u_k - x_k+1), then the stage's own rows (the
-        # braking of x_k; none for the fixed x_0), the last stage's rows at the end.
+        # braking of x_k, none for the fixed x_0; the envelope of x_k and u_k), the last stage's at the end.
         rows, lo, hi = [gap_rows[:, 0]], [np.zeros(12)], [np.zeros(12)]
+        env_rows = envelope_rows(0)
+        rows, lo, hi = rows + env_rows[0], lo + env_rows[1], hi + env_rows[2]
         q_lo, q_hi = q_lo.reshape(n_stages, 6), q_hi.reshape(n_stages, 6)
         for k in range(1, n_stages + 1):
-            rows += ([gap_rows[:, k]] if k < n_stages else []) + [brakes[:, k - 1]]
-            lo += ([np.zeros(12)] if k < n_stages else []) + [q_lo[k - 1] + shift[:, k - 1]]
-            hi += ([np.zeros(12)] if k < n_stages else []) + [q_hi[k - 1] + shift[:, k - 1]]
-        a = ca.jacobian(ca.vertcat(*rows), v)  # linear in v: depends on w through the slope only
+            env_rows = envelope_rows(k) if k < n_stages else ([], [], [])
+            rows += ([gap_rows[:, k]] if k < n_stages else []) + [brakes[:, k - 1]] + env_rows[0]
+            lo += ([np.zeros(12)] if k < n_stages else []) + [q_lo[k - 1] + shift[:, k - 1]] + env_rows[1]
+            hi += ([np.zeros(12)] if k < n_stages else []) + [q_hi[k - 1] + shift[:, k - 1]] + env_rows[2]
+        a = ca.jacobian(ca.vertcat(*rows), v)  # linear in v: depends on w through the slopes and the envelope's Jacobians
         self.qp_data = ca.Function("qp_data", [w, refs], [h, g, a, ca.vertcat(*lo), ca.vertcat(*hi)])
         sparsity = {"h": self.qp_data.sparsity_out(0), "a": self.qp_data.sparsity_out(2)}
+        n_env = 2 * self.n_envelope
         self.qp = ca.conic("nmpc_qp", "hpipm", sparsity, {
-            "N": n_stages, "nx": [12] * (n_stages + 1), "nu": [6] * n_stages + [0], "ng": [0] + [6] * n_stages,
-            "hpipm": {"mode": "speed", "iter_max": 40, "warm_start": 1},
+            "N": n_stages, "nx": [12] * (n_stages + 1), "nu": [6 + self.n_slack] * n_stages + [0],
+            "ng": [n_env] + [6 + (0 if k % config.envelope_stride else n_env) for k in range(1, n_stages)] + [6],
+            "hpipm": {"mode": "speed", "iter_max": 100, "warm_start": 1},
             "error_on_fail": False})
 
     @staticmethod
-    def _bounds(lim, n_stages):
-        stage_lo = np.concatenate([lim.q_min_rad, -lim.qd_max_rad_s, -lim.qdd_max_rad_s2])
-        stage_hi = np.concatenate([lim.q_max_rad, lim.qd_max_rad_s, lim.qdd_max_rad_s2])
+    def _bounds(lim, n_stages, n_slack):
+        stage_lo = np.concatenate([lim.q_min_rad, -lim.qd_max_rad_s, -lim.qdd_max_rad_s2, np.zeros(n_slack)])
+        stage_hi = np.concatenate([lim.q_max_rad, lim.qd_max_rad_s, lim.qdd_max_rad_s2, np.full(n_slack, UNBOUNDED)])
         lo = np.concatenate([np.tile(stage_lo, n_stages), stage_lo[:12]])
         hi = np.concatenate([np.tile(stage_hi, n_stages), stage_hi[:12]])
         return lo, hi
@@ -240,6 +338,9 @@ class SolveRecord:
     """Stages that used the previous plan shifted, after a failed solve."""
     fallback_brake: int = 0
     """Steps that braked: a failed solve with no plan left."""
+    slack_max: list = dataclasses.field(default_factory=list)
+    """Per solve, the largest envelope slack of the plan at its first stage (bound-room units; 0 without
+    the envelope): above 0 only where the envelope could not be kept."""
 
     def summary(self) -> dict:
         ms = np.asarray(self.ms)
@@ -247,15 +348,17 @@ class SolveRecord:
         return {"solves": len(ms), "failed": int(len(ms) - np.sum(self.ok)), "fallback_plan": self.fallback_plan,
                 "fallback_brake": self.fallback_brake, "statuses": dict(zip(statuses.tolist(), counts.tolist())),
                 "ms_mean": float(ms.mean()) if ms.size else float("nan"), "ms_std": float(ms.std()) if ms.size else float("nan"),
-                "ms_p99": float(np.percentile(ms, 99)) if ms.size else float("nan"), "ms_max": float(ms.max()) if ms.size else float("nan")}
+                "ms_p99": float(np.percentile(ms, 99)) if ms.size else float("nan"), "ms_max": float(ms.max()) if ms.size else float("nan"),
+                "slack_max": float(np.max(self.slack_max)) if self.slack_max else 0.0,
+                "solves_with_slack": int(np.sum(np.asarray(self.slack_max) > 1e-6))}
 
 
 class NMPCMCA:
     """The NMPC as an MCA with the ``NumpyMCA`` step interface (references in the cockpit frame)."""
 
     def __init__(self, robot, config: platform.PlatformConfig, nmpc: NMPCConfig = NMPCConfig(), solver: str = "rti"):
-        if nmpc.horizon_stages < 2 or nmpc.stage_steps < 1 or nmpc.sqp_iterations < 1:
-            raise ValueError(f"nmpc: need horizon_stages >= 2, stage_steps >= 1, sqp_iterations >= 1, got {nmpc}")
+        if nmpc.horizon_stages < 2 or nmpc.stage_steps < 1 or nmpc.sqp_iterations < 1 or nmpc.envelope_stride < 1:
+            raise ValueError(f"nmpc: need horizon_stages >= 2, stage_steps >= 1, sqp_iterations >= 1, envelope_stride >= 1, got {nmpc}")
         self.robot, self.config, self.nmpc, self.solver = robot, config, nmpc, solver
         self.problem = _Problem(robot, nmpc, config.dt_s, solver)
         self.supervisor = None
@@ -272,8 +375,8 @@ class NMPCMCA:
         self.state = platform.initial_state(self.robot, self.config)
         self.command_q_rad = self.state.q_rad
         x_rest = np.concatenate([self.state.q_rad, np.zeros(6)])
-        n = self.nmpc.horizon_stages
-        self.plan = np.concatenate([np.tile(np.concatenate([x_rest, np.zeros(6)]), n), x_rest])
+        n, inputs = self.nmpc.horizon_stages, self.problem.stage_size - 12
+        self.plan = np.concatenate([np.tile(np.concatenate([x_rest, np.zeros(inputs)]), n), x_rest])
         self._plan_age = 0  # stages since the plan was made
         self._k = 0
         self.solves = SolveRecord()
@@ -282,9 +385,9 @@ class NMPCMCA:
 
     def _stage_references(self, now):
         """(6, N): the mean reference over each stage's platform steps, from the preview (the last value
-        beyond its end) or ``now`` held."""
+        beyond its end), or ``now`` held (``preview="hold"``, or no preview given)."""
         n, steps = self.nmpc.horizon_stages, self.nmpc.stage_steps
-        if self._preview is None or self._k >= len(self._preview):
+        if self.nmpc.preview == "hold" or self._preview is None or self._k >= len(self._preview):
             return np.tile(now[:, None], (1, n))
         index = np.minimum(self._k + np.arange(n * steps), len(self._preview) - 1)
         return self._preview[index].reshape(n, steps, 6).mean(axis=1).T
@@ -302,6 +405,7 @@ class NMPCMCA:
         self.solves.ok.append(ok)
         self.solves.status.append(status)
         self.solves.iterations.append(iterations)
+        self.solves.slack_max.append(float(np.max(plan[18: self.problem.stage_size], initial=0.0)) if ok else 0.0)
         if ok:
             self.plan, self._plan_age = plan, 0
         else:
@@ -310,11 +414,11 @@ class NMPCMCA:
 
     def _shifted(self, plan, stages):
         """The plan moved ``stages`` stages on: the tail repeats the last state at rest with no input."""
-        n = self.nmpc.horizon_stages
-        body = plan[: 18 * n].reshape(n, 18)
-        last = np.concatenate([plan[18 * n:], np.zeros(6)])
+        n, size = self.nmpc.horizon_stages, self.problem.stage_size
+        body = plan[: size * n].reshape(n, size)
+        last = np.concatenate([plan[size * n:], np.zeros(size - 12)])
         body = np.concatenate([body[stages:], np.tile(last, (min(stages, n), 1))])
-        return np.concatenate([body.ravel(), plan[18 * n:]])
+        return np.concatenate([body.ravel(), plan[size * n:]])
 
     def step(self, f_ref, omega_ref, measured_q=None) -> Command:
         """One 12 ms step (``measured_q`` is ignored: the NMPC runs on its own platform model)."""
@@ -322,7 +426,8 @@ class NMPCMCA:
         if self._k % self.nmpc.stage_steps == 0:
             self._replan(now)
         if self._plan_age < self.nmpc.horizon_stages:
-            qdd = self.plan[18 * self._plan_age + 12: 18 * self._plan_age + 18]
+            start = self.problem.stage_size * self._plan_age + 12
+            qdd = self.plan[start: start + 6]
         else:  # no plan left: brake (the limiter caps the deceleration)
             qdd = -self.state.qd_rad_s / self.config.dt_s
             self.solves.fallback_brake += 1
