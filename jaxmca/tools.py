@@ -37,6 +37,8 @@ TOOLS = (
          "python -m jaxmca.demo --out runs/demo"),
     Tool("jaxmca.baselines.tune_washout", "jaxmca.baselines.tune_washout", "tune the classical washout with SHGO on J or on the perception score",
          "python -m jaxmca.baselines.tune_washout --objective perceived --out runs/cw_felt.json"),
+    Tool("jaxmca.baselines.tune_nmpc", "jaxmca.baselines.tune_nmpc", "tune the envelope NMPC's cost weights with Optuna on the perception score or on J",
+         "python -m jaxmca.baselines.tune_nmpc --objective perceived --trials 40 --out runs/nmpc_felt.json"),
     Tool("jaxmca.warm_start", "jaxmca.warm_start", "tune the feedback washout, the warm start's teacher, on J or on the perception score",
          "python -m jaxmca.warm_start --objective perceived --method random --out runs/teacher.json"),
 )

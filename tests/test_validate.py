@@ -35,9 +35,12 @@ def short_drive(tmp_path_factory):
 def test_validate_compares_all_mcas_on_a_user_drive(short_drive, tmp_path, capsys, monkeypatch):
     out, cache = tmp_path / "report", tmp_path / "cache"
     nmpc = ["--nmpc-horizon", "25", "--cache", str(cache), "--workers", "1"]  # a short horizon: 1.2 s
-    assert validate.main(["--mca", "drl,cw,cw_felt,nmpc,zero", "--data", str(short_drive), "--out", str(out)] + nmpc) == 0
+    assert validate.main(["--mca", "drl,cw,cw_felt,nmpc,nmpc_free,zero", "--data", str(short_drive), "--out", str(out)] + nmpc) == 0
     report = json.loads((out / "report.json").read_text())
-    assert report["mcas"] == ["drl", "cw", "cw_felt", "nmpc", "zero"] and [r["drive"] for r in report["rows"]] == ["short.csv"]
+    assert report["mcas"] == ["drl", "cw", "cw_felt", "nmpc", "nmpc_free", "zero"] and [r["drive"] for r in report["rows"]] == ["short.csv"]
+    settings = report["nmpc_settings"]
+    assert settings["nmpc"]["envelope"] and settings["nmpc"]["preview"] == "hold" and settings["nmpc"]["horizon_stages"] == 25
+    assert not settings["nmpc_free"]["envelope"] and settings["nmpc_free"]["preview"] == "full"
     from jaxmca.reference.cuelog import resample
 
     ref = ReferencePreprocessing().apply(resample(read_csv(short_drive))).cues
@@ -47,24 +50,26 @@ def test_validate_compares_all_mcas_on_a_user_drive(short_drive, tmp_path, capsy
     assert zero["envelope_margin_min"] == pytest.approx(1.0)  # held at neutral
     assert zero["perceived_error"] == pytest.approx(1.0, abs=1e-9) and zero["false_cues"] == pytest.approx([0.0] * 6, abs=1e-9)
     assert zero["tilt_max_deg"] == pytest.approx(0.0, abs=1e-6) and zero["head_excursion_max_m"] == pytest.approx(0.0, abs=1e-9)
-    for name in ("drl", "cw", "cw_felt", "nmpc"):
+    for name in ("drl", "cw", "cw_felt", "nmpc", "nmpc_free"):
         row = report["rows"][0]["mca"][name]
         assert np.isfinite(row["J"]) and np.isfinite(row["perceived_error"]) and len(row["pcc"]) == 6 and len(row["false_cues"]) == 6
         assert report["timing_ms"][name]["steps"] == len(ref)
         assert row["envelope_exits"] == 0 and 0.0 < row["envelope_margin_min"] <= 1.0
-    assert set(report["summary"]["wilcoxon"]) == set(report["summary"]["wilcoxon_perceived"]) == {"cw", "cw_felt", "nmpc", "zero"}
+    assert set(report["summary"]["wilcoxon"]) == set(report["summary"]["wilcoxon_perceived"]) == {"cw", "cw_felt", "nmpc", "nmpc_free", "zero"}
     solves = report["rows"][0]["mca"]["nmpc"]["solves"]
     assert solves["solves"] == -(-len(ref) // 4) and solves["failed"] == 0 and solves["fallback_brake"] == 0
     assert report["rows"][0]["mca"]["nmpc"]["J"] < zero["J"]
     text = (out / "report.md").read_text()
-    assert "| short.csv |" in text and "Wilcoxon" in text and "CW (perception-tuned)" in text and "Perception score per drive" in text and "NMPC solves" in text
+    assert "| short.csv |" in text and "Wilcoxon" in text and "CW (perception-tuned)" in text and "Perception score per drive" in text
+    assert "NMPC (envelope, hold) solves (it holds the current reference over its horizon" in text
+    assert "NMPC (no envelope, full preview) solves (it knows the future reference" in text
     for kind in ("cues", "head", "joints"):
         assert (out / f"short_{kind}.png").stat().st_size > 10_000
     assert (out / "felt_f_xy.png").stat().st_size > 10_000
     assert "# Validation report" in capsys.readouterr().out
     # A rerun takes the NMPC from the cache: nothing is solved again, the figures are the same.
     monkeypatch.setattr(nmpc_runs, "_run", lambda job: pytest.fail("the NMPC solved again despite the cache"))
-    assert len(list(cache.iterdir())) == 1
+    assert len(list(cache.iterdir())) == 2
     assert validate.main(["--mca", "nmpc", "--data", str(short_drive), "--out", str(tmp_path / "again")] + nmpc) == 0
     again = json.loads((tmp_path / "again" / "report.json").read_text())["rows"][0]["mca"]["nmpc"]
     assert again["J"] == report["rows"][0]["mca"]["nmpc"]["J"] and again["solves"] == solves
@@ -94,5 +99,5 @@ def test_validate_names_a_bad_drive_or_mca(tmp_path, capsys):
     assert exit_info.value.code == 2 and "bad.csv:1: missing column(s)" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         validate.main(["--mca", "drl,nmpcx", "--data", str(bad), "--out", str(tmp_path / "r")])
-    assert "choose from drl, cw, cw_felt, nmpc, zero" in capsys.readouterr().err
+    assert "choose from drl, cw, cw_felt, nmpc, nmpc_full, nmpc_j, nmpc_free, zero" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()

@@ -6,9 +6,13 @@
 
 MCAs: ``drl`` (the policy file, ``--policy``, default the shipped one), ``cw`` (the classical washout
 with the shipped parameters SHGO-tuned on J, or ``--cw-params FILE``), ``cw_felt`` (the same washout
-SHGO-tuned on the perception score, or ``--cw-felt-params FILE``), ``nmpc`` (``jaxmca.baselines.nmpc``: the
-real-time iteration, or ``--nmpc-solver ipopt``, knowing each drive's future reference over its
-horizon; drives in ``--workers`` processes, results cached per drive, configuration and code), ``zero``
+SHGO-tuned on the perception score, or ``--cw-felt-params FILE``), the NMPC (``jaxmca.baselines.nmpc``: the
+real-time iteration, or ``--nmpc-solver ipopt``; drives in ``--workers`` processes, results cached per
+drive, configuration and code) as ``nmpc`` (the cockpit envelope as constraints, the current reference
+held over the horizon as a live simulator knows it, weights tuned on the perception score:
+``baselines/nmpc_felt.json``), ``nmpc_full`` (the same knowing each drive's future over its horizon: an
+offline bound), ``nmpc_j`` (envelope, hold, weights tuned on J: ``baselines/nmpc_j.json``) and
+``nmpc_free`` (the paper's: joint limits only, the future known, the default weights), and ``zero``
 (the platform held still). With ``--replies`` (one replies CSV of ``python -m jaxmca.serve.replay``
 per drive) what an MCA server sent back is scored too, as ``replies``: its joint commands played through
 the platform model, timed by the server's own compute times.
@@ -35,10 +39,11 @@ import sys
 import numpy as np
 
 from jaxmca import envelope, kinematics, metrics, tools
-from jaxmca.baselines import tune_washout
+from jaxmca.baselines import tune_nmpc, tune_washout
 from jaxmca.baselines.nmpc import SOLVERS, NMPCConfig
 from jaxmca.baselines.washout import WashoutMCA
 from jaxmca.baselines.zero_motion import ZeroMotionMCA
+from jaxmca.constants import DT_S
 from jaxmca.deploy import NumpyMCA, PolicyFileError, Supervisor, run_loop
 from jaxmca.files import provenance, write_json, write_text
 from jaxmca.policies import SHIPPED_POLICY
@@ -49,8 +54,23 @@ from jaxmca.so3 import euler_zyx
 from jaxmca.validation.nmpc_runs import NMPCRunner, default_cache_dir
 from jaxmca.validation.replies import CommandPlayback
 
-MCA_NAMES = {"drl": "DRL", "cw": "CW (J-tuned)", "cw_felt": "CW (perception-tuned)", "nmpc": "NMPC", "zero": "zero motion", "replies": "server replies"}
-CHOICES = ("drl", "cw", "cw_felt", "nmpc", "zero")
+MCA_NAMES = {"drl": "DRL", "cw": "CW (J-tuned)", "cw_felt": "CW (perception-tuned)", "nmpc": "NMPC (envelope, hold)",
+             "nmpc_full": "NMPC (envelope, full preview)", "nmpc_j": "NMPC (envelope, hold, J-tuned)", "nmpc_free": "NMPC (no envelope, full preview)",
+             "zero": "zero motion", "replies": "server replies"}
+CHOICES = ("drl", "cw", "cw_felt", "nmpc", "nmpc_full", "nmpc_j", "nmpc_free", "zero")
+
+
+def nmpc_settings(name: str) -> NMPCConfig:
+    """The NMPC of each ``nmpc*`` name of ``CHOICES`` (see the module note)."""
+    if name == "nmpc":
+        return tune_nmpc.load_tuned(tune_nmpc.TUNED_FELT)
+    if name == "nmpc_full":
+        return tune_nmpc.load_tuned(tune_nmpc.TUNED_FELT).replace(preview="full")
+    if name == "nmpc_j":
+        return tune_nmpc.load_tuned(tune_nmpc.TUNED_J)
+    if name == "nmpc_free":
+        return NMPCConfig()
+    raise ValueError(f"{name!r} is not an NMPC of {', '.join(CHOICES)}")
 
 
 def load_drives(sources: list[str], preprocessing: ReferencePreprocessing, seed: int = 0):
@@ -76,7 +96,8 @@ def load_drives(sources: list[str], preprocessing: ReferencePreprocessing, seed:
 def make_mcas(names: list[str], robot, config, policy: str | None, cw_params: str | None, nmpc: NMPCRunner | None = None,
               cw_felt_params: str | None = None) -> dict:
     """The MCAs by name; with ``drl`` the baselines run on the policy file's robot and platform config.
-    ``nmpc``: how to run the NMPC (default: the RTI with the default horizon, one worker, no cache)."""
+    ``nmpc``: how to run the NMPCs (solver, cache, workers; its settings give way to each name's,
+    ``nmpc_settings``; default: the RTI, one worker, no cache)."""
     unknown = [n for n in names if n not in CHOICES]
     if unknown or not names:
         raise ValueError(f"--mca {','.join(names)}: choose from {', '.join(CHOICES)}")
@@ -91,8 +112,8 @@ def make_mcas(names: list[str], robot, config, policy: str | None, cw_params: st
             mcas[name] = WashoutMCA(tune_washout.load_tuned(cw_params or tune_washout.TUNED), robot, config)
         elif name == "cw_felt":
             mcas[name] = WashoutMCA(tune_washout.load_tuned(cw_felt_params or tune_washout.TUNED_FELT), robot, config)
-        elif name == "nmpc":
-            mcas[name] = dataclasses.replace(nmpc or NMPCRunner(robot, config), robot=robot, config=config)
+        elif name.startswith("nmpc"):
+            mcas[name] = dataclasses.replace(nmpc or NMPCRunner(robot, config), robot=robot, config=config, settings=nmpc_settings(name))
         else:
             mcas[name] = ZeroMotionMCA(robot, config)
     return mcas
@@ -153,6 +174,9 @@ def validate(mcas: dict, logs, out_dir: str | None = None, progress: bool = True
     result = {"rows": rows, "mcas": list(mcas), "summary": summarise(rows, list(mcas)), "timing_ms": timing_table(timing)}
     if "drl" in mcas:
         result["drl_variant"] = mcas["drl"].policy.variant
+    nmpcs = {name: mca.settings.to_dict() | {"solver": mca.solver} for name, mca in mcas.items() if isinstance(mca, NMPCRunner)}
+    if nmpcs:
+        result["nmpc_settings"] = nmpcs
     if out_dir is not None:
         plot_felt_forces(shown, os.path.join(out_dir, "felt_f_xy.png"))
         result["provenance"] = provenance()
@@ -258,8 +282,14 @@ def markdown(result) -> str:
     for n, t in result["timing_ms"].items():
         lines.append(f"| {labels[n]} | {t['mean']:.3f} | {t['std']:.3f} | {t['p99']:.3f} |")
     solved = [n for n in names if "solves" in rows[0]["mca"][n]]
+    knows = {"full": "it knows the future reference over its horizon: a prerecorded drive; the DRL does not",
+             "hold": "it holds the current reference over its horizon, as the DRL knows it"}
     for n in solved:
-        lines += ["", f"## {labels[n]} solves (it knows the future reference over its horizon: a prerecorded drive; the DRL does not)", "",
+        settings = result.get("nmpc_settings", {}).get(n, {})
+        what = [knows[settings["preview"]]] if "preview" in settings else []
+        what += [f"{settings['horizon_stages']} stages of {settings['stage_steps'] * DT_S * 1e3:.0f} ms"] if "horizon_stages" in settings else []
+        what += (["the cockpit envelope as constraints"] if settings.get("envelope") else ["joint limits only, no envelope"]) if settings else []
+        lines += ["", f"## {labels[n]} solves" + (f" ({'; '.join(what)})" if what else ""), "",
                   "| drive | solves | failed | fallback: plan / brake | solve ms mean / p99 / max |", "|---|---|---|---|---|"]
         for r in rows:
             v = r["mca"][n]["solves"]
@@ -370,7 +400,7 @@ def plot_drive(log, runs: dict, robot, out_dir: str) -> None:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m jaxmca.validate", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter, epilog=tools.epilog("jaxmca.validate"))
-    parser.add_argument("--mca", default="drl,cw,zero", help="comma-separated: drl, cw, cw_felt, nmpc, zero (default drl,cw,zero)")
+    parser.add_argument("--mca", default="drl,cw,zero", help=f"comma-separated: {', '.join(CHOICES)} (default drl,cw,zero)")
     parser.add_argument("--policy", default=None, help="policy file for drl (default: policies/kr500.npz)")
     parser.add_argument("--cw-params", default=None, help="tuned-washout JSON for cw (default: the shipped J-tuned one)")
     parser.add_argument("--cw-felt-params", default=None, help="tuned-washout JSON for cw_felt (default: the shipped perception-tuned one)")
@@ -378,8 +408,8 @@ def main(argv=None) -> int:
     parser.add_argument("--supervisor", action="store_true", help="every MCA with the supervisor (jaxmca.deploy.supervisor); default off: the MCAs alone")
     parser.add_argument("--replies", nargs="+", default=None,
                         help="replies CSVs of python -m jaxmca.serve.replay, one per drive of --data in order: scored as the MCA 'replies'")
-    parser.add_argument("--nmpc-horizon", type=int, default=NMPCConfig.horizon_stages, help="NMPC stages (default 60)")
-    parser.add_argument("--nmpc-stage-steps", type=int, default=NMPCConfig.stage_steps, help="12 ms steps per NMPC stage (default 4: 48 ms)")
+    parser.add_argument("--nmpc-horizon", type=int, default=None, help="NMPC stages, for every NMPC (default: each one's own; 50 or 60)")
+    parser.add_argument("--nmpc-stage-steps", type=int, default=None, help="12 ms steps per NMPC stage, for every NMPC (default: each one's own, 4: 48 ms)")
     parser.add_argument("--nmpc-solver", choices=SOLVERS, default="rti", help="rti (real-time iteration, default) or ipopt (to convergence)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes for the NMPC drives (default: the cores)")
     parser.add_argument("--cache", default=default_cache_dir(), help="NMPC results per (drive, config, code) (default ~/.cache/jaxmca/nmpc)")
@@ -391,9 +421,12 @@ def main(argv=None) -> int:
 
     names = [n.strip() for n in args.mca.split(",") if n.strip()]
     try:
-        settings = NMPCConfig(horizon_stages=args.nmpc_horizon, stage_steps=args.nmpc_stage_steps)
-        runner = NMPCRunner(kr500(), PlatformConfig(), settings, args.nmpc_solver, None if args.no_cache else args.cache, max(args.workers, 1))
+        runner = NMPCRunner(kr500(), PlatformConfig(), NMPCConfig(), args.nmpc_solver, None if args.no_cache else args.cache, max(args.workers, 1))
         mcas = make_mcas(names, kr500(), PlatformConfig(), args.policy, args.cw_params, runner, args.cw_felt_params)
+        overrides = {k: v for k, v in (("horizon_stages", args.nmpc_horizon), ("stage_steps", args.nmpc_stage_steps)) if v is not None}
+        for name, mca in mcas.items():
+            if isinstance(mca, NMPCRunner) and overrides:
+                mcas[name] = dataclasses.replace(mca, settings=mca.settings.replace(**overrides))
         prep = mcas["drl"].preprocessing if "drl" in mcas else ReferencePreprocessing()
         if args.supervisor:
             for mca in mcas.values():
