@@ -1,7 +1,7 @@
-"""The README's headline table and the model card's per-set table, read from the committed reports.
+"""The README's headline and NMPC-frontier tables and the model card's per-set table, read from the committed reports.
 
     python scripts/report_tables.py           # print both tables
-    python scripts/report_tables.py --write   # put them between their markers in README.md and the model card
+    python scripts/report_tables.py --write   # put them between their markers in README.md, docs/baselines.md, the model card
     python scripts/report_tables.py --check   # exit 1 if either file disagrees with the reports (a test runs this)
 
 Sources: ``reports/validation/report.json`` (``python -m jaxmca.validate --out reports/validation``),
@@ -25,7 +25,9 @@ ROOT = pathlib.Path(__file__).resolve().parent.parent
 README = ROOT / "README.md"
 MODEL_CARD = ROOT / "jaxmca" / "policies" / "kr500.md"
 HEADLINE_MCAS = {"drl": "DRL (shipped policy)", "cw": "classical washout, tuned on J", "cw_felt": "classical washout, tuned on perception",
-                 "nmpc": "NMPC (knows the future, no envelope)", "zero": "zero motion"}
+                 "nmpc": "NMPC, envelope, present reference only", "nmpc_free": "NMPC, no envelope, knows the future", "zero": "zero motion"}
+FRONTIER_MCAS = {"nmpc_free": "free (joint limits only), full preview", "nmpc_full": "envelope, full preview",
+                 "nmpc": "envelope, hold (the present reference held)", "nmpc_j": "envelope, hold, weights tuned on J"}
 
 
 def _read(relative: str):
@@ -62,6 +64,26 @@ def headline_table() -> str:
     return "\n".join(lines)
 
 
+def frontier_table() -> str:
+    """The NMPCs of the validation report: what knowing the future and keeping the envelope cost."""
+    validation, foreign = _read("reports/validation/report.json"), _read("reports/foreign/report.json")
+    rows = _validation_rows(validation)
+    lines = ["| NMPC | J | perception score | perception score, 9 foreign drives | f_x / f_y amplitude | drives leaving the envelope "
+             "| solve ms mean / p99 (worst drive) |", "|---|---|---|---|---|---|---|"]
+    for mca, label in FRONTIER_MCAS.items():
+        if mca not in validation["mcas"]:
+            continue
+        scores = [row["mca"][mca] for row in rows]
+        solves = [row["mca"][mca]["solves"] for row in validation["rows"]]
+        amplitude = np.round(np.mean([s["amplitude"][:2] for s in scores], axis=0), 2) + 0.0
+        exits = validation["summary"]["envelope_exit_drives"][mca] + foreign["summary"]["envelope_exit_drives"].get(mca, 0)
+        drives = len(validation["rows"]) + (len(foreign["rows"]) if mca in foreign["mcas"] else 0)
+        lines.append(f"| {label} | {np.mean([s['J'] for s in scores]):.3f} | {np.mean([s['perceived_error'] for s in scores]):.3f} "
+                     f"| {foreign['summary']['mean_perceived_error'][mca]:.3f} | {amplitude[0]:.2f} / {amplitude[1]:.2f} | {exits} of {drives} "
+                     f"| {np.mean([v['ms_mean'] for v in solves]):.1f} / {max(v['ms_p99'] for v in solves):.1f} |")
+    return "\n".join(lines)
+
+
 def model_card_table() -> str:
     """The shipped policy on every set (supervisor off): J, perception score, amplitude, false cues, envelope."""
     evaluation = _read("reports/evaluation/supervisor_off.json")
@@ -82,7 +104,10 @@ def model_card_table() -> str:
     return "\n".join(lines)
 
 
-TABLES = {"headline": (README, headline_table), "sets": (MODEL_CARD, model_card_table)}
+BASELINES = ROOT / "docs" / "baselines.md"
+TABLES = [(README, "headline", headline_table), (README, "frontier", frontier_table), (BASELINES, "frontier", frontier_table),
+          (MODEL_CARD, "sets", model_card_table)]
+"""Where each table goes: (file, marker name, what writes it)."""
 
 
 def replaced(text: str, name: str, table: str, path) -> str:
@@ -97,7 +122,7 @@ def replaced(text: str, name: str, table: str, path) -> str:
 
 def stale() -> list[str]:
     """The files whose tables disagree with the reports."""
-    return [str(path) for name, (path, make) in TABLES.items() if replaced(path.read_text(), name, make(), path) != path.read_text()]
+    return sorted({str(path) for path, name, make in TABLES if replaced(path.read_text(), name, make(), path) != path.read_text()})
 
 
 def main(argv=None) -> int:
@@ -111,7 +136,7 @@ def main(argv=None) -> int:
         for path in files:
             print(f"{path}: its table disagrees with the reports; run python scripts/report_tables.py --write", file=sys.stderr)
         return 1 if files else 0
-    for name, (path, make) in TABLES.items():
+    for path, name, make in TABLES:
         if args.write:
             path.write_text(replaced(path.read_text(), name, make(), path))
         else:
