@@ -1,6 +1,7 @@
 """The UDP MCA server: loopback replay equals offline NumpyMCA, malformed traffic is counted and
 dropped, the watchdog washes out to neutral inside the limits, and references resume without a jump."""
 
+import os
 import socket
 import struct
 import threading
@@ -186,3 +187,35 @@ def test_the_cli_refuses_bad_arguments_by_name(tmp_path, capsys):
     missing = tmp_path / "none.npz"
     assert serve_main(["--policy", str(missing), "--listen", "127.0.0.1:0"]) == 2
     assert "none.npz" in capsys.readouterr().err
+
+
+def test_prepare_process_pins_freezes_and_asks_politely_for_realtime(monkeypatch):
+    import gc
+
+    from jaxmca.serve import server as server_module
+
+    before = os.sched_getaffinity(0)
+    cpu = min(before)
+    calls = []
+
+    def refused(pid, policy, param):
+        calls.append((policy, param.sched_priority))
+        raise PermissionError(1, "Operation not permitted")
+
+    monkeypatch.setattr(server_module.os, "sched_setscheduler", refused)
+    try:
+        notes = server_module.prepare_process(realtime=True, cpu=cpu)
+        assert os.sched_getaffinity(0) == {cpu}
+        assert gc.get_freeze_count() > 0
+    finally:
+        os.sched_setaffinity(0, before)
+        gc.unfreeze()
+    assert calls == [(os.SCHED_FIFO, server_module.REALTIME_PRIORITY)]
+    assert any("realtime scheduling not granted" in n for n in notes) and any(f"pinned to CPU {cpu}" in n for n in notes)
+    with pytest.raises(ValueError, match="--cpu 100000: this process may run on CPUs"):
+        server_module.prepare_process(cpu=100_000)
+
+
+def test_serve_refuses_a_cpu_it_cannot_run_on(capsys):
+    assert serve_main(["--policy", SHIPPED, "--listen", "127.0.0.1:0", "--cpu", "100000"]) == 2
+    assert "--cpu 100000" in capsys.readouterr().err

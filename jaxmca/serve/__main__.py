@@ -2,6 +2,7 @@
 
     python -m jaxmca.serve --policy policies/kr500.npz --listen 127.0.0.1:5005
     python -m jaxmca.serve --policy p.npz --listen 0.0.0.0:5005 --robot 192.168.1.20:49152 --allow 192.168.1.10
+    python -m jaxmca.serve --policy p.npz --listen 127.0.0.1:5005 --realtime --cpu 1   # SCHED_FIFO on CPU 1
 
 Packets: ``jaxmca.serve.protocol`` (docs/deployment.md). Silence for ``--watchdog-ms`` washes the
 cockpit out to neutral; Ctrl-C or SIGTERM exits cleanly, with the statistics.
@@ -20,7 +21,7 @@ from jaxmca import tools
 from jaxmca.deploy import policy_file
 from jaxmca.deploy.mca import NumpyMCA
 from jaxmca.deploy.supervisor import Supervisor
-from jaxmca.serve.server import MCAServer, ServerConfig, serve
+from jaxmca.serve.server import MCAServer, ServerConfig, prepare_process, serve
 
 
 def host_port(text: str, need_port: bool = True):
@@ -48,6 +49,8 @@ def main(argv=None) -> int:
     parser.add_argument("--watchdog-ms", type=float, default=100.0, help="silence before the washout to neutral, ms (default 100)")
     parser.add_argument("--stats-s", type=float, default=10.0, help="seconds between statistics lines (default 10)")
     parser.add_argument("--no-supervisor", action="store_true", help="run the policy without the envelope supervisor")
+    parser.add_argument("--realtime", action="store_true", help="ask for SCHED_FIFO (needs CAP_SYS_NICE or root; without it the server says so and runs on)")
+    parser.add_argument("--cpu", type=int, default=None, help="pin the server to this CPU (e.g. one isolated from the vehicle model)")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     try:
@@ -62,6 +65,12 @@ def main(argv=None) -> int:
     if not args.no_supervisor:
         mca.supervisor = Supervisor(mca.robot, mca.config)
     server = MCAServer(mca, config)
+    try:
+        for note in prepare_process(args.realtime, args.cpu):
+            logging.getLogger("jaxmca.serve").info(note)
+    except ValueError as e:
+        print(f"error: {e}", file=sys.stderr)
+        return 2
     stop = {"now": False}
 
     def request_stop(signum, frame):

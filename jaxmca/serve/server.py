@@ -10,8 +10,10 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import gc
 import logging
 import math
+import os
 import select
 import time
 
@@ -21,6 +23,9 @@ from jaxmca.constants import DT_S
 from jaxmca.serve import protocol
 
 log = logging.getLogger("jaxmca.serve")
+REALTIME_PRIORITY = 50
+"""The ``SCHED_FIFO`` priority ``--realtime`` asks for (1-99; above the kernel's default threads' 0,
+below the 99 of its watchdogs)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -68,6 +73,7 @@ class Stats:
     compute_us: collections.deque = dataclasses.field(default_factory=lambda: collections.deque(maxlen=1_000_000))
 
     def summary(self) -> dict:
+        """Totals since the start: counts, drops by reason, compute time percentiles (us) and deadline misses."""
         times = np.asarray(self.compute_us, dtype=float)
         percentile = lambda p: round(float(np.percentile(times, p)), 1) if times.size else None  # noqa: E731
         return {
@@ -176,6 +182,31 @@ class MCAServer:
     def _drop(self, reason: str) -> list:
         self.stats.drops[reason] += 1
         return []
+
+
+def prepare_process(realtime: bool = False, cpu: int | None = None) -> list[str]:
+    """Make this process fit to keep a 12 ms clock, before serving: pin it to ``cpu`` (one of the CPUs it
+    may run on; ``ValueError`` naming ``--cpu`` otherwise), ask for ``SCHED_FIFO`` with ``realtime``
+    (without the privilege it stays on the default scheduler and says so: never an error), then collect
+    and freeze every object made so far (``gc.freeze``), so the collector's passes in the loop only walk
+    what the loop itself allocates. Returns what it did, one line each, for the log."""
+    notes = []
+    if cpu is not None:
+        allowed = sorted(os.sched_getaffinity(0))
+        if cpu not in allowed:
+            raise ValueError(f"--cpu {cpu}: this process may run on CPUs {', '.join(map(str, allowed))}")
+        os.sched_setaffinity(0, {cpu})
+        notes.append(f"pinned to CPU {cpu}")
+    if realtime:
+        try:
+            os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(REALTIME_PRIORITY))
+            notes.append(f"SCHED_FIFO priority {REALTIME_PRIORITY}")
+        except (PermissionError, OSError, AttributeError) as e:  # AttributeError: no such call on this OS
+            notes.append(f"realtime scheduling not granted ({type(e).__name__}: {e}); running on the default scheduler")
+    gc.collect()
+    gc.freeze()
+    notes.append(f"garbage collector: {gc.get_freeze_count()} start-up objects frozen")
+    return notes
 
 
 def serve(server: MCAServer, sock, should_stop, clock=time.monotonic) -> None:
