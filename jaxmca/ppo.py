@@ -14,10 +14,11 @@ import math
 from jaxmca import mlp
 
 PRESETS: dict[str, dict] = {}
-WARM_START_TEACHERS = ("feedback_washout",)
+WARM_START_TEACHERS = ("feedback_washout", "feedback_washout_felt")
 SELECTIONS = ("J", "perceived")
 """What ``PPOConfig.selection`` may rank checkpoints by."""
-"""What ``PPOConfig.warm_start`` may name: the tuned feedback washout (``baselines/feedback_washout_tuned.json``)."""
+"""What ``PPOConfig.warm_start`` may name: the feedback washout tuned on J (``baselines/feedback_washout_tuned.json``)
+or on the perception score (``baselines/feedback_washout_felt.json``); ``warm_start.TEACHER_FILES``."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -66,8 +67,9 @@ class PPOConfig:
     for the platform and the objective (``kinematics.mirror_joint_signs``). Nothing one side learns is
     missing on the other, and no braking or acceleration can leak into roll or yaw."""
     warm_start: str | None = None
-    """'feedback_washout': before PPO, clone the tuned feedback washout into the policy and value
-    networks (``jaxmca.warm_start``); None: PPO from Brax's initialisation."""
+    """'feedback_washout' (tuned on J) or 'feedback_washout_felt' (tuned on the perception score): before PPO,
+    clone that feedback washout into the policy and value networks (``jaxmca.warm_start``); None: PPO from
+    Brax's initialisation."""
     warm_start_noise: float = 0.0
     """Std of the Gaussian noise added to the teacher's actions in its demonstrations (DART)."""
     warm_start_updates: int = 3000

@@ -181,7 +181,7 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
     if config.warm_start is not None:
         from jaxmca import warm_start
 
-        teacher_params = warm_start.run_teacher(run_dir) if resume else warm_start.load_teacher()
+        teacher_params = warm_start.run_teacher(run_dir) if resume else warm_start.load_teacher(warm_start.TEACHER_FILES[config.warm_start])
         teacher = warm_start.teacher_from_observation(env, teacher_params)
         imitation_target = teacher
         if restore is None:

@@ -485,6 +485,10 @@ def _networks(env, config: PPOConfig):
     return ppo.network_factory(config, env.robot)(env.observation_size, env.action_size, preprocess_observations_fn=running_statistics.normalize)
 
 
+TEACHER_FILES = {"feedback_washout": TEACHER, "feedback_washout_felt": TEACHER_FELT}
+"""The teacher file of each ``PPOConfig.warm_start`` name."""
+
+
 def load_teacher(path: str = TEACHER) -> FeedbackWashoutParams:
     """The teacher's gains from a file this module wrote; ``ValueError`` naming the file if unusable."""
     try:
@@ -495,13 +499,13 @@ def load_teacher(path: str = TEACHER) -> FeedbackWashoutParams:
 
 
 def run_teacher(run_dir: str) -> FeedbackWashoutParams:
-    """The teacher a run was warm-started from (its ``warm_start.json``), or the shipped one for a run
-    that has not written it yet; ``ValueError`` naming the file if its gains are unusable."""
+    """The teacher a run was warm-started from (its ``warm_start.json``), or, for a run that has not written
+    it yet, the shipped file its config names; ``ValueError`` naming the file if its gains are unusable."""
     from jaxmca import run_folder
 
     recorded = run_folder.read_json(run_dir, run_folder.WARM_START)
     if recorded is None:
-        return load_teacher()
+        return load_teacher(TEACHER_FILES[run_folder.read_config(run_dir).ppo.warm_start or "feedback_washout"])
     try:
         return FeedbackWashoutParams.from_dict(recorded["teacher_params"])
     except (KeyError, TypeError, ValueError) as e:

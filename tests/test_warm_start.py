@@ -36,6 +36,18 @@ def test_the_shipped_teacher_loads_within_its_bounds_and_a_bad_file_is_named(tmp
         ppo.preset("smoke", warm_start="washout")
 
 
+def test_each_warm_start_name_has_its_teacher_and_a_fresh_run_takes_the_one_its_config_names(tmp_path):
+    from jaxmca import run_folder
+
+    assert set(warm_start.TEACHER_FILES) == set(ppo.WARM_START_TEACHERS)
+    for name, path in warm_start.TEACHER_FILES.items():
+        run_dir = tmp_path / name
+        run_dir.mkdir()
+        run_folder.write_config(str(run_dir), run_folder.RunConfig(ppo.preset("smoke", warm_start=name)))
+        assert warm_start.run_teacher(str(run_dir)) == warm_start.load_teacher(path)  # no warm_start.json yet
+    assert warm_start.load_teacher(warm_start.TEACHER) != warm_start.load_teacher(warm_start.TEACHER_FELT)
+
+
 def test_the_clone_acts_and_drives_like_its_teacher(drives):
     """Cloned from four drives (with DART noise), on two others: the same actions, and the same J in closed
     loop through the platform model, far below zero motion's."""
