@@ -521,7 +521,7 @@ def student_actor(env, config: PPOConfig, params):
 
 def warm_start_params(env, config: PPOConfig, seed: int = 0, progress: bool = False, teacher: FeedbackWashoutParams | None = None):
     """The warm start ``config.warm_start`` names, for ``env``'s training drives: (params, figures).
-    ``teacher``: its gains (None: the shipped ``TEACHER`` file's). ``env`` has no base policy; with
+    ``teacher``: its gains (None: the shipped file ``config.warm_start`` names, ``TEACHER_FILES``). ``env`` has no base policy; with
     ``config.residual`` the clone learns the teacher's action less the base's (the teacher's: zero).
 
     With ``config.warm_start_dagger_rounds``, each round lets the clone drive (the whole training drives,
@@ -529,11 +529,11 @@ def warm_start_params(env, config: PPOConfig, seed: int = 0, progress: bool = Fa
     states it reaches, and goes on fitting on all the demonstrations so far (DAgger): the clone then also
     learns the teacher's way back from its own mistakes. ``figures["dagger"]``: per round, the clone's mean
     J on the training drives and the drives on which it left the envelope, before that round's fit."""
-    if config.warm_start != "feedback_washout":  # PPOConfig allows only this teacher
+    if config.warm_start not in TEACHER_FILES:
         raise ValueError(f"no warm start: PPO config 'warm_start' is {config.warm_start!r}")
     if env.base_policy is not None:
         raise ValueError("warm_start_params: expects the env without a base policy (the residual's base is the teacher)")
-    teacher = load_teacher() if teacher is None else teacher
+    teacher = load_teacher(TEACHER_FILES[config.warm_start]) if teacher is None else teacher
     noise = config.warm_start_noise
     base = jax.jit(teacher_from_observation(env, teacher)) if config.residual else None
 
