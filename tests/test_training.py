@@ -176,7 +176,8 @@ def test_killed_run_resumes_to_the_full_step_count(tmp_path):
     proc.wait()
     steps_before = checkpoint_steps(str(out))
     assert len(steps_before) >= 2 and steps_before[-1] < 12288
-    subprocess.run(train_cmd(out, "--resume"), check=True, cwd=ROOT, timeout=600, capture_output=True)
+    resumed = subprocess.run(train_cmd(out, "--resume"), cwd=ROOT, timeout=600, capture_output=True, text=True)
+    assert resumed.returncode == 0, (steps_before, sorted(os.listdir(out / "checkpoints")), resumed.stderr[-3000:])  # what a rare failure needs
     summary = json.loads((out / "summary.json").read_text())
     assert summary["total_steps"] >= 12288
     records = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
