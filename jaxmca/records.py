@@ -43,6 +43,18 @@ def numbers_from_dict(cls, values: dict, what: str):
     return cls(**out)
 
 
+def load_params(path: str, cls, what: str):
+    """``cls.from_dict`` of the ``params`` of a JSON file a tuning tool wrote; ``ValueError`` naming the
+    file and saying it is not a ``what`` file if it cannot be read or its parameters are unusable."""
+    import json
+
+    try:
+        with open(path) as f:
+            return cls.from_dict(json.load(f)["params"])
+    except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
+        raise ValueError(f"{path}: not a {what} file ({type(e).__name__}: {e})") from None
+
+
 class NumberRecord:
     """Mixin for frozen dataclasses of numbers: ``replace``, and ``to_dict`` / ``from_dict`` for JSON
     (checked field by field; errors name ``record_name`` and the field)."""

@@ -40,6 +40,7 @@ from jaxmca.baselines import feedback_washout
 from jaxmca.baselines.feedback_washout import FeedbackWashoutParams
 from jaxmca.env import objective_per_drive
 from jaxmca.ppo import PPOConfig
+from jaxmca.records import load_params
 
 TEACHER = os.path.join(os.path.dirname(os.path.abspath(__file__)), "baselines", "feedback_washout_tuned.json")
 """The shipped tuned teacher (``python -m jaxmca.warm_start`` writes it)."""
@@ -491,11 +492,7 @@ TEACHER_FILES = {"feedback_washout": TEACHER, "feedback_washout_felt": TEACHER_F
 
 def load_teacher(path: str = TEACHER) -> FeedbackWashoutParams:
     """The teacher's gains from a file this module wrote; ``ValueError`` naming the file if unusable."""
-    try:
-        with open(path) as f:
-            return FeedbackWashoutParams.from_dict(json.load(f)["params"])
-    except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
-        raise ValueError(f"{path}: not a tuned-teacher file ({type(e).__name__}: {e})") from None
+    return load_params(path, FeedbackWashoutParams, "tuned-teacher")
 
 
 def run_teacher(run_dir: str) -> FeedbackWashoutParams:

@@ -20,12 +20,7 @@ def test_a_tiny_study_tries_the_defaults_first_and_keeps_the_best():
     windows[0, :, 0] = -3.0 * np.clip(t - 0.3, 0.0, 0.5) / 0.5  # a braking
     windows[1, :, 1] = 2.0 * np.sin(2.0 * t)  # a sway
     settings = tune_nmpc.BASE.replace(horizon_stages=15)
-    original = tune_nmpc.BASE
-    tune_nmpc.BASE = settings
-    try:
-        result = tune_nmpc.tune(windows, kr500(), PlatformConfig(), trials=2, objective="perceived", workers=1, progress=False)
-    finally:
-        tune_nmpc.BASE = original
+    result = tune_nmpc.tune(windows, kr500(), PlatformConfig(), trials=2, objective="perceived", workers=1, progress=False, base=settings)
     assert len(result["trials"]) == 2 and result["trials"][0]["params"]["omega_weight"] == settings.omega_weight
     assert result["after"] == min(t["value"] for t in result["trials"]) <= result["before"] == result["trials"][0]["value"]
     assert result["params"].envelope and result["params"].preview == "hold" and result["params"].horizon_stages == 15

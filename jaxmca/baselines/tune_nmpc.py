@@ -30,8 +30,9 @@ import numpy as np
 
 from jaxmca import envelope, kinematics, metrics, tools
 from jaxmca.baselines.nmpc import NMPCConfig
-from jaxmca.baselines.tune_washout import Penalties, objective_value
+from jaxmca.baselines.tune_washout import Penalties, add_penalty_arguments, objective_value, penalties_from_arguments
 from jaxmca.files import git_revision, write_json
+from jaxmca.records import load_params
 
 TUNED_FELT = os.path.join(os.path.dirname(__file__), "nmpc_felt.json")
 """The shipped perception-tuned weights (the ``nmpc`` and ``nmpc_full`` of ``validate``)."""
@@ -53,11 +54,7 @@ BOUNDS = {
 
 def load_tuned(path: str = TUNED_FELT) -> NMPCConfig:
     """The tuned NMPC of a file this tool wrote; ``ValueError`` naming the file if unusable."""
-    try:
-        with open(path) as f:
-            return NMPCConfig.from_dict(json.load(f)["params"])
-    except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
-        raise ValueError(f"{path}: not a tuned-NMPC file ({type(e).__name__}: {e})") from None
+    return load_params(path, NMPCConfig, "tuned-NMPC")
 
 
 def scores_per_window(robot, config, settings: NMPCConfig, windows, workers: int) -> dict:
@@ -87,8 +84,8 @@ def summary(scores: dict) -> dict:
 
 
 def tune(windows, robot, config, trials: int, objective: str, penalties: Penalties = Penalties(), workers: int = 2, seed: int = 0,
-         progress: bool = True) -> dict:
-    """Optuna TPE over ``BOUNDS`` (the defaults enqueued first); returns the best settings, the objective
+         progress: bool = True, base: NMPCConfig = BASE) -> dict:
+    """Optuna TPE over ``BOUNDS`` for the NMPC ``base`` (its weights enqueued first); returns the best settings, the objective
     of the defaults and of the best, every trial's value and the wall time."""
     import optuna
     from tqdm import tqdm
@@ -97,11 +94,11 @@ def tune(windows, robot, config, trials: int, objective: str, penalties: Penalti
         raise ValueError(f"objective {objective!r}: expected one of {', '.join(OBJECTIVES)}")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(sampler=optuna.samplers.TPESampler(seed=seed))
-    study.enqueue_trial({name: getattr(BASE, name) if getattr(BASE, name) > 0 else BOUNDS[name][0] for name in BOUNDS})
+    study.enqueue_trial({name: getattr(base, name) if getattr(base, name) > 0 else BOUNDS[name][0] for name in BOUNDS})
     records = {}
 
     def run(trial):
-        settings = BASE.replace(**{name: trial.suggest_float(name, *BOUNDS[name], log=True) for name in BOUNDS})
+        settings = base.replace(**{name: trial.suggest_float(name, *BOUNDS[name], log=True) for name in BOUNDS})
         scores = scores_per_window(robot, config, settings, windows, workers)
         value = objective_value(scores, objective, penalties)
         records[trial.number] = summary(scores)
@@ -111,7 +108,7 @@ def tune(windows, robot, config, trials: int, objective: str, penalties: Penalti
     with tqdm(total=trials, desc=f"NMPC {objective} trials", disable=not progress) as bar:
         study.optimize(run, n_trials=trials, callbacks=[lambda s, t: (bar.update(), bar.set_postfix(best=f"{s.best_value:.3f}"))])
     best = study.best_trial
-    return {"params": BASE.replace(**best.params), "before": study.trials[0].value, "after": best.value, "best_trial": best.number,
+    return {"params": base.replace(**best.params), "before": study.trials[0].value, "after": best.value, "best_trial": best.number,
             "trials": [{"params": t.params, "value": t.value, **records[t.number]} for t in study.trials],
             "before_scores": records[0], "after_scores": records[best.number], "wall_s": round(time.perf_counter() - t0, 1)}
 
@@ -138,9 +135,7 @@ def main(argv=None) -> int:
     parser.add_argument("--window-s", type=float, default=15.0, help="length of each window, s (default 15)")
     parser.add_argument("--trials", type=int, default=40, help="Optuna trials (default 40, the first the defaults)")
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: the cores)")
-    for field in dataclasses.fields(Penalties):
-        parser.add_argument(f"--{field.name.replace('_', '-')}-penalty", dest=f"{field.name}_penalty", type=float, default=field.default,
-                            help=f"perceived: {field.name} penalty (default {field.default}; see tune_washout.Penalties)")
+    add_penalty_arguments(parser)
     parser.add_argument("--seed", type=int, default=0, help="the generated datasets' and the sampler's seed")
     parser.add_argument("--out", default=None, help="JSON to write (default: nmpc_felt.json or nmpc_j.json in jaxmca/baselines)")
     args = parser.parse_args(argv)
@@ -155,7 +150,7 @@ def main(argv=None) -> int:
         windows, starts = tuning_windows(args.seed, args.windows, args.window_s, config.dt_s)
     except ValueError as e:
         parser.error(str(e))
-    penalties = Penalties(**{f.name: getattr(args, f"{f.name}_penalty") for f in dataclasses.fields(Penalties)})
+    penalties = penalties_from_arguments(args)
     result = tune(windows, robot, config, args.trials, args.objective, penalties, args.workers, args.seed)
     record = {
         "params": result["params"].to_dict(), "objective": args.objective,

@@ -35,6 +35,7 @@ import numpy as np
 from jaxmca import metrics, tools
 from jaxmca.baselines.washout import WashoutParams
 from jaxmca.files import git_revision, write_json
+from jaxmca.records import load_params
 
 TUNED = os.path.join(os.path.dirname(__file__), "washout_tuned.json")
 """The shipped J-tuned parameters (``python -m jaxmca.baselines.tune_washout`` writes it)."""
@@ -85,12 +86,7 @@ def params_from_vector(x, base: WashoutParams = WashoutParams()) -> WashoutParam
 
 def load_tuned(path: str = TUNED) -> WashoutParams:
     """The tuned parameters of a file this tool wrote; ``ValueError`` naming the file if unusable."""
-    try:
-        with open(path) as f:
-            values = json.load(f)["params"]
-        return WashoutParams.from_dict(values)
-    except (OSError, json.JSONDecodeError, KeyError, TypeError, ValueError) as e:
-        raise ValueError(f"{path}: not a tuned-washout file ({type(e).__name__}: {e})") from None
+    return load_params(path, WashoutParams, "tuned-washout")
 
 
 def scores_per_drive(robot, config, references):
@@ -128,6 +124,18 @@ def scores_per_drive(robot, config, references):
             return {k: np.asarray(v) for k, v in out.items()}
 
     return evaluate
+
+
+def add_penalty_arguments(parser) -> None:
+    """``--exit-penalty``, ``--false-cue-penalty``: one option per ``Penalties`` field."""
+    for field in dataclasses.fields(Penalties):
+        parser.add_argument(f"--{field.name.replace('_', '-')}-penalty", dest=f"{field.name}_penalty", type=float, default=field.default,
+                            help=f"perceived: {field.name} penalty (default {field.default}; see tune_washout.Penalties)")
+
+
+def penalties_from_arguments(args) -> Penalties:
+    """The ``Penalties`` of the options ``add_penalty_arguments`` added."""
+    return Penalties(**{f.name: getattr(args, f"{f.name}_penalty") for f in dataclasses.fields(Penalties)})
 
 
 def objective_value(scores: dict, objective: str, penalties: Penalties = Penalties()) -> float:
@@ -201,9 +209,7 @@ def main(argv=None) -> int:
     parser.add_argument("--local", type=int, default=3, help="local (Powell) searches from the best sampling points (default 3)")
     parser.add_argument("--max-evals", type=int, default=500, help="evaluations of the objective in all (default 500)")
     parser.add_argument("--objective", choices=list(OBJECTIVES), default="J", help="J (the paper's, default) or perceived (the perception score, see above)")
-    for field in dataclasses.fields(Penalties):
-        parser.add_argument(f"--{field.name.replace('_', '-')}-penalty", dest=f"{field.name}_penalty", type=float, default=field.default,
-                            help=f"perceived: {field.name} penalty (default {field.default}; see Penalties)")
+    add_penalty_arguments(parser)
     parser.add_argument("--seed", type=int, default=0, help="the generated datasets' seed")
     parser.add_argument("--out", default=None, help="JSON to write (default: the shipped file of the objective, washout_tuned.json or washout_felt.json)")
     args = parser.parse_args(argv)
@@ -225,7 +231,7 @@ def main(argv=None) -> int:
     starts = np.linspace(0, length - steps, args.windows).astype(int)
     train = np.stack([log.cues[s:s + steps] for log in logs for s in starts])
     print(f"tuning on {train.shape[0]} windows of {steps * config.dt_s:.0f} s ({args.windows} per training drive)")
-    penalties = Penalties(**{f.name: getattr(args, f"{f.name}_penalty") for f in dataclasses.fields(Penalties)})
+    penalties = penalties_from_arguments(args)
     result = tune(train, robot, config, args.n, args.local, args.max_evals, objective=args.objective, penalties=penalties)
     out = args.out or OBJECTIVES[args.objective]
 
