@@ -31,27 +31,30 @@ def policy_layers(policy_params, distribution: str):
     return [(np.asarray(layer["kernel"], np.float64), np.asarray(layer["bias"], np.float64)) for layer in layers]
 
 
+def network_policy(params, config: ppo.PPOConfig, robot, platform_config, **fields) -> policy_file.Policy:
+    """The deployable policy of Brax PPO params (normaliser, policy, value) of a network built by ``config``
+    for ``robot`` and ``platform_config``; ``fields``: the policy file's other fields (metadata, base, ...)."""
+    normalizer = params[0]
+    return policy_file.Policy(
+        layers=policy_layers(params[1], config.distribution),
+        activation=config.activation,
+        output="tanh" if config.distribution == "tanh_normal" else "mean",
+        obs_mean=np.asarray(normalizer.mean, dtype=np.float64),
+        obs_std=np.asarray(normalizer.std, dtype=np.float64),
+        robot=robot,
+        platform=platform_config,
+        mirror=ppo.mirror_signs(robot) if config.mirror_symmetric else None,
+        **fields,
+    )
+
+
 def policy_from_params(params, run_config: run_folder.RunConfig, metadata: dict, base=None) -> policy_file.Policy:
     """The deployable policy of Brax PPO params (normaliser, policy, value) trained with ``run_config``;
     ``base``: a residual policy's ``FeedbackWashoutParams`` (None: a pure policy)."""
     if run_config.ppo.residual != (base is not None):
         raise ValueError(f"a {'residual' if run_config.ppo.residual else 'pure'} policy's export needs {'its base' if run_config.ppo.residual else 'no base'}")
-    normalizer = params[0]
-    distribution = run_config.ppo.distribution
-    return policy_file.Policy(
-        layers=policy_layers(params[1], distribution),
-        activation=run_config.ppo.activation,
-        output="tanh" if distribution == "tanh_normal" else "mean",
-        obs_mean=np.asarray(normalizer.mean, dtype=np.float64),
-        obs_std=np.asarray(normalizer.std, dtype=np.float64),
-        robot=run_config.robot,
-        platform=run_config.platform,
-        preprocessing=run_config.preprocessing,
-        reward_weights=dataclasses.asdict(run_config.reward_weights),
-        metadata=metadata,
-        base=base,
-        mirror=ppo.mirror_signs(run_config.robot) if run_config.ppo.mirror_symmetric else None,
-    )
+    return network_policy(params, run_config.ppo, run_config.robot, run_config.platform, preprocessing=run_config.preprocessing,
+                          reward_weights=dataclasses.asdict(run_config.reward_weights), metadata=metadata, base=base)
 
 
 def checkpoint_step(run_dir, step=None) -> int:

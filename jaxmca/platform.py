@@ -217,6 +217,20 @@ def suggested_pose(config: PlatformConfig, state: PlatformState, action, xp=np):
     return pos, rot, xp.concatenate([vel * dt, rotation_step], axis=-1)
 
 
+def action_for_rates(config: PlatformConfig, state: PlatformState, head_acc_m_s2, head_omega_rad_s, xp=np):
+    """The action (..., 6), not clipped to [-1, 1], whose ``suggested_pose`` from ``state`` moves the head
+    with the acceleration (..., 3) m/s^2 and the angular velocity (..., 3) rad/s given (both in W): the
+    jerk and angular acceleration in C that reach them in one step. It turns another controller's next
+    motion (the NMPC's, ``step_joint_acc``) into the DRL action that asks for it; position and velocity
+    errors are left to that controller's next plan (matching the pose itself would ask for jerks that
+    grow with the cube of the step rate)."""
+    dt = config.dt_s
+    jerk_w = (head_acc_m_s2 - state.head_acc_m_s2) / (config.jerk_scale_m_s3 * dt)
+    ang_acc_w = (head_omega_rad_s - state.head_omega_rad_s) / (config.ang_acc_scale_rad_s2 * dt)
+    rates_c = matmul(xp.concatenate([jerk_w[..., None, :], ang_acc_w[..., None, :]], axis=-2), state.head_rot, xp)  # rows: T^T x
+    return rates_c.reshape(jerk_w.shape[:-1] + (6,))
+
+
 def step_jerk(robot: Robot, config: PlatformConfig, state: PlatformState, action, xp=np):
     """One step from a DRL action (..., 6) in [-1, 1]: jerk (0..2) and angular acceleration (3..5) in C."""
     input_ok = _all_finite(action, xp, -1)

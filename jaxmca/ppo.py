@@ -14,11 +14,12 @@ import math
 from jaxmca import mlp
 
 PRESETS: dict[str, dict] = {}
-WARM_START_TEACHERS = ("feedback_washout", "feedback_washout_felt")
+WARM_START_TEACHERS = ("feedback_washout", "feedback_washout_felt", "nmpc")
 SELECTIONS = ("J", "perceived")
 """What ``PPOConfig.selection`` may rank checkpoints by."""
 """What ``PPOConfig.warm_start`` may name: the feedback washout tuned on J (``baselines/feedback_washout_tuned.json``)
-or on the perception score (``baselines/feedback_washout_felt.json``); ``warm_start.TEACHER_FILES``."""
+or on the perception score (``baselines/feedback_washout_felt.json``), ``warm_start.TEACHER_FILES``; or the
+perception-tuned envelope NMPC in ``hold`` mode (``baselines/nmpc_felt.json``, ``jaxmca.imitation.nmpc_expert``)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -103,6 +104,9 @@ class PPOConfig:
     warm_start_mirrored: bool = False
     """Add the mirror image of every demonstration (left for right, ``warm_start.mirrored``; the
     teacher labels it): the clone learns a left-right symmetric washout, as its teacher is."""
+    warm_start_expert_steps: int = 3000
+    """With the NMPC as the teacher (``warm_start="nmpc"``): steps of the window each training drive gives
+    per round (a random start per round; the NMPC costs a few ms per step)."""
     warm_start_dagger_rounds: int = 0
     """DAgger rounds after the first clone (``warm_start.warm_start_params``): the clone drives, the
     teacher labels the states it reaches, the clone goes on fitting on everything so far (0: none)."""
@@ -151,6 +155,10 @@ class PPOConfig:
             raise ValueError("PPO config 'imitation_coef': > 0 needs a teacher, but 'warm_start' is null")
         if self.residual and self.warm_start is None:
             raise ValueError("PPO config 'residual': true needs a base policy, but 'warm_start' is null")
+        if self.warm_start == "nmpc" and (self.imitation_coef > 0 or self.residual or self.warm_start_stress_scale != 1.0
+                                          or self.warm_start_env_steps or self.warm_start_relabelled_copies):
+            raise ValueError("PPO config 'warm_start': 'nmpc' labels whole drives only; it takes no 'imitation_coef', 'residual', "
+                             "'warm_start_stress_scale', 'warm_start_env_steps' or 'warm_start_relabelled_copies' (they need a washout teacher)")
         if self.warm_start_dagger_rounds > 0 and self.warm_start is None:
             raise ValueError("PPO config 'warm_start_dagger_rounds': > 0 needs a teacher, but 'warm_start' is null")
         if self.activation not in mlp.ACTIVATIONS:
@@ -197,7 +205,7 @@ class PPOConfig:
 
 _COUNT_FIELDS = ("num_timesteps", "num_envs", "unroll_length", "batch_size", "num_minibatches", "num_updates_per_batch", "num_evals", "window_steps",
                  "warm_start_updates", "warm_start_batch")
-_NONNEGATIVE_COUNTS = ("warm_start_env_steps", "bank_every", "warm_start_dagger_rounds", "warm_start_relabelled_copies")
+_NONNEGATIVE_COUNTS = ("warm_start_env_steps", "warm_start_expert_steps", "bank_every", "warm_start_dagger_rounds", "warm_start_relabelled_copies")
 _NUMBER_RULES = {  # field: (the rule in words, the check)
     "learning_rate": ("> 0", lambda v: v > 0),
     "adaptive_kl": ("> 0 or null", lambda v: v > 0),
@@ -281,6 +289,22 @@ PRESETS["warm_start"] = PRESETS["robust"] | dict(
 # A separate variant, reported beside the shipped pure policy: the same recipe as a residual on the
 # tuned feedback washout (the platform takes the teacher's action plus the policy's; the clone is zero).
 PRESETS["residual"] = PRESETS["warm_start"] | dict(residual=True)
+# The envelope NMPC (hold mode, perception-tuned) as the teacher: one window of 36 s from each training drive
+# with DART noise, its mirror image, one DAgger round (the clone drives, the NMPC labels); PPO selects on the
+# perception score. Needs action scales that cover the NMPC's motion (``PRESET_PLATFORMS``).
+PRESETS["nmpc_teacher"] = PRESETS["warm_start"] | dict(
+    warm_start="nmpc",
+    warm_start_noise=0.01,
+    warm_start_env_steps=0,
+    warm_start_relabelled_copies=0,
+    warm_start_mirrored=True,
+    imitation_coef=0.0,
+    selection="perceived",
+)
+PRESET_PLATFORMS: dict[str, dict] = {"nmpc_teacher": dict(jerk_scale_m_s3=100.0, ang_acc_scale_rad_s2=5.0)}
+"""``PlatformConfig`` fields a preset sets (the train command's ``--platform-set`` overrides them): the NMPC's
+jerks at its 48 ms stage boundaries reach 100 m/s^3, beyond the default scale of 20 (its labels would clip,
+and the clipped motion trips the joint limiter)."""
 # Seconds, for CI: a few updates of tiny nets.
 PRESETS["smoke"] = dict(
     num_timesteps=6144,

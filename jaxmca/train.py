@@ -17,21 +17,22 @@ import sys
 
 from jaxmca import run_folder, sweep, tools, training
 from jaxmca.cueing import RewardWeights
-from jaxmca.ppo import PRESETS, preset
+from jaxmca.platform import PlatformConfig
+from jaxmca.ppo import PRESET_PLATFORMS, PRESETS, preset
 from jaxmca.reference.cuelog import LogError
 
 
-def config_overrides(items: list[str]) -> dict:
-    """PPOConfig overrides from ``--set FIELD=VALUE`` items (VALUE as JSON); ``ValueError`` naming the item."""
+def config_overrides(items: list[str], option: str = "--set") -> dict:
+    """Config overrides from ``FIELD=VALUE`` items (VALUE as JSON); ``ValueError`` naming the ``option`` and item."""
     overrides = {}
     for item in items:
         name, sep, value = item.partition("=")
         if not sep:
-            raise ValueError(f"--set {item!r}: expected FIELD=VALUE")
+            raise ValueError(f"{option} {item!r}: expected FIELD=VALUE")
         try:
             overrides[name] = json.loads(value)
         except json.JSONDecodeError:
-            raise ValueError(f"--set {item!r}: VALUE must be JSON (a number, true/false, null, a list or a quoted string)") from None
+            raise ValueError(f"{option} {item!r}: VALUE must be JSON (a number, true/false, null, a list or a quoted string)") from None
     return overrides
 
 
@@ -47,6 +48,8 @@ def parse_args(argv: list[str]):
     parser.add_argument("--out", default="runs/default", help="run folder")
     parser.add_argument("--resume", action="store_true", help="continue the run in --out from its last checkpoint")
     parser.add_argument("--set", action="append", default=[], metavar="FIELD=VALUE", help="override a PPOConfig field, e.g. --set gae_lambda=0.99")
+    parser.add_argument("--platform-set", action="append", default=[], metavar="FIELD=VALUE",
+                        help="override a PlatformConfig field (after the preset's), e.g. --platform-set jerk_scale_m_s3=100")
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     try:
@@ -56,20 +59,21 @@ def parse_args(argv: list[str]):
     try:
         overrides = ({} if args.steps is None else {"num_timesteps": args.steps}) | config_overrides(args.set)
         config = preset(args.preset, **overrides)
+        platform_config = PlatformConfig.from_dict(PRESET_PLATFORMS.get(args.preset, {}) | config_overrides(args.platform_set, "--platform-set"))
     except (TypeError, ValueError) as e:
         parser.error(str(e))
-    return args, config, weights
+    return args, config, weights, platform_config
 
 
 def main(argv=None) -> int:
     argv = sys.argv[1:] if argv is None else list(argv)
     if "--sweep" in argv:  # the reward-weight sweep: its own options (python -m jaxmca.sweep --help)
         return sweep.main([a for a in argv if a != "--sweep"])
-    args, config, weights = parse_args(argv)
+    args, config, weights, platform_config = parse_args(argv)
     try:
         provenance = {"command": " ".join(["python -m jaxmca.train", *argv]), "preset": args.preset}
         summary = training.run(args.out, config, weights, args.seed, args.data, args.resume, progress=not args.no_progress,
-                               provenance=provenance)
+                               platform_config=platform_config, provenance=provenance)
     except (run_folder.RunFolderError, LogError) as e:
         print(f"error: {e}", file=sys.stderr)
         return 2

@@ -178,7 +178,13 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
         run_folder.append_record(run_dir, run_folder.TRAINING_METRICS, {"step": done_steps + int(step)} | keep)
 
     restore_params, imitation_target = None, None
-    if config.warm_start is not None:
+    if config.warm_start == "nmpc":  # no teacher in JAX: the clone is the start, PPO has no imitation term
+        from jaxmca.imitation import nmpc_expert
+
+        if restore is None:
+            restore_params, figures = nmpc_expert.warm_start_params(env, config, seed, progress)
+            write_json(os.path.join(run_dir, run_folder.WARM_START), figures)
+    elif config.warm_start is not None:
         from jaxmca import warm_start
 
         teacher_params = warm_start.run_teacher(run_dir) if resume else warm_start.load_teacher(warm_start.TEACHER_FILES[config.warm_start])

@@ -527,7 +527,7 @@ def warm_start_params(env, config: PPOConfig, seed: int = 0, progress: bool = Fa
     learns the teacher's way back from its own mistakes. ``figures["dagger"]``: per round, the clone's mean
     J on the training drives and the drives on which it left the envelope, before that round's fit."""
     if config.warm_start not in TEACHER_FILES:
-        raise ValueError(f"no warm start: PPO config 'warm_start' is {config.warm_start!r}")
+        raise ValueError(f"no washout warm start: PPO config 'warm_start' is {config.warm_start!r} (the NMPC's: imitation.nmpc_expert)")
     if env.base_policy is not None:
         raise ValueError("warm_start_params: expects the env without a base policy (the residual's base is the teacher)")
     teacher = load_teacher(TEACHER_FILES[config.warm_start]) if teacher is None else teacher

@@ -420,17 +420,31 @@ class NMPCMCA:
         body = np.concatenate([body[stages:], np.tile(last, (min(stages, n), 1))])
         return np.concatenate([body.ravel(), plan[size * n:]])
 
-    def step(self, f_ref, omega_ref, measured_q=None) -> Command:
-        """One 12 ms step (``measured_q`` is ignored: the NMPC runs on its own platform model)."""
+    def _joint_acceleration(self, f_ref, omega_ref):
+        """This step's joint accelerations (6,) rad/s^2 from the platform ``self.state``: re-plans at a
+        stage's first step, then the plan's input for the stage the step is in."""
         now = np.concatenate([np.asarray(f_ref, np.float64), np.asarray(omega_ref, np.float64)])
         if self._k % self.nmpc.stage_steps == 0:
             self._replan(now)
         if self._plan_age < self.nmpc.horizon_stages:
             start = self.problem.stage_size * self._plan_age + 12
-            qdd = self.plan[start: start + 6]
-        else:  # no plan left: brake (the limiter caps the deceleration)
-            qdd = -self.state.qd_rad_s / self.config.dt_s
-            self.solves.fallback_brake += 1
+            return self.plan[start: start + 6]
+        self.solves.fallback_brake += 1  # no plan left: brake (the limiter caps the deceleration)
+        return -self.state.qd_rad_s / self.config.dt_s
+
+    def advise(self, state: platform.PlatformState, f_ref, omega_ref):
+        """The joint accelerations (6,) rad/s^2 this NMPC would command for the next 12 ms from ``state``, a
+        platform another controller drives (the expert's label in DAgger): its own platform becomes
+        ``state``, it re-plans when a stage begins, as ``step`` does, from its last plan, and its clock
+        advances; it moves nothing."""
+        self.state = state
+        qdd = self._joint_acceleration(f_ref, omega_ref)
+        self._k += 1
+        return qdd
+
+    def step(self, f_ref, omega_ref, measured_q=None) -> Command:
+        """One 12 ms step (``measured_q`` is ignored: the NMPC runs on its own platform model)."""
+        qdd = self._joint_acceleration(f_ref, omega_ref)
         previous = self.state
         self.state, felt = platform.step_joint_acc(self.robot, self.config, previous, qdd)
         supervised = False
