@@ -9,6 +9,7 @@ import dataclasses
 
 import numpy as np
 
+from jaxmca import vestibular
 from jaxmca.constants import GRAVITY_M_S2
 from jaxmca.platform import PlatformState, StepOutput, specific_force
 from jaxmca.robot import Robot
@@ -69,11 +70,17 @@ class RewardWeights:
     with the changes ``d`` over the step and the scales ``s`` of ``DIRECTION_SCALES``. It acts on shape,
     as PCC in J does (the 2-DOF DRL MCA of Scheidel et al. penalises direction errors); 0: off."""
 
+    perceived: float = 0.0
+    """Per step: the mean over the six channels of the squared perceived error above its threshold, in
+    threshold units (the vestibular model of felt minus reference cues, ``vestibular``; the per-sample
+    error whose RMS over a drive is the perception score's numerator, ``metrics.perception``): the reward
+    a driver would choose. 0: off (the paper's reward)."""
+
     def replace(self, **changes) -> "RewardWeights":
         return dataclasses.replace(self, **changes)
 
 
-REWARD_TERMS = ("f", "omega", "r", "envelope", "direction")
+REWARD_TERMS = ("f", "omega", "r", "envelope", "direction", "perceived")
 """The names of ``reward_terms``' terms (logged as ``reward/<name>``)."""
 DIRECTION_SCALES = (0.01, 0.01, 0.01, 0.001, 0.001, 0.001)
 """Change per 12 ms step at which the direction term counts a cue as moving one way (tanh's unit):
@@ -133,10 +140,12 @@ def observation_parts(robot: Robot, obs, xp=np) -> dict:
 
 
 def reward_terms(weights: RewardWeights, head_origin_m, state: PlatformState, felt: StepOutput, f_ref, omega_ref, xp=np,
-                 left_envelope=False, previous=None):
+                 left_envelope=False, previous=None, perceived_error=None):
     """The reward terms, by name; the reward is their sum. ``left_envelope``: this step took the cockpit
     out of its envelope (the termination penalty). ``previous``: ``(felt_before, ref_before)``, the
-    StepOutput and the reference cues (..., 6) of the step before, for the direction term (None: 0)."""
+    StepOutput and the reference cues (..., 6) of the step before, for the direction term (None: 0).
+    ``perceived_error``: the vestibular model's output (..., 6) for felt minus reference cues after this
+    step (``vestibular.perceived_step``), for the perceived term (None: 0)."""
     terms = {
         "f": -weights.f * xp.abs(f_ref - felt.specific_force_m_s2).sum(axis=-1),
         "omega": -weights.omega * xp.abs(omega_ref - felt.omega_rad_s).sum(axis=-1),
@@ -144,6 +153,11 @@ def reward_terms(weights: RewardWeights, head_origin_m, state: PlatformState, fe
         "envelope": -weights.envelope_exit * xp.asarray(left_envelope, dtype=state.head_pos_m.dtype),
         "direction": xp.zeros_like(state.head_pos_m[..., 0]),
     }
+    terms["perceived"] = xp.zeros_like(state.head_pos_m[..., 0])
+    if perceived_error is not None:
+        th = xp.asarray(vestibular.perceived_thresholds())
+        excess = xp.maximum(xp.abs(perceived_error) - th, 0.0) / th
+        terms["perceived"] = -weights.perceived * xp.mean(excess * excess, axis=-1)
     if previous is not None:
         felt_before, ref_before = previous
         scales = xp.asarray(DIRECTION_SCALES)

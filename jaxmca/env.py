@@ -29,7 +29,7 @@ import numpy as np
 from brax.envs.base import Env, State, Wrapper
 from brax.envs.wrappers.training import VmapWrapper
 
-from jaxmca import cueing
+from jaxmca import cueing, vestibular
 from jaxmca import envelope as envelope_model
 from jaxmca import jax_backend as jb
 from jaxmca.cueing import REWARD_TERMS, RewardWeights
@@ -50,6 +50,7 @@ class EnvState:
     window_step: jax.Array  # int32 steps taken in this window
     window_len: jax.Array  # int32 steps of this window
     rng: jax.Array
+    vestibular: jax.Array  # (6, 2) the vestibular filters of felt minus reference cues (``RewardWeights.perceived``)
 
 
 class MotionCueingEnv(Env):
@@ -148,7 +149,8 @@ class MotionCueingEnv(Env):
         rng, drive, start, window_len = self._draw_window(rng)
         rng, k_start = jax.random.split(rng)
         platform, felt = self._start_state(k_start)
-        return EnvState(platform, felt, drive, start, jnp.zeros((), jnp.int32), window_len, rng)
+        error = _cues(felt) - self.references[drive, start].astype(felt.omega_rad_s.dtype)
+        return EnvState(platform, felt, drive, start, jnp.zeros((), jnp.int32), window_len, rng, vestibular.filter_start(error, xp=jnp))
 
     def left_envelope(self, platform, felt):
         """Whether the cockpit is outside its envelope after a step (False without an envelope)."""
@@ -171,9 +173,10 @@ class MotionCueingEnv(Env):
         platform, felt = jb.step_jerk(self.robot, self.platform_config, es.platform, action)
         exited = self.left_envelope(platform, felt)
         ref_before = self.references[es.drive, jnp.maximum(es.t - 1, 0)]
+        perceived, vestibular_state = vestibular.perceived_step(es.vestibular, _cues(felt) - ref, xp=jnp)
         terms = cueing.reward_terms(self.reward_weights, self.head_origin_m, platform, felt, ref[:3], ref[3:], jnp, exited,
-                                    previous=(es.felt, ref_before))
-        stepped = EnvState(platform, felt, es.drive, es.t + 1, es.window_step + 1, es.window_len, es.rng)
+                                    previous=(es.felt, ref_before), perceived_error=perceived)
+        stepped = EnvState(platform, felt, es.drive, es.t + 1, es.window_step + 1, es.window_len, es.rng, vestibular_state)
         truncated = jnp.logical_and(stepped.window_step >= es.window_len, jnp.logical_not(exited))
         done = jnp.logical_or(truncated, exited)
         nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), self._fresh(es.rng), stepped)
@@ -185,6 +188,11 @@ class MotionCueingEnv(Env):
             pipeline_state=nxt, obs=self._observe(nxt).astype(dtype), reward=reward, done=done.astype(dtype), metrics=metrics,
             info={"truncation": truncated.astype(dtype)},
         )
+
+
+def _cues(felt):
+    """The felt cues (..., 6) of a step's output: specific force, then angular velocity."""
+    return jnp.concatenate([felt.specific_force_m_s2, felt.omega_rad_s], axis=-1)
 
 
 class EpisodeMetricsWrapper(Wrapper):
@@ -225,21 +233,24 @@ def rollout_drives(env: MotionCueingEnv, policy, references):
     references = jnp.asarray(references)
     n = references.shape[0]
     broadcast = lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x))  # noqa: E731
-    start = jax.tree_util.tree_map(broadcast, (env._rest, env._rest_felt)) + (references[:, 0],)
+    rest = jax.tree_util.tree_map(broadcast, (env._rest, env._rest_felt))
+    start = rest + (references[:, 0], vestibular.filter_start(_cues(rest[1]) - references[:, 0], xp=jnp))
 
     def observe(platform, felt, ref):
         return cueing.observation(env.robot, env.head_origin_m, platform, felt, ref[..., :3], ref[..., 3:], jnp)
 
     def body(carry, ref):
-        platform, felt_before, ref_before = carry
+        platform, felt_before, ref_before, vestibular_state = carry
         obs = jax.vmap(observe)(platform, felt_before, ref)
         action = env.applied_action(obs, policy(obs))
         platform, felt = jax.vmap(lambda s, a: jb.step_jerk(env.robot, env.platform_config, s, a))(platform, action)
+        cues = _cues(felt)
+        perceived, vestibular_state = vestibular.perceived_step(vestibular_state, cues - ref, xp=jnp)
         terms = jax.vmap(
-            lambda s, o, r, o0, r0: cueing.reward_terms(env.reward_weights, env.head_origin_m, s, o, r[:3], r[3:], jnp, previous=(o0, r0))
-        )(platform, felt, ref, felt_before, ref_before)
-        cues = jnp.concatenate([felt.specific_force_m_s2, felt.omega_rad_s], axis=-1)
-        return (platform, felt, ref), (cues, platform.q_rad, sum(terms.values()), jax.vmap(env.left_envelope)(platform, felt))
+            lambda s, o, r, o0, r0, p: cueing.reward_terms(env.reward_weights, env.head_origin_m, s, o, r[:3], r[3:], jnp, previous=(o0, r0),
+                                                           perceived_error=p)
+        )(platform, felt, ref, felt_before, ref_before, perceived)
+        return (platform, felt, ref, vestibular_state), (cues, platform.q_rad, sum(terms.values()), jax.vmap(env.left_envelope)(platform, felt))
 
     _, outputs = jax.lax.scan(body, start, jnp.swapaxes(references, 0, 1))
     return tuple(jnp.swapaxes(x, 0, 1) for x in outputs)

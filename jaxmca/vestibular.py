@@ -48,18 +48,29 @@ def _coefficients(dt_s: float):
     return b, a, b.sum(axis=-1) / a.sum(axis=-1)
 
 
+def filter_start(x0, dt_s: float = DT_S, xp=np):
+    """The filters' state (..., 6, 2) that holds the constant input x0 (..., 6) (f in m/s^2, then omega in
+    rad/s) in its steady state: a driver who has been feeling x0 for a long time."""
+    b, a, dc = _coefficients(float(dt_s))
+    hold = (b[:, 1:] - a[:, 1:] * dc[:, None])[:, ::-1].cumsum(axis=1)[:, ::-1]  # transposed direct form II
+    return hold * xp.asarray(x0)[..., None]
+
+
+def perceived_step(state, x, dt_s: float = DT_S, xp=np):
+    """One 12 ms sample of the model: physical cues x (..., 6) and the filters' state (..., 6, 2) ->
+    (perceived cues (..., 6), the next state)."""
+    b, a, _ = _coefficients(float(dt_s))
+    return filter_step(b, a, state, x, xp)
+
+
 def perceived(cues, dt_s: float = DT_S, xp=np):
     """Perceived cues (..., T, 6) of physical cues (..., T, 6): otoliths on f (m/s^2), canals on omega
     (rad/s), each filter from the steady state of its first sample."""
-    b, a, dc = _coefficients(float(dt_s))
     cues = xp.asarray(cues)
-    x0 = cues[..., 0, :]
-    # the state that holds a constant input x0 at the output dc * x0 (transposed direct form II)
-    hold = (b[:, 1:] - a[:, 1:] * dc[:, None])[:, ::-1].cumsum(axis=1)[:, ::-1]
-    state = hold * x0[..., None]
+    state = filter_start(cues[..., 0, :], dt_s, xp)
 
     def step(state, x):
-        y, state = filter_step(b, a, state, x, xp)
+        y, state = perceived_step(state, x, dt_s, xp)
         return state, y
 
     _, out = scan(step, state, xp.moveaxis(cues, -2, 0), xp)

@@ -34,7 +34,7 @@ import jax
 import jax.numpy as jnp
 import numpy as np
 
-from jaxmca import cueing, metrics, ppo, tools
+from jaxmca import cueing, metrics, ppo, tools, vestibular
 from jaxmca import jax_backend as jb
 from jaxmca.baselines import feedback_washout
 from jaxmca.baselines.feedback_washout import FeedbackWashoutParams
@@ -181,16 +181,20 @@ def _rollout(env, params, refs, noise, actor=None):
     actor = teacher if actor is None else actor
 
     def body(carry, inputs):
-        plat, felt_before, ref_before = carry
+        plat, felt_before, ref_before, vestibular_state = carry
         ref, kick = inputs
         obs = cueing.observation(env.robot, env.head_origin_m, plat, felt_before, ref[:3], ref[3:], jnp)
         plat, felt = jb.step_jerk(env.robot, env.platform_config, plat, actor(obs) + kick)
         exited = env.left_envelope(plat, felt)
-        terms = cueing.reward_terms(env.reward_weights, env.head_origin_m, plat, felt, ref[:3], ref[3:], jnp, exited, previous=(felt_before, ref_before))
         cues = jnp.concatenate([felt.specific_force_m_s2, felt.omega_rad_s])
-        return (plat, felt, ref), (obs, teacher(obs), sum(terms.values()), cues, exited, felt.joint_limited.any())
+        perceived, vestibular_state = vestibular.perceived_step(vestibular_state, cues - ref, xp=jnp)
+        terms = cueing.reward_terms(env.reward_weights, env.head_origin_m, plat, felt, ref[:3], ref[3:], jnp, exited, previous=(felt_before, ref_before),
+                                    perceived_error=perceived)
+        return (plat, felt, ref, vestibular_state), (obs, teacher(obs), sum(terms.values()), cues, exited, felt.joint_limited.any())
 
-    return jax.lax.scan(body, (env._rest, env._rest_felt, refs[0]), (refs, noise))[1]
+    rest_cues = jnp.concatenate([env._rest_felt.specific_force_m_s2, env._rest_felt.omega_rad_s])
+    start = (env._rest, env._rest_felt, refs[0], vestibular.filter_start(rest_cues - refs[0], xp=jnp))
+    return jax.lax.scan(body, start, (refs, noise))[1]
 
 
 def demonstrations(env, params: FeedbackWashoutParams, references, noise_std: float = 0.0, seed: int = 0, actor=None) -> Demonstrations:

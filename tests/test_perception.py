@@ -109,3 +109,22 @@ def test_a_constant_input_scores_the_same_at_any_sampling(dt_s):
     th = vestibular.perceived_thresholds(dt_s)
     assert scores[0]["perceived_error_channels"][3] == 0.0
     assert scores[0]["perceived_error_channels"][0] == pytest.approx((0.4 - th[0]) / th[0], rel=1e-9)
+
+
+def test_the_perceived_reward_sums_to_the_score_numerator_squared(validation_drives):
+    """Over a drive, the env's per-step perceived term (weight 1, every other term off) adds up to minus the
+    drive's length times the squared numerator of the perception score: the reward is the score, step by step."""
+    from jaxmca.cueing import RewardWeights
+    from jaxmca.env import MotionCueingEnv, rollout_drives
+
+    length = min(len(d) for d in validation_drives[:3])
+    drives = np.stack([d[:length] for d in validation_drives[:3]]).astype(np.float32)
+    weights = RewardWeights(f=0.0, omega=0.0, r=0.0, envelope_exit=0.0, direction=0.0, perceived=1.0)
+    env = MotionCueingEnv(drives, reward_weights=weights, window_steps=100)
+    th = vestibular.perceived_thresholds()
+    for name, policy, rtol in (("still", lambda obs: jnp.zeros(obs.shape[:-1] + (6,)), 1e-4),
+                               ("moving", lambda obs: 0.05 * jnp.tanh(obs[..., :6] * 3.0), 1e-2)):
+        felt, _, rewards, _ = rollout_drives(env, policy, drives)
+        felt, refs = np.asarray(felt, np.float64), drives.astype(np.float64)
+        excess = np.maximum(np.abs(vestibular.perceived(felt - refs)) - th, 0.0) / th
+        np.testing.assert_allclose(np.asarray(rewards).sum(axis=1), -np.mean(excess**2, axis=-1).sum(axis=1), rtol=rtol, err_msg=name)

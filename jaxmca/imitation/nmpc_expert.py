@@ -21,7 +21,7 @@ import os
 
 import numpy as np
 
-from jaxmca import cueing, envelope, platform
+from jaxmca import cueing, envelope, platform, vestibular
 from jaxmca.baselines import nmpc
 from jaxmca.cueing import RewardWeights
 from jaxmca.envelope import CockpitEnvelope
@@ -71,6 +71,7 @@ def rollout(job: ExpertJob) -> dict:
     out = {"observations": np.zeros((n, cueing.OBSERVATION_SIZE)), "actions": np.zeros((n, 6)), "rewards": np.zeros(n),
            "felt": np.zeros((n, 6)), "outside": np.zeros(n, bool), "label_excess": np.zeros(n)}
     previous_ref = job.cues[0]
+    vestibular_state = vestibular.filter_start(np.concatenate([felt.specific_force_m_s2, felt.omega_rad_s]) - job.cues[0])
     for t, ref in enumerate(job.cues):
         obs = cueing.observation(robot, origin, state, felt, ref[:3], ref[3:])
         raw = label(robot, config, state, expert.advise(state, ref[:3], ref[3:]))
@@ -81,9 +82,11 @@ def rollout(job: ExpertJob) -> dict:
         following, felt_now = platform.step_jerk(robot, config, state, action)
         outside = False if job.cockpit is None else bool(
             envelope.margin(job.cockpit, origin, rot0, following.head_pos_m, following.head_rot, felt_now.specific_force_m_s2) < 0.0)
-        terms = cueing.reward_terms(job.weights, origin, following, felt_now, ref[:3], ref[3:], np, outside, previous=(felt, previous_ref))
-        out["observations"][t], out["actions"][t], out["rewards"][t] = obs, expert_action, sum(terms.values())
-        out["felt"][t] = np.concatenate([felt_now.specific_force_m_s2, felt_now.omega_rad_s])
+        cues = np.concatenate([felt_now.specific_force_m_s2, felt_now.omega_rad_s])
+        perceived, vestibular_state = vestibular.perceived_step(vestibular_state, cues - ref)
+        terms = cueing.reward_terms(job.weights, origin, following, felt_now, ref[:3], ref[3:], np, outside, previous=(felt, previous_ref),
+                                    perceived_error=perceived)
+        out["observations"][t], out["actions"][t], out["rewards"][t], out["felt"][t] = obs, expert_action, sum(terms.values()), cues
         out["outside"][t], out["label_excess"][t] = outside, max(float(np.max(np.abs(raw))) - 1.0, 0.0)
         state, felt, previous_ref = following, felt_now, ref
     out["failed_solves"] = int(np.sum(~np.asarray(expert.solves.ok)))
