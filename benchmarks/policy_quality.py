@@ -101,18 +101,22 @@ def check_same_recipe(run_dir: str, train_args: list[str]) -> None:
                          "move it away or choose another --out") from None
     if command != expected:
         raise SystemExit(f"{run_dir}: trained with another recipe ({command!r}, not {expected!r}); move it away or choose another --out")
-    _, ppo_config, weights = train.parse_args(train_args)
+    _, ppo_config, weights, platform_config = train.parse_args(train_args)
     try:
         config = run_folder.read_config(run_dir)
     except run_folder.RunFolderError as e:
         raise SystemExit(f"{e}; move the folder away or choose another --out") from None
     differing = [f for f in ppo_config.to_dict() if config.ppo.to_dict()[f] != ppo_config.to_dict()[f]]
-    differing += ["reward_weights"] * (config.reward_weights != weights)
+    differing += ["reward_weights"] * (config.reward_weights != weights) + ["platform"] * (config.platform != platform_config)
     warm_start = run_folder.read_json(run_dir, run_folder.WARM_START)
-    if ppo_config.warm_start is not None and warm_start is not None:
-        from jaxmca.warm_start import load_teacher
+    if ppo_config.warm_start == "nmpc" and warm_start is not None:
+        from jaxmca.baselines.tune_nmpc import load_tuned
 
-        differing += ["the warm start's teacher"] * (warm_start["teacher_params"] != load_teacher().to_dict())
+        differing += ["the warm start's NMPC"] * (warm_start["teacher_settings"] != load_tuned().to_dict())
+    elif ppo_config.warm_start is not None and warm_start is not None:
+        from jaxmca.warm_start import TEACHER_FILES, load_teacher
+
+        differing += ["the warm start's teacher"] * (warm_start["teacher_params"] != load_teacher(TEACHER_FILES[ppo_config.warm_start]).to_dict())
     if differing:
         raise SystemExit(f"{run_dir}: trained by this command with another recipe (differs in {', '.join(differing)}); "
                          "move it away or choose another --out")
