@@ -301,10 +301,16 @@ PRESETS["nmpc_teacher"] = PRESETS["warm_start"] | dict(
     imitation_coef=0.0,
     selection="perceived",
 )
-PRESET_PLATFORMS: dict[str, dict] = {"nmpc_teacher": dict(jerk_scale_m_s3=100.0, ang_acc_scale_rad_s2=5.0)}
+# The same, with PPO paid on what the driver perceives (``PRESET_REWARD_WEIGHTS``) instead of the paper's
+# physical-cue reward.
+PRESETS["nmpc_teacher_felt"] = PRESETS["nmpc_teacher"]
+PRESET_PLATFORMS: dict[str, dict] = {name: dict(jerk_scale_m_s3=100.0, ang_acc_scale_rad_s2=5.0) for name in ("nmpc_teacher", "nmpc_teacher_felt")}
 """``PlatformConfig`` fields a preset sets (the train command's ``--platform-set`` overrides them): the NMPC's
 jerks at its 48 ms stage boundaries reach 100 m/s^3, beyond the default scale of 20 (its labels would clip,
 and the clipped motion trips the joint limiter)."""
+PRESET_REWARD_WEIGHTS: dict[str, dict] = {"nmpc_teacher_felt": dict(f=0.0, omega=0.0, perceived=0.01)}
+"""``RewardWeights`` fields a preset sets (a ``--reward-weights`` file replaces them): 0.01 per squared threshold
+unit makes holding still cost about 1-5 per step on the training drives, as the paper's f term does."""
 # Seconds, for CI: a few updates of tiny nets.
 PRESETS["smoke"] = dict(
     num_timesteps=6144,

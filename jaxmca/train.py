@@ -18,7 +18,7 @@ import sys
 from jaxmca import run_folder, sweep, tools, training
 from jaxmca.cueing import RewardWeights
 from jaxmca.platform import PlatformConfig
-from jaxmca.ppo import PRESET_PLATFORMS, PRESETS, preset
+from jaxmca.ppo import PRESET_PLATFORMS, PRESET_REWARD_WEIGHTS, PRESETS, preset
 from jaxmca.reference.cuelog import LogError
 
 
@@ -53,7 +53,7 @@ def parse_args(argv: list[str]):
     parser.add_argument("--no-progress", action="store_true")
     args = parser.parse_args(argv)
     try:
-        weights = training.read_reward_weights(args.reward_weights) if args.reward_weights else RewardWeights()
+        weights = training.read_reward_weights(args.reward_weights) if args.reward_weights else RewardWeights(**PRESET_REWARD_WEIGHTS.get(args.preset, {}))
     except training.RewardWeightsError as e:
         parser.error(str(e))
     try:
