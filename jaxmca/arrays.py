@@ -19,6 +19,7 @@ Everything else in the physics is plain array code that runs unchanged under ``n
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import numpy as np
@@ -112,3 +113,55 @@ def scan(step, carry, xs, xp):
         carry, y = step(carry, x)
         ys.append(y)
     return carry, np.stack(ys)
+
+
+# Control flow that NumPy evaluates lazily (only the branch taken, as Python's ``and``, ``or`` and ``if``)
+# and that traced code (jax.numpy) evaluates in full and selects from. Conditions are thunks.
+
+
+def all_of(xp, *conditions):
+    """``c1() and c2() and ...``; NumPy stops at the first false one."""
+    if xp is np:
+        return all(bool(c()) for c in conditions)
+    out = conditions[0]()
+    for c in conditions[1:]:
+        out = xp.logical_and(out, c())
+    return out
+
+
+def any_of(xp, *conditions):
+    """``c1() or c2() or ...``; NumPy stops at the first true one."""
+    if xp is np:
+        return any(bool(c()) for c in conditions)
+    out = conditions[0]()
+    for c in conditions[1:]:
+        out = xp.logical_or(out, c())
+    return out
+
+
+def choose(pred, if_true, if_false, xp):
+    """``if_true() if pred else if_false()`` for a scalar ``pred``; the results may be arrays, tuples of
+    them or dataclasses of arrays (traced: both evaluated, selected leaf by leaf)."""
+    if xp is np:
+        return if_true() if bool(pred) else if_false()
+    return _select(pred, if_true(), if_false(), xp)
+
+
+def _select(pred, a, b, xp):
+    if isinstance(a, tuple):
+        return tuple(_select(pred, x, y, xp) for x, y in zip(a, b))
+    if dataclasses.is_dataclass(a):
+        return dataclasses.replace(a, **{f.name: _select(pred, getattr(a, f.name), getattr(b, f.name), xp) for f in dataclasses.fields(a)})
+    return xp.where(pred, a, b)
+
+
+def once(thunk):
+    """``thunk`` evaluated at its first call only (a value two lazy conditions share)."""
+    cache = []
+
+    def value():
+        if not cache:
+            cache.append(thunk())
+        return cache[0]
+
+    return value

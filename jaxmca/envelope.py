@@ -52,7 +52,10 @@ class CockpitEnvelope(NumberRecord):
 def margins(envelope: CockpitEnvelope, head_origin_m, head_rot0, head_pos_m, head_rot, f_m_s2, xp=np):
     """How far inside each bound the cockpit is, (..., 7) in the order of ``MARGIN_NAMES``: rad for
     roll, pitch, yaw; m for the head box; m/s^2 for f_z (felt, ``f_m_s2[..., 2]``)."""
-    euler = euler_zyx(matmul(xp.swapaxes(xp.asarray(head_rot0), -1, -2), head_rot, xp), xp)
+    rot0_t = xp.swapaxes(xp.asarray(head_rot0), -1, -2)
+    if xp is not np:  # one neutral rotation against a batch: broadcast (``matmul`` would read a (3, 3) against (2, 3, 3) as vectors)
+        rot0_t = xp.broadcast_to(rot0_t, head_rot.shape)
+    euler = euler_zyx(matmul(rot0_t, head_rot, xp), xp)
     angle_bounds = np.array([envelope.tilt_max_rad, envelope.tilt_max_rad, envelope.yaw_max_rad])
     angles = angle_bounds - xp.abs(euler)
     box = np.asarray(envelope.head_box_m) - xp.abs(head_pos_m - head_origin_m)

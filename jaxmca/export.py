@@ -3,6 +3,10 @@
     python -m jaxmca.export runs/default --out policy.npz            # the best checkpoint (model selection: best.json)
     python -m jaxmca.export runs/default --step 2000000 --out p.npz   # a given checkpoint
     python -m jaxmca.export runs/d2 --out policies/kr500.npz --provenance policies/kr500.json  # ship it
+    python -m jaxmca.export --policy old.npz --out new.npz             # add the compiled step to a policy file
+
+Every exported file carries the C source of its step (``jaxmca.deploy.compiled``), generated here from the
+array code the NumPy step runs.
 """
 
 from __future__ import annotations
@@ -73,7 +77,8 @@ def checkpoint_step(run_dir, step=None) -> int:
 
 def export_run(run_dir, step=None, out=None) -> str:
     """Export checkpoint ``step`` of a run (default: its best, ``checkpoint_step``) to ``out`` (default
-    run/policy.npz); ``RunFolderError`` naming the run if it has no such checkpoint or no usable config."""
+    run/policy.npz), with its compiled step; ``RunFolderError`` naming the run if it has no such checkpoint
+    or no usable config."""
     from brax.training.agents.ppo import checkpoint as brax_checkpoint
 
     run_dir = os.path.abspath(run_dir)  # orbax wants absolute paths
@@ -90,8 +95,16 @@ def export_run(run_dir, step=None, out=None) -> str:
             base = warm_start.run_teacher(run_dir)
         except ValueError as e:
             raise run_folder.RunFolderError(str(e)) from None
-    policy_file.write(out, policy_from_params(params, run_config, metadata, base))
+    policy_file.write(out, with_compiled_step(policy_from_params(params, run_config, metadata, base)))
     return out
+
+
+def with_compiled_step(policy: policy_file.Policy) -> policy_file.Policy:
+    """``policy`` with the C source of its step and what that bakes in (``compiled.generate``)."""
+    from jaxmca.deploy import compiled
+
+    source, settings = compiled.generate(policy)
+    return dataclasses.replace(policy, compiled_source=source, compiled_settings=settings)
 
 
 def provenance_record(run_dir, step: int) -> dict:
@@ -113,11 +126,22 @@ def provenance_record(run_dir, step: int) -> dict:
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m jaxmca.export", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter, epilog=tools.epilog("jaxmca.export"))
-    parser.add_argument("run_dir")
+    parser.add_argument("run_dir", nargs="?", help="the training run (or --policy)")
+    parser.add_argument("--policy", default=None, help="instead of a run: a policy file to write again with its compiled step")
     parser.add_argument("--step", type=int, default=None, help="checkpoint step (default: the run's best)")
     parser.add_argument("--out", required=True)
     parser.add_argument("--provenance", default=None, help="also write where the checkpoint came from, as JSON")
     args = parser.parse_args(argv)
+    if (args.run_dir is None) == (args.policy is None):
+        parser.error("give a run folder or --policy, not both")
+    if args.policy is not None:
+        try:
+            policy_file.write(args.out, with_compiled_step(policy_file.read(args.policy)))
+        except policy_file.PolicyFileError as e:
+            print(f"error: {e}", file=sys.stderr)
+            return 2
+        print(args.out)
+        return 0
     try:
         out = export_run(args.run_dir, args.step, args.out)
         if args.provenance:

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from safety import limit_violations
 
-from jaxmca import envelope, kinematics
+from jaxmca import cueing, envelope, kinematics
 from jaxmca.baselines.washout import WashoutMCA, WashoutParams
 from jaxmca.deploy import NumpyMCA, Supervisor
 from jaxmca.deploy.supervisor import SupervisorConfig
@@ -17,24 +17,28 @@ AT_REST = (np.array([0.0, 0.0, 9.81]), np.zeros(3))
 
 def drive_with(mca, actions, seconds=10.0, refs=None):
     """Commands (T+1, 6), relative envelope margins (T,) and supervised flags (T,) of ``mca`` whose policy
-    is replaced by ``actions(k, obs)``."""
+    is replaced by ``actions(k, obs)`` (None: its own)."""
     pos0, rot0 = kinematics.head_pose(mca.robot, mca.robot.q_neutral_rad)
     mca.reset()
     q, margins, acted = [mca.command_q_rad], [], []
     for k in range(int(seconds / mca.config.dt_s)):
-        if actions is not None:
-            mca.action = lambda obs, k=k: actions(k, obs)
         f, w = AT_REST if refs is None else (refs[k, :3], refs[k, 3:])
-        command = mca.step(f, w)
+        if actions is None:
+            command = mca.step(f, w)
+        else:
+            obs = cueing.observation(mca.robot, mca.head_origin_m, mca.state, mca.felt, f, w)
+            command = mca.step_with_action(actions(k, obs), f, w)
         q.append(command.q_rad)
         acted.append(command.supervised)
         margins.append(float(envelope.margin(envelope.CockpitEnvelope(), pos0, rot0, command.head_pos_m, command.head_rot, command.specific_force_m_s2)))
     return np.array(q), np.array(margins), np.array(acted)
 
 
-@pytest.fixture
-def mca(robot, config):
-    return NumpyMCA.load(SHIPPED)
+@pytest.fixture(params=["compiled", "numpy"])
+def mca(request):
+    mca = NumpyMCA.load(SHIPPED, backend=request.param)
+    assert mca.backend == request.param
+    return mca
 
 
 def test_without_the_supervisor_a_policy_at_full_action_turns_the_driver_over(mca):

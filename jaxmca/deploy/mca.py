@@ -12,11 +12,12 @@ from __future__ import annotations
 
 import collections
 import dataclasses
+import warnings
 
 import numpy as np
 
 from jaxmca import cueing, kinematics, platform
-from jaxmca.deploy import policy_file
+from jaxmca.deploy import compiled, online, policy_file
 from jaxmca.deploy.loop import run_loop
 from jaxmca.deploy.policy_file import Policy
 
@@ -48,18 +49,69 @@ def _reference(name: str, value) -> np.ndarray:
     return array
 
 
-class NumpyMCA:
-    """Policy network plus the platform model, stepped once per 12 ms."""
+BACKENDS = ("compiled", "numpy")
 
-    def __init__(self, policy: Policy):
+
+class NumpyMCA:
+    """Policy network plus the platform model, stepped once per 12 ms.
+
+    ``backend``: "compiled" (default: the policy file's generated C step, ``jaxmca.deploy.compiled``; where it
+    cannot be built or loaded, a ``CompiledStepWarning`` and the NumPy step) or "numpy" (``online.step`` in
+    NumPy, the reference). Both compute the same step; ``backend`` says which one runs.
+    """
+
+    def __init__(self, policy: Policy, backend: str = "compiled"):
+        if backend not in BACKENDS:
+            raise ValueError(f"backend {backend!r}: choose one of {', '.join(BACKENDS)}")
         self.policy = policy
         self.robot, self.config, self.metadata = policy.robot, policy.platform, policy.metadata
         self.preprocessing = policy.preprocessing
         """How this policy's references were pre-processed in training: apply it to a drive before stepping."""
-        self.supervisor = None
-        """A ``Supervisor`` (None: none): it takes over when the cockpit would leave its envelope."""
+        self._compiled = _compiled_step(policy) if backend == "compiled" else None
+        self._supervisor = None
         self._delay = 0
         self.reset()
+
+    @property
+    def backend(self) -> str:
+        """The step that runs: "compiled" or "numpy"."""
+        return "numpy" if self._compiled is None else "compiled"
+
+    @property
+    def supervisor(self):
+        """A ``Supervisor`` (None: none): it takes over when the cockpit would leave its envelope."""
+        return self._supervisor
+
+    @supervisor.setter
+    def supervisor(self, supervisor) -> None:
+        if self._compiled is not None and not self._compiled.supports(supervisor):
+            _fall_back("the compiled step bakes in the default supervisor settings, not these")
+            carry = self.carry
+            self._compiled = None
+            self.carry = carry
+        self._supervisor = supervisor
+
+    @property
+    def carry(self) -> online.Carry:
+        """The state carried from step to step (``online.Carry``)."""
+        if self._compiled is None:
+            return self._carry
+        if self._unpacked is None:
+            self._unpacked = online.unpack(self._compiled.carry.copy())
+        return self._unpacked
+
+    @carry.setter
+    def carry(self, carry: online.Carry) -> None:
+        if self._compiled is None:
+            self._carry = carry
+        else:
+            self._compiled.carry[:] = online.pack(carry)
+            self._unpacked = None
+
+    state = property(lambda self: self.carry.state, doc="The platform model after the last step (``PlatformState``).")
+    felt = property(lambda self: self.carry.felt, doc="What the driver felt in the last step (``StepOutput``).")
+    command_q_rad = property(lambda self: self.carry.command_q_rad, doc="The last joint command (6,) rad.")
+    command_qd_rad_s = property(lambda self: self.carry.command_qd_rad_s, doc="The last command's velocity (6,) rad/s.")
 
     @property
     def measurement_delay_steps(self) -> int:
@@ -75,20 +127,20 @@ class NumpyMCA:
         self._sent = collections.deque(self._sent, maxlen=steps + 1)
 
     @classmethod
-    def load(cls, path) -> "NumpyMCA":
+    def load(cls, path, backend: str = "compiled") -> "NumpyMCA":
         """The MCA of a policy file; ``PolicyFileError`` naming the file if it cannot be used."""
-        return cls(policy_file.read(path))
+        return cls(policy_file.read(path), backend)
 
     def reset(self, q_rad=None) -> None:
         """Start at rest (default: the neutral pose)."""
-        self.state = platform.initial_state(self.robot, self.config, q_rad)
-        self.felt = cueing.rest_output(self.robot, self.state)
+        state = platform.initial_state(self.robot, self.config, q_rad)
         neutral = platform.initial_state(self.robot, self.config)
         self.head_origin_m, self.head_rot0 = neutral.head_pos_m, neutral.head_rot
-        self.command_q_rad, self.command_qd_rad_s = self.state.q_rad, np.zeros(6)
-        self._sent = collections.deque([self.command_q_rad], maxlen=self._delay + 1)  # the last commands
-        if self.supervisor is not None:
-            self.supervisor.reset()
+        self._unpacked = None
+        self.carry = online.Carry(state, cueing.rest_output(self.robot, state), state.q_rad, np.zeros(6), np.bool_(False))
+        self._sent = collections.deque([state.q_rad], maxlen=self._delay + 1)  # the last commands
+        if self._supervisor is not None:
+            self._supervisor.reset()
 
     def action(self, obs):
         """The deterministic policy (42,) -> (6,) (``Policy.action``)."""
@@ -111,32 +163,58 @@ class NumpyMCA:
         f_ref, omega_ref = _reference("f_ref", f_ref), _reference("omega_ref", omega_ref)
         if measured_q is not None:
             self._resync(np.asarray(measured_q, dtype=np.float64))
-        obs = cueing.observation(self.robot, self.head_origin_m, self.state, self.felt, f_ref, omega_ref)
-        previous, action = self.state, self.action(obs)
-        self.state, self.felt = platform.step_jerk(self.robot, self.config, previous, action)
-        supervised = False
-        if self.supervisor is not None:
-            self.state, self.felt, supervised = self.supervisor.filter(previous, self.state, self.felt, bool(np.all(np.isfinite(action))))
-        return self._command(supervised)
+        return self._advance(f_ref, omega_ref, None)
+
+    def step_with_action(self, action, f_ref, omega_ref) -> Command:
+        """``step`` (open loop) with ``action`` (6,), anything, in place of the policy's: the platform model,
+        the supervisor and the command limiter as ever (for tests, and a host whose policy runs elsewhere)."""
+        f_ref, omega_ref = _reference("f_ref", f_ref), _reference("omega_ref", omega_ref)
+        try:
+            action = np.asarray(action, dtype=np.float64).reshape(6)
+        except (TypeError, ValueError):
+            raise ValueError(f"action: expected six numbers, got {action!r}") from None
+        return self._advance(f_ref, omega_ref, action)
+
+    def _advance(self, f_ref, omega_ref, action) -> Command:
+        supervisor = self._supervisor
+        active = supervisor is not None and supervisor.active
+        if self._compiled is None:
+            self._carry, limited = online.step(self.policy, supervisor, self.head_origin_m, dataclasses.replace(self._carry, supervising=active),
+                                               f_ref, omega_ref, action=action)
+            c = self._carry
+            q_cmd, s, o, supervised = c.command_q_rad, c.state, c.felt, bool(c.supervising)
+            command = Command(q_cmd, o.specific_force_m_s2, o.omega_rad_s, s.head_pos_m, s.head_rot, bool(o.input_rejected), bool(limited), supervised)
+        else:
+            compiled = self._compiled
+            flat = compiled.carry
+            flat[_SUPERVISING] = active
+            compiled.refs[:3], compiled.refs[3:] = f_ref, omega_ref
+            if action is not None:
+                compiled.action[:] = action
+            compiled(supervisor is not None, action is not None)
+            self._unpacked = None
+            q_cmd, supervised = flat[_COMMAND_Q].copy(), bool(flat[_SUPERVISING] > 0.5)
+            command = Command(q_cmd, flat[_FORCE].copy(), flat[_OMEGA].copy(), flat[_HEAD_POS].copy(), flat[_HEAD_ROT].reshape(3, 3).copy(),
+                              bool(flat[_REJECTED] > 0.5), bool(compiled.limited[0] > 0.5), supervised)
+        if supervisor is not None:
+            supervisor.active = supervised
+            supervisor.steps_acted += supervised
+        self._sent.append(q_cmd)
+        return command
 
     def step_to_neutral(self) -> Command:
         """One 12 ms step of a washout to the neutral pose at rest instead of the policy (no reference:
         a watchdog's fallback): ``platform.step_pose`` towards neutral from the current state,
-        braking-aware, inside every limit, so it neither jumps in nor out; ``Command.supervised`` is set."""
-        self.state, self.felt = platform.step_pose(self.robot, self.config, self.state, self.head_origin_m, self.head_rot0)
-        return self._command(True)
-
-    def _command(self, supervised: bool) -> Command:
-        """The command of the model's new state, through the command-stream limiter."""
-        s, o = self.state, self.felt
+        braking-aware, inside every limit, so it neither jumps in nor out; ``Command.supervised`` is set.
+        (NumPy with either backend: it runs only while the references are missing.)"""
+        c = self.carry
+        state, felt = platform.step_pose(self.robot, self.config, c.state, self.head_origin_m, self.head_rot0)
         dt = self.config.dt_s
-        q_cmd, self.command_qd_rad_s, _ = platform.limited_joint_step(
-            self.robot, dt, self.command_q_rad, self.command_qd_rad_s, (s.q_rad - self.command_q_rad) / dt
-        )
-        self.command_q_rad = q_cmd
+        q_cmd, qd_cmd, _ = platform.limited_joint_step(self.robot, dt, c.command_q_rad, c.command_qd_rad_s, (state.q_rad - c.command_q_rad) / dt)
+        self.carry = online.Carry(state, felt, q_cmd, qd_cmd, c.supervising)
         self._sent.append(q_cmd)
-        limited = bool(np.any(np.abs(q_cmd - s.q_rad) > 1e-9))
-        return Command(q_cmd, o.specific_force_m_s2, o.omega_rad_s, s.head_pos_m, s.head_rot, bool(o.input_rejected), limited, supervised)
+        limited = bool(np.any(np.abs(q_cmd - state.q_rad) > online.COMMAND_LIMITED_TOL_RAD))
+        return Command(q_cmd, felt.specific_force_m_s2, felt.omega_rad_s, state.head_pos_m, state.head_rot, bool(felt.input_rejected), limited, True)
 
     def _resync(self, q):
         lim = self.robot.limits
@@ -144,15 +222,46 @@ class NumpyMCA:
             return
         tracking_error = q - self._sent[0]  # the command the platform should have reached by now
         q_model = np.clip(self.command_q_rad + tracking_error, lim.q_min_rad, lim.q_max_rad)
-        if np.array_equal(q_model, self.state.q_rad):
+        carry = self.carry
+        if np.array_equal(q_model, carry.state.q_rad):
             return
         pos, rot = kinematics.head_pose(self.robot, q_model)
         # Velocities, accelerations and the IK's cached pseudo-inverse stay the model's: the IK's second
         # iteration evaluates the Jacobian afresh at whatever q the first one reaches.
-        self.state = self.state.replace(q_rad=q_model, head_pos_m=pos, head_rot=rot)
+        self.carry = dataclasses.replace(carry, state=carry.state.replace(q_rad=q_model, head_pos_m=pos, head_rot=rot))
 
     def run_drive(self, f_ref, omega_ref):
         """Reset, then step through a whole drive (T, 3) + (T, 3) open loop; returns the joint commands
         (T, 6) and the felt cues (T, 6)."""
         report = run_loop(self, f_ref, omega_ref)
         return report.q_rad, report.felt
+
+
+class CompiledStepWarning(RuntimeWarning):
+    """The compiled step could not be used; the NumPy step runs instead (the same results, slower)."""
+
+
+def _fall_back(reason: str, can_require: bool = False) -> None:
+    """Warn that the NumPy step runs; an error instead where ``can_require`` and ``compiled.required()``."""
+    if can_require and compiled.required():
+        raise compiled.CompiledStepError(f"{reason} (and {compiled.REQUIRE_ENV} is set)")
+    warnings.warn(f"jaxmca: {reason}; running the NumPy step", CompiledStepWarning, stacklevel=3)
+
+
+def _compiled_step(policy):
+    """The policy's ``CompiledStep``, or None with a warning where it has none or it cannot be built or
+    loaded (the latter an error if ``compiled.required()``)."""
+    if policy.compiled_source is None:
+        _fall_back("the policy carries no compiled step (export it with this jaxmca to add one)")
+        return None
+    try:
+        return compiled.CompiledStep(policy)
+    except compiled.CompiledStepError as e:
+        _fall_back(str(e), can_require=True)
+        return None
+
+
+_SUPERVISING, _COMMAND_Q, _FORCE, _OMEGA, _HEAD_POS, _HEAD_ROT, _REJECTED = (
+    online.flat_slice(name).start if name in ("supervising", "felt.input_rejected") else online.flat_slice(name)
+    for name in ("supervising", "command_q_rad", "felt.specific_force_m_s2", "felt.omega_rad_s", "state.head_pos_m", "state.head_rot",
+                 "felt.input_rejected"))

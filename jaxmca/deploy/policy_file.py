@@ -8,7 +8,8 @@ normaliser), ``robot/<field>`` and ``robot/limits/<field>`` (``jaxmca.robot.Robo
 (``PlatformConfig``), ``preprocessing`` (JSON of ``ReferencePreprocessing``; older files without it get
 the default), ``reward/<weight>`` (the training's reward weights), ``metadata`` (JSON: the run and
 its config) and, for a residual policy only, ``base/<gain>`` (``FeedbackWashoutParams``: the washout
-whose action the network's is added to).
+whose action the network's is added to), and optionally ``compiled/source`` (zlib-compressed UTF-8) and ``compiled/settings``
+(the C of the step and what it bakes in, ``jaxmca.deploy.compiled``).
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ import dataclasses
 import json
 import os
 import zipfile
+import zlib
 
 import numpy as np
 
@@ -59,6 +61,11 @@ class Policy:
     """(observation signs (42,), action signs (6,)) of a left-right symmetric network
     (``PPOConfig.mirror_symmetric``): its output is the mean of the network's at the observation and,
     mirrored back, at its mirror image; None: the network as it is."""
+    compiled_source: str | None = None
+    """C source of this policy's step (``jaxmca.deploy.compiled``, written by export); None: NumPy only."""
+    compiled_settings: dict | None = None
+    """What the compiled step bakes in: the supervisor's settings and cockpit envelope, and a fingerprint
+    of the policy's robot, platform and network structure (``compiled.fingerprint``)."""
 
     def __post_init__(self):
         if self.output not in OUTPUTS:
@@ -115,6 +122,8 @@ def to_arrays(policy: Policy) -> dict:
         out |= {f"base/{k}": np.asarray(v) for k, v in policy.base.to_dict().items()}
     if policy.mirror is not None:
         out |= {"mirror/observation_signs": np.asarray(policy.mirror[0], np.float64), "mirror/action_signs": np.asarray(policy.mirror[1], np.float64)}
+    if policy.compiled_source is not None:
+        out |= {"compiled/source": np.frombuffer(zlib.compress(policy.compiled_source.encode()), np.uint8), "compiled/settings": np.array(json.dumps(policy.compiled_settings))}
     return out
 
 
@@ -155,8 +164,13 @@ def read(path) -> Policy:
             raise PolicyFileError(f"{path}: a residual policy without base gain(s) {', '.join(missing)}")
         base = FeedbackWashoutParams.from_dict(base_gains) if base_gains else None
         mirror = (files["mirror/observation_signs"].astype(np.float64), files["mirror/action_signs"].astype(np.float64)) if "mirror/action_signs" in files else None
+        source = zlib.decompress(files["compiled/source"].tobytes()).decode() if "compiled/source" in files else None
+        compiled_settings = json.loads(str(files["compiled/settings"])) if source is not None else None
         return Policy(layers, str(files["activation"]), str(files["output"]), files["obs_mean"].astype(np.float64),
-                      files["obs_std"].astype(np.float64), robot, config, prep, weights, json.loads(str(files["metadata"])), base, mirror)
+                      files["obs_std"].astype(np.float64), robot, config, prep, weights, json.loads(str(files["metadata"])), base, mirror,
+                      source, compiled_settings)
+    except zlib.error as e:
+        raise PolicyFileError(f"{path}: entry 'compiled/source' is not zlib-compressed source ({e})") from None
     except KeyError as e:
         raise PolicyFileError(f"{path}: missing entry {e.args[0]!r} (truncated or not a jaxmca policy file)") from None
     except PolicyFileError as e:

@@ -20,6 +20,7 @@ import dataclasses
 import numpy as np
 
 from jaxmca import envelope, kinematics, platform
+from jaxmca.arrays import all_of, any_of, choose, once
 from jaxmca.envelope import CockpitEnvelope
 from jaxmca.records import NumberRecord
 
@@ -53,28 +54,37 @@ class Supervisor:
         self.active = False
         self.steps_acted = 0
 
-    def margin(self, state, felt) -> float:
+    def margin(self, state, felt, xp=np):
         """The smaller relative envelope margin of ``state`` and of the pose where it would stop."""
         lim = self.robot.limits
         qd = state.qd_rad_s
-        stop_time = np.max(np.abs(qd) / lim.qdd_max_rad_s2)
-        q_stop = np.clip(state.q_rad + qd * (0.5 * stop_time + self.config.dt_s), lim.q_min_rad, lim.q_max_rad)
-        pos, rot = kinematics.head_pose(self.robot, np.stack([state.q_rad, q_stop]))
-        f = np.stack([felt.specific_force_m_s2, felt.specific_force_m_s2])
-        return float(envelope.margin(self.cockpit, self.neutral_pos_m, self.neutral_rot, pos, rot, f).min())
+        stop_time = xp.max(xp.abs(qd) / lim.qdd_max_rad_s2)
+        q_stop = xp.clip(state.q_rad + qd * (0.5 * stop_time + self.config.dt_s), lim.q_min_rad, lim.q_max_rad)
+        pos, rot = kinematics.head_pose(self.robot, xp.stack([state.q_rad, q_stop]), xp)
+        f = xp.stack([felt.specific_force_m_s2, felt.specific_force_m_s2])
+        return envelope.margin(self.cockpit, self.neutral_pos_m, self.neutral_rot, pos, rot, f, xp).min()
+
+    def decide(self, active, previous, proposed, proposed_felt, output_finite, xp=np):
+        """Whether the supervisor has control of this step (pure; ``active``: whether it had it): it hands
+        back once calm and safely inside, takes over on a non-finite output or input, or a low margin."""
+        s = self.settings
+        proposed_margin = once(lambda: self.margin(proposed, proposed_felt, xp))
+        calm = lambda: xp.max(xp.abs(previous.qd_rad_s)) < s.release_speed_rad_s  # noqa: E731
+        release = all_of(xp, calm, lambda: output_finite, lambda: self.margin(previous, proposed_felt, xp) >= s.release_margin,
+                         lambda: proposed_margin() >= s.engage_margin)
+        engage = any_of(xp, lambda: xp.logical_not(output_finite), lambda: xp.any(proposed_felt.input_rejected),
+                        lambda: proposed_margin() < s.engage_margin)
+        return choose(active, lambda: xp.logical_not(release), lambda: engage, xp)
+
+    def take(self, previous, xp=np):
+        """The supervisor's own step from ``previous``: towards the neutral pose at rest (``platform.step_pose``)."""
+        return platform.step_pose(self.robot, self.config, previous, self.neutral_pos_m, self.neutral_rot, xp=xp)
 
     def filter(self, previous, proposed, proposed_felt, output_finite: bool = True):
         """The step to take from ``previous``: the MCA's (``proposed``, ``proposed_felt``) or the
         supervisor's own. Returns (state, felt, acted)."""
-        s = self.settings
-        if self.active:
-            calm = np.max(np.abs(previous.qd_rad_s)) < s.release_speed_rad_s
-            if calm and output_finite and self.margin(previous, proposed_felt) >= s.release_margin and self.margin(proposed, proposed_felt) >= s.engage_margin:
-                self.active = False
-        elif not output_finite or bool(np.any(proposed_felt.input_rejected)) or self.margin(proposed, proposed_felt) < s.engage_margin:
-            self.active = True
+        self.active = bool(self.decide(self.active, previous, proposed, proposed_felt, output_finite))
         if not self.active:
             return proposed, proposed_felt, False
         self.steps_acted += 1
-        state, felt = platform.step_pose(self.robot, self.config, previous, self.neutral_pos_m, self.neutral_rot)
-        return state, felt, True
+        return *self.take(previous), True
