@@ -19,7 +19,6 @@ Everything else in the physics is plain array code that runs unchanged under ``n
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 
 import numpy as np
@@ -140,19 +139,15 @@ def any_of(xp, *conditions):
 
 
 def choose(pred, if_true, if_false, xp):
-    """``if_true() if pred else if_false()`` for a scalar ``pred``; the results may be arrays, tuples of
-    them or dataclasses of arrays (traced: both evaluated, selected leaf by leaf)."""
+    """``if_true() if pred else if_false()`` for a scalar ``pred``; the results may be arrays, or tuples or
+    dataclasses of them (traced: ``jax.lax.cond``, which ``jaxmca.codegen`` compiles to an ``if``)."""
     if xp is np:
         return if_true() if bool(pred) else if_false()
-    return _select(pred, if_true(), if_false(), xp)
+    import jax
 
+    import jaxmca.jax_backend  # noqa: F401  (the platform dataclasses as pytrees)
 
-def _select(pred, a, b, xp):
-    if isinstance(a, tuple):
-        return tuple(_select(pred, x, y, xp) for x, y in zip(a, b))
-    if dataclasses.is_dataclass(a):
-        return dataclasses.replace(a, **{f.name: _select(pred, getattr(a, f.name), getattr(b, f.name), xp) for f in dataclasses.fields(a)})
-    return xp.where(pred, a, b)
+    return jax.lax.cond(pred, if_true, if_false)
 
 
 def once(thunk):

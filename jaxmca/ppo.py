@@ -304,10 +304,13 @@ PRESETS["nmpc_teacher"] = PRESETS["warm_start"] | dict(
 # The same, with PPO paid on what the driver perceives (``PRESET_REWARD_WEIGHTS``) instead of the paper's
 # physical-cue reward.
 PRESETS["nmpc_teacher_felt"] = PRESETS["nmpc_teacher"]
-PRESET_PLATFORMS: dict[str, dict] = {name: dict(jerk_scale_m_s3=100.0, ang_acc_scale_rad_s2=5.0) for name in ("nmpc_teacher", "nmpc_teacher_felt")}
+PRESET_PLATFORMS: dict[str, dict] = {name: dict(jerk_scale_m_s3=400.0, ang_acc_scale_rad_s2=20.0) for name in ("nmpc_teacher", "nmpc_teacher_felt")}
 """``PlatformConfig`` fields a preset sets (the train command's ``--platform-set`` overrides them): the NMPC's
-jerks at its 48 ms stage boundaries reach 100 m/s^3, beyond the default scale of 20 (its labels would clip,
-and the clipped motion trips the joint limiter)."""
+jerks and angular accelerations at its 48 ms stage boundaries reach several hundred m/s^3 and over 5 rad/s^2,
+beyond the default scales of 20 and 1. A label that clips moves the platform off the NMPC's plan, and over a
+36 s window that drifts out of the envelope: at 100 / 5 the NMPC's own label-driven rollouts (no noise) clipped
+13 % and 34 % of labels on two of ten training windows and left the envelope on both; at 400 / 20 none clips
+and every rollout reproduces the NMPC's own run (perception score within 0.01; BENCHMARKS.md)."""
 PRESET_REWARD_WEIGHTS: dict[str, dict] = {"nmpc_teacher_felt": dict(f=0.0, omega=0.0, perceived=0.01)}
 """``RewardWeights`` fields a preset sets (a ``--reward-weights`` file replaces them): 0.01 per squared threshold
 unit makes holding still cost about 1-5 per step on the training drives, as the paper's f term does."""

@@ -131,7 +131,7 @@ def test_the_nmpc_teacher_takes_no_washout_options_and_the_preset_widens_the_act
     with pytest.raises(ValueError, match="'nmpc' labels whole drives only"):
         ppo.preset("nmpc_teacher", imitation_coef=0.1)
     _, config, _, platform_config = train.parse_args(["--preset", "nmpc_teacher", "--platform-set", "jerk_scale_m_s3=80"])
-    assert config.warm_start == "nmpc" and platform_config.jerk_scale_m_s3 == 80.0 and platform_config.ang_acc_scale_rad_s2 == 5.0
+    assert config.warm_start == "nmpc" and platform_config.jerk_scale_m_s3 == 80.0 and platform_config.ang_acc_scale_rad_s2 == 20.0
     _, _, weights, default = train.parse_args([])
     assert default == platform.PlatformConfig() and weights == RewardWeights()
     _, _, felt_weights, _ = train.parse_args(["--preset", "nmpc_teacher_felt"])

@@ -9,10 +9,12 @@ library. Nothing here imports JAX; a missing compiler or a failed build raises `
 ``NumpyMCA`` then warns and runs the NumPy step (``JAXMCA_REQUIRE_COMPILED=1`` makes a policy's compiled step
 that cannot be built or loaded an error: CI sets it).
 
-The source holds two functions, the step without a supervisor and with the supervisor of the settings in
-``compiled/supervisor`` (the defaults), each ``void f(const double *const *in, double *const *out)``:
-in = (carry (``online.FLAT_SIZE``), references (6: f then omega), obs_mean (42), obs_std (42), then each
-layer's kernel and bias), out = (carry, command_limited (1)); the carry is updated in place.
+The source defines ``void jaxmca_step(const double *const *in, double *const *out)`` with in = (carry
+(``online.FLAT_SIZE``), references (6: f then omega), action (6), flags (2: the supervisor on, the given
+action taken instead of the policy's), obs_mean (42), obs_std (42), then each layer's kernel and bias),
+out = (carry, command_limited (1)); the carry is updated in place. Its supervisor has the settings in
+``compiled/settings`` (the defaults); only the branch taken runs (the policy or the given action, the
+supervisor's own step or not).
 """
 
 from __future__ import annotations
@@ -31,9 +33,7 @@ import numpy as np
 
 from jaxmca.deploy import online
 
-FUNCTIONS = {(False, False): "jaxmca_step", (True, False): "jaxmca_step_supervised",
-             (False, True): "jaxmca_step_action", (True, True): "jaxmca_step_action_supervised"}
-"""The C function of the step by (supervised, with a given action instead of the policy's)."""
+FUNCTION = "jaxmca_step"
 FLAGS = ("-O3", "-march=native", "-fPIC", "-shared")
 REQUIRE_ENV = "JAXMCA_REQUIRE_COMPILED"
 CACHE_ENV = "JAXMCA_CACHE"
@@ -76,16 +76,13 @@ def generate(policy) -> tuple[str, dict]:
     weights = [array for layer in policy.layers for array in layer]
     carry = online.pack(_rest_carry(policy))
 
-    def traced(supervised, given_action):
-        def fn(flat, refs, action, obs_mean, obs_std, *layers):
-            p = dataclasses.replace(policy, layers=list(zip(layers[::2], layers[1::2])), obs_mean=obs_mean, obs_std=obs_std)
-            following, limited = online.step(p, supervisor if supervised else None, head_origin_m, online.unpack(flat, jnp),
-                                             refs[:3], refs[3:], jnp, action if given_action else None)
-            return online.pack(following, jnp), jnp.reshape(limited.astype(jnp.float64), (1,))
-        return fn
+    def step(flat, refs, action, flags, obs_mean, obs_std, *layers):
+        p = dataclasses.replace(policy, layers=list(zip(layers[::2], layers[1::2])), obs_mean=obs_mean, obs_std=obs_std)
+        following, limited = online.step(p, supervisor, head_origin_m, online.unpack(flat, jnp), refs[:3], refs[3:], jnp,
+                                         action=action, action_given=flags[1] > 0.5, supervisor_on=flags[0] > 0.5)
+        return online.pack(following, jnp), jnp.reshape(limited.astype(jnp.float64), (1,))
 
-    args = [carry, np.zeros(6), np.zeros(6), policy.obs_mean, policy.obs_std, *weights]
-    source = "\n".join(codegen.c_source(traced(*variant), args, name) for variant, name in FUNCTIONS.items())
+    source = codegen.c_source(step, [carry, np.zeros(6), np.zeros(6), np.zeros(2), policy.obs_mean, policy.obs_std, *weights], FUNCTION)
     return source, supervisor_settings(supervisor) | {"fingerprint": fingerprint(policy)}
 
 
@@ -146,15 +143,15 @@ class CompiledStep:
             raise CompiledStepError("the policy's compiled step was generated for another robot, platform or network")
         try:
             library = ctypes.CDLL(build(policy.compiled_source))
-            self._functions = {s: getattr(library, name) for s, name in FUNCTIONS.items()}
+            self._function = getattr(library, FUNCTION)
         except (OSError, AttributeError) as e:
             raise CompiledStepError(f"cannot load the compiled step: {e}") from None
-        pointer_array = ctypes.c_void_p * (5 + 2 * len(policy.layers))
-        for function in self._functions.values():
-            function.argtypes, function.restype = [pointer_array, ctypes.c_void_p * 2], None
+        pointer_array = ctypes.c_void_p * (6 + 2 * len(policy.layers))
+        self._function.argtypes, self._function.restype = [pointer_array, ctypes.c_void_p * 2], None
         self.supervisor_settings = {k: policy.compiled_settings[k] for k in ("settings", "cockpit")}
         self.carry, self.refs, self.action, self.limited = np.zeros(online.FLAT_SIZE), np.zeros(6), np.zeros(6), np.zeros(1)
-        self._inputs = [self.carry, self.refs, self.action] + [np.ascontiguousarray(a, dtype=np.float64)
+        self._flags = np.zeros(2)
+        self._inputs = [self.carry, self.refs, self.action, self._flags] + [np.ascontiguousarray(a, dtype=np.float64)
                                                   for a in (policy.obs_mean, policy.obs_std, *[x for layer in policy.layers for x in layer])]
         self._in = pointer_array(*[a.ctypes.data for a in self._inputs])
         self._out = (ctypes.c_void_p * 2)(self.carry.ctypes.data, self.limited.ctypes.data)
@@ -164,7 +161,8 @@ class CompiledStep:
         return supervisor is None or supervisor_settings(supervisor) == self.supervisor_settings
 
     def __call__(self, supervised: bool, given_action: bool = False) -> None:
-        self._functions[supervised, given_action](self._in, self._out)
+        self._flags[0], self._flags[1] = supervised, given_action
+        self._function(self._in, self._out)
 
 
 def required() -> bool:

@@ -110,8 +110,12 @@ class NumpyMCA:
 
     state = property(lambda self: self.carry.state, doc="The platform model after the last step (``PlatformState``).")
     felt = property(lambda self: self.carry.felt, doc="What the driver felt in the last step (``StepOutput``).")
-    command_q_rad = property(lambda self: self.carry.command_q_rad, doc="The last joint command (6,) rad.")
-    command_qd_rad_s = property(lambda self: self.carry.command_qd_rad_s, doc="The last command's velocity (6,) rad/s.")
+    command_q_rad = property(lambda self: self._piece(_COMMAND_Q, "command_q_rad"), doc="The last joint command (6,) rad.")
+    command_qd_rad_s = property(lambda self: self._piece(_COMMAND_QD, "command_qd_rad_s"), doc="The last command's velocity (6,) rad/s.")
+
+    def _piece(self, where: slice, name: str):
+        """One array of the carry, without unpacking the compiled step's whole state."""
+        return getattr(self._carry, name) if self._compiled is None else self._compiled.carry[where].copy()
 
     @property
     def measurement_delay_steps(self) -> int:
@@ -222,9 +226,10 @@ class NumpyMCA:
             return
         tracking_error = q - self._sent[0]  # the command the platform should have reached by now
         q_model = np.clip(self.command_q_rad + tracking_error, lim.q_min_rad, lim.q_max_rad)
-        carry = self.carry
-        if np.array_equal(q_model, carry.state.q_rad):
+        model_q = self._carry.state.q_rad if self._compiled is None else self._compiled.carry[_STATE_Q]
+        if np.array_equal(q_model, model_q):
             return
+        carry = self.carry
         pos, rot = kinematics.head_pose(self.robot, q_model)
         # Velocities, accelerations and the IK's cached pseudo-inverse stay the model's: the IK's second
         # iteration evaluates the Jacobian afresh at whatever q the first one reaches.
@@ -261,7 +266,6 @@ def _compiled_step(policy):
         return None
 
 
-_SUPERVISING, _COMMAND_Q, _FORCE, _OMEGA, _HEAD_POS, _HEAD_ROT, _REJECTED = (
-    online.flat_slice(name).start if name in ("supervising", "felt.input_rejected") else online.flat_slice(name)
-    for name in ("supervising", "command_q_rad", "felt.specific_force_m_s2", "felt.omega_rad_s", "state.head_pos_m", "state.head_rot",
-                 "felt.input_rejected"))
+_SUPERVISING, _REJECTED = online.flat_slice("supervising").start, online.flat_slice("felt.input_rejected").start
+_COMMAND_Q, _COMMAND_QD, _STATE_Q, _FORCE, _OMEGA, _HEAD_POS, _HEAD_ROT = (online.flat_slice(name) for name in (
+    "command_q_rad", "command_qd_rad_s", "state.q_rad", "felt.specific_force_m_s2", "felt.omega_rad_s", "state.head_pos_m", "state.head_rot"))

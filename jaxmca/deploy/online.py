@@ -33,19 +33,29 @@ class Carry:
     supervising: object  # () bool
 
 
-def step(policy, supervisor, head_origin_m, carry: Carry, f_ref, omega_ref, xp=np, action=None):
+def step(policy, supervisor, head_origin_m, carry: Carry, f_ref, omega_ref, xp=np, action=None, action_given=True, supervisor_on=True):
     """One 12 ms step from finite or non-finite references (3,) m/s^2 and (3,) rad/s in the vehicle frame:
     (next carry, command_limited). ``policy``: a ``policy_file.Policy``; ``supervisor``: a ``Supervisor``
     or None (its settings are used; its state is ``carry.supervising``); ``action``: (6,) to take instead
-    of the policy's (None: the policy's, from the observation)."""
+    of the policy's (None: the policy's, from the observation). For one traced step of every variant,
+    ``action_given`` and ``supervisor_on`` (scalar booleans) choose at run time whether ``action`` is taken
+    and whether the supervisor may act."""
     robot, config = policy.robot, policy.platform
     previous = carry.state
+
+    def policy_action():
+        return policy.action(cueing.observation(robot, head_origin_m, previous, carry.felt, f_ref, omega_ref, xp), xp)
+
     if action is None:
-        action = policy.action(cueing.observation(robot, head_origin_m, previous, carry.felt, f_ref, omega_ref, xp), xp)
+        action = policy_action()
+    elif action_given is not True:
+        action = choose(action_given, lambda: action, policy_action, xp)
     state, felt = platform.step_jerk(robot, config, previous, action, xp)
     supervising = carry.supervising
     if supervisor is not None:
         supervising = supervisor.decide(carry.supervising, previous, state, felt, xp.all(xp.isfinite(action)), xp)
+        if supervisor_on is not True:
+            supervising = xp.logical_and(supervising, supervisor_on)
         state, felt = choose(supervising, lambda: supervisor.take(previous, xp), lambda: (state, felt), xp)
     dt = config.dt_s
     q_cmd, qd_cmd, _ = platform.limited_joint_step(robot, dt, carry.command_q_rad, carry.command_qd_rad_s,

@@ -86,10 +86,12 @@ class Policy:
 
     def action(self, obs, xp=np):
         """The deterministic action (..., 42) -> (..., 6) (a residual policy's: the base's plus the network's)."""
-        x = self._mean(obs, xp)
-        if self.mirror is not None:
+        if self.mirror is None:
+            x = self._mean(obs, xp)
+        else:  # the network at both observations in one pass (one read of each weight matrix)
             obs_signs, action_signs = self.mirror
-            x = 0.5 * (x + action_signs * self._mean(obs * obs_signs, xp))
+            both = self._mean(xp.stack([obs, obs * obs_signs]), xp)
+            x = 0.5 * (both[0] + action_signs * both[1])
         x = xp.tanh(x) if self.output == "tanh" else x
         return x if self.base is None else x + action_from_observation(self.base, self.robot, self.platform, obs, xp)
 
