@@ -19,6 +19,7 @@ Everything else in the physics is plain array code that runs unchanged under ``n
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 
 import numpy as np
@@ -145,9 +146,35 @@ def choose(pred, if_true, if_false, xp):
         return if_true() if bool(pred) else if_false()
     import jax
 
-    import jaxmca.jax_backend  # noqa: F401  (the platform dataclasses as pytrees)
+    rebuilders = []
 
-    return jax.lax.cond(pred, if_true, if_false)
+    def flat(branch):
+        def run():
+            leaves, rebuild = _flatten(branch())
+            rebuilders.append(rebuild)
+            return tuple(leaves)
+        return run
+
+    leaves = jax.lax.cond(pred, flat(if_true), flat(if_false))
+    return rebuilders[0](leaves)
+
+
+def _flatten(value):
+    """(leaves, rebuild) of an array, or a tuple or dataclass of them (a pytree without registering one)."""
+    if isinstance(value, tuple) or dataclasses.is_dataclass(value):
+        names = [f.name for f in dataclasses.fields(value)] if dataclasses.is_dataclass(value) else None
+        parts = [_flatten(v) for v in (value if names is None else (getattr(value, n) for n in names))]
+        sizes = [len(leaves) for leaves, _ in parts]
+
+        def rebuild(leaves):
+            items, start = [], 0
+            for (_, inner), size in zip(parts, sizes):
+                items.append(inner(leaves[start:start + size]))
+                start += size
+            return tuple(items) if names is None else dataclasses.replace(value, **dict(zip(names, items)))
+
+        return [leaf for leaves, _ in parts for leaf in leaves], rebuild
+    return [value], lambda leaves: leaves[0]
 
 
 def once(thunk):

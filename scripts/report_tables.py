@@ -1,12 +1,13 @@
-"""The README's headline and NMPC-frontier tables and the model card's per-set table, read from the committed reports.
+"""The README's headline, NMPC-frontier and timing tables and the model card's per-set table, read from the committed reports.
 
     python scripts/report_tables.py           # print both tables
     python scripts/report_tables.py --write   # put them between their markers in README.md, docs/baselines.md, the model card
     python scripts/report_tables.py --check   # exit 1 if either file disagrees with the reports (a test runs this)
 
 Sources: ``reports/validation/report.json`` (``python -m jaxmca.validate --out reports/validation``),
-``reports/foreign/report.json`` (the nine foreign drives) and ``reports/evaluation/supervisor_off.json``
-(``python -m jaxmca.evaluate policies/kr500.npz --bank``). The tables sit between
+``reports/foreign/report.json`` (the nine foreign drives), ``reports/evaluation/supervisor_off.json``
+(``python -m jaxmca.evaluate policies/kr500.npz --bank``) and ``reports/timing/timing.json``
+(``python benchmarks/mca_timing.py --out reports/timing``). The tables sit between
 ``<!-- NAME:start -->`` and ``<!-- NAME:end -->`` lines.
 """
 
@@ -84,6 +85,22 @@ def frontier_table() -> str:
     return "\n".join(lines)
 
 
+PAPER_MS = {"DRL": 0.965, "CW": 0.300, "NMPC": 1546.5}
+"""The paper's mean compute time per step (its own machine; ``mca_spec.md``)."""
+
+
+def timing_table() -> str:
+    """Compute time per step of every MCA, supervisor on, from one run of ``benchmarks/mca_timing.py``."""
+    timing = _read("reports/timing/timing.json")
+    lines = [f"`python benchmarks/mca_timing.py --out reports/timing`, {timing['date']}, {timing['machine']}, supervisor on, "
+             f"{len(timing['drives'])} validation drives:", "",
+             "| MCA | mean (ms) | median (ms) | p99 (ms) | max (ms) |", "|---|---|---|---|---|"]
+    for row in timing["ms"].values():
+        lines.append(f"| {row['label']} | {row['mean']:.3f} | {row['median']:.3f} | {row['p99']:.3f} | {row['max']:.2f} |")
+    lines.append(f"| the paper's DRL, CW, NMPC (their machine, mean) | {PAPER_MS['DRL']} / {PAPER_MS['CW']} / {PAPER_MS['NMPC']} | | | |")
+    return "\n".join(lines)
+
+
 def model_card_table() -> str:
     """The shipped policy on every set (supervisor off): J, perception score, amplitude, false cues, envelope."""
     evaluation = _read("reports/evaluation/supervisor_off.json")
@@ -105,7 +122,8 @@ def model_card_table() -> str:
 
 
 BASELINES = ROOT / "docs" / "baselines.md"
-TABLES = [(README, "headline", headline_table), (README, "frontier", frontier_table), (BASELINES, "frontier", frontier_table),
+TABLES = [(README, "headline", headline_table), (README, "frontier", frontier_table), (README, "timing", timing_table),
+          (BASELINES, "frontier", frontier_table),
           (MODEL_CARD, "sets", model_card_table)]
 """Where each table goes: (file, marker name, what writes it)."""
 

@@ -19,7 +19,7 @@ import sys
 
 from jaxmca import tools
 from jaxmca.deploy import policy_file
-from jaxmca.deploy.mca import NumpyMCA
+from jaxmca.deploy.mca import BACKENDS, NumpyMCA
 from jaxmca.deploy.supervisor import Supervisor
 from jaxmca.serve.server import MCAServer, ServerConfig, prepare_process, serve
 
@@ -51,6 +51,9 @@ def main(argv=None) -> int:
     parser.add_argument("--no-supervisor", action="store_true", help="run the policy without the envelope supervisor")
     parser.add_argument("--realtime", action="store_true", help="ask for SCHED_FIFO (needs CAP_SYS_NICE or root; without it the server says so and runs on)")
     parser.add_argument("--cpu", type=int, default=None, help="pin the server to this CPU (e.g. one isolated from the vehicle model)")
+    parser.add_argument("--spin", action="store_true", help="poll the socket instead of sleeping (with --cpu, a CPU of its own: no wake-up latency)")
+    parser.add_argument("--backend", choices=BACKENDS, default="compiled",
+                        help="the MCA step: the policy file's compiled C (default; NumPy with a warning where it cannot load) or NumPy")
     args = parser.parse_args(argv)
     logging.basicConfig(level=logging.INFO, format="%(asctime)s %(name)s %(message)s")
     try:
@@ -58,7 +61,7 @@ def main(argv=None) -> int:
         robot = host_port(args.robot) if args.robot else None
         allowed = tuple(host_port(peer, need_port=False) for peer in args.allow)
         config = ServerConfig(watchdog_s=args.watchdog_ms / 1000.0, allowed_peers=allowed, robot=robot, stats_interval_s=args.stats_s)
-        mca = NumpyMCA(policy_file.read(args.policy))
+        mca = NumpyMCA(policy_file.read(args.policy), backend=args.backend)
     except (ValueError, OSError) as e:  # PolicyFileError is a ValueError
         print(f"error: {e}", file=sys.stderr)
         return 2
@@ -84,8 +87,8 @@ def main(argv=None) -> int:
         except OSError as e:
             print(f"error: cannot listen on {args.listen}: {e}", file=sys.stderr)
             return 2
-        logging.getLogger("jaxmca.serve").info("listening on %s:%d, policy %s", *sock.getsockname(), args.policy)
-        serve(server, sock, lambda: stop["now"])
+        logging.getLogger("jaxmca.serve").info("listening on %s:%d, policy %s, %s step", *sock.getsockname(), args.policy, mca.backend)
+        serve(server, sock, lambda: stop["now"], spin=args.spin)
     print(json.dumps(server.stats.summary()))
     return 0
 

@@ -28,10 +28,12 @@ from jaxmca.serve import protocol
 COLUMNS = ("seq", "time_s", "q1", "q2", "q3", "q4", "q5", "q6", "flags", "compute_us", "round_trip_us")
 
 
-def replay(cues: np.ndarray, to, fast: bool = False, timeout_s: float = 0.05, period_s: float = DT_S, sock=None) -> np.ndarray:
+def replay(cues: np.ndarray, to, fast: bool = False, timeout_s: float = 0.05, period_s: float = DT_S, sock=None,
+           spin: bool = False) -> np.ndarray:
     """Send each row of ``cues`` (T, 6: f_ref, omega_ref) as a reference (seq 1..T), every ``period_s``
     in real time or, with ``fast``, as soon as the last one was answered; returns the table (T, 11) of
-    ``COLUMNS`` (NaN for a reference without a reply)."""
+    ``COLUMNS`` (NaN for a reference without a reply). ``spin``: poll the socket instead of sleeping in
+    ``select`` (a core of its own: the round trip without this process's wake-up latency)."""
     own = sock is None
     sock = socket.socket(socket.AF_INET, socket.SOCK_DGRAM) if own else sock
     rows = np.full((len(cues), len(COLUMNS)), np.nan)
@@ -42,8 +44,10 @@ def replay(cues: np.ndarray, to, fast: bool = False, timeout_s: float = 0.05, pe
     def receive(until: float) -> None:
         while True:
             wait = until - time.perf_counter()
-            ready, _, _ = select.select([sock], [], [], max(wait, 0.0))
+            ready, _, _ = select.select([sock], [], [], 0.0 if spin else max(wait, 0.0))
             if not ready:
+                if spin and wait > 0.0:
+                    continue
                 return
             data, _ = sock.recvfrom(2048)
             arrived = time.perf_counter()
@@ -126,6 +130,7 @@ def main(argv=None) -> int:
     parser.add_argument("--out", required=True, help="CSV of the replies")
     parser.add_argument("--fast", action="store_true", help="send the next reference as soon as the last is answered")
     parser.add_argument("--timeout-ms", type=float, default=50.0, help="wait for a reply at most this long, ms (default 50)")
+    parser.add_argument("--spin", action="store_true", help="poll for replies instead of sleeping (measures the server, not this process's wake-ups)")
     args = parser.parse_args(argv)
     try:
         to = host_port(args.to)
@@ -133,7 +138,7 @@ def main(argv=None) -> int:
     except (ValueError, OSError) as e:  # LogError is a ValueError
         print(f"error: {e}", file=sys.stderr)
         return 2
-    rows = replay(log.cues, to, args.fast, args.timeout_ms / 1000.0)
+    rows = replay(log.cues, to, args.fast, args.timeout_ms / 1000.0, spin=args.spin)
     write_replies(args.out, rows)
     answered = ~np.isnan(rows[:, 2])
     rtt = rows[answered, 10]

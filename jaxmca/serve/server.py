@@ -209,13 +209,16 @@ def prepare_process(realtime: bool = False, cpu: int | None = None) -> list[str]
     return notes
 
 
-def serve(server: MCAServer, sock, should_stop, clock=time.monotonic) -> None:
+def serve(server: MCAServer, sock, should_stop, clock=time.monotonic, spin: bool = False) -> None:
     """Run ``server`` on a bound UDP socket until ``should_stop()``: every datagram through
-    ``handle``, the watchdog every ``dt_s``, statistics logged every ``stats_interval_s``."""
+    ``handle``, the watchdog every ``dt_s``, statistics logged every ``stats_interval_s``. ``spin``: poll
+    the socket instead of sleeping in ``select`` (for a CPU of its own: a packet is taken up without the
+    scheduler's wake-up latency, and the step runs with warm caches)."""
     sock.setblocking(False)
     next_stats = clock() + server.config.stats_interval_s
+    wait_s = 0.0 if spin else server.config.dt_s / 4
     while not should_stop():
-        ready, _, _ = select.select([sock], [], [], server.config.dt_s / 4)
+        ready, _, _ = select.select([sock], [], [], wait_s)
         if ready:
             while True:  # drain a burst
                 try:
