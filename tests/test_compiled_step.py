@@ -191,3 +191,22 @@ def test_the_observation_the_compiled_step_sees_is_the_numpy_one():
             mca.step([2.0 * np.sin(k / 30), 1.0, 9.81], [0.0, 0.05, 0.1 * np.cos(k / 40)])
     obs = [cueing.observation(m.robot, m.head_origin_m, m.state, m.felt, np.zeros(3), np.zeros(3)) for m in (fast, reference)]
     np.testing.assert_allclose(obs[0], obs[1], rtol=0, atol=TOL)
+
+
+def test_a_residual_policy_compiles_with_its_base_washout():
+    """The residual variant (its action the feedback washout's plus the network's) through the generator."""
+    from jaxmca import warm_start
+    from jaxmca.export import with_compiled_step
+    from jaxmca.platform import PlatformConfig
+    from jaxmca.robot import kr500
+
+    rng = np.random.default_rng(0)
+    layers = [(rng.normal(size=(42, 8)) * 0.1, np.zeros(8)), (rng.normal(size=(8, 6)) * 0.1, np.zeros(6))]
+    policy = with_compiled_step(policy_file.Policy(layers, "tanh", "mean", np.zeros(42), np.ones(42), kr500(), PlatformConfig(),
+                                                   base=warm_start.load_teacher()))
+    fast, reference = NumpyMCA(policy), NumpyMCA(policy, backend="numpy")
+    assert fast.backend == "compiled"
+    cues = real_drive(None).cues[:1500]
+    a, b = run_loop(fast, cues[:, :3], cues[:, 3:]), run_loop(reference, cues[:, :3], cues[:, 3:])
+    np.testing.assert_allclose(a.q_rad, b.q_rad, rtol=0, atol=TOL)
+    assert np.abs(a.q_rad - a.q_rad[0]).max() > 1e-3  # the base moved the platform

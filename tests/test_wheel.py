@@ -1,9 +1,11 @@
 """A wheel, not the checkout: ``pip install`` of the built wheel into a fresh virtual environment can
 validate the shipped MCA on a drive it was never trained on, with the policy and the tuned baselines found
-through the package. The environment sees the installed dependencies (``--system-site-packages``) but its
-own jaxmca, run from outside the repository, so nothing of the checkout is on its path."""
+through the package, its compiled step built from the wheel's policy file into an empty cache. The environment
+sees the installed dependencies (``--system-site-packages``) but its own jaxmca, run from outside the
+repository, so nothing of the checkout is on its path."""
 
 import json
+import os
 import pathlib
 import shutil
 import subprocess
@@ -31,9 +33,13 @@ def test_the_wheel_validates_the_shipped_mca_outside_the_checkout(tmp_path):
     where = subprocess.run([python, "-c", "import jaxmca.policies as p; print(p.__file__); print(p.SHIPPED_POLICY)"], cwd=work,
                            check=True, capture_output=True, text=True).stdout.split()
     assert all(str(tmp_path / "venv") in path for path in where), where  # the wheel's copy, not the checkout's
+    env = dict(os.environ, JAXMCA_CACHE=str(tmp_path / "cache"), JAXMCA_REQUIRE_COMPILED="1")  # a fresh cache: the build happens here
+    backend = subprocess.run([python, "-c", "from jaxmca.deploy import NumpyMCA; from jaxmca.policies import SHIPPED_POLICY; "
+                              "print(NumpyMCA.load(SHIPPED_POLICY).backend)"], cwd=work, env=env, capture_output=True, text=True)
+    assert backend.stdout.strip() == "compiled", backend.stdout + backend.stderr  # built from the wheel's policy file, not fallen back
     drive = shutil.copy(REAL_DRIVE, work / "comma2k19_minute.csv")  # a real car: no vehicle model of this repository
     done = subprocess.run([python, "-m", "jaxmca.validate", "--mca", "drl,cw,zero", "--data", drive, "--out", "report"], cwd=work,
-                          capture_output=True, text=True)
+                          env=env, capture_output=True, text=True)
     assert done.returncode == 0, done.stdout + done.stderr
     report = json.loads((work / "report" / "report.json").read_text())
     assert report["mcas"] == ["drl", "cw", "zero"]
