@@ -15,6 +15,7 @@ from hypothesis import strategies as st
 from safety import limit_violations
 
 from jaxmca import codegen, cueing
+from jaxmca.filters import discrete_filter
 from jaxmca.deploy import NumpyMCA, Supervisor, SupervisorConfig, compiled, policy_file, run_loop
 from jaxmca.deploy.mca import CompiledStepWarning
 from jaxmca.policies import SHIPPED_POLICY
@@ -48,6 +49,8 @@ PRIMITIVES = {
     "reductions": (lambda a: (a.sum(0), a.sum(1), a.sum(), a.max(1), a.min(0), jnp.any(a > 1.5), jnp.all(jnp.isfinite(a))), (A,)),
     "select_and_nan_aware_clamps": (lambda a: (jnp.where(a > 0, a, -3.0 * a), jnp.fmin(jnp.fmax(a, -0.5), 0.5), jnp.maximum(a, 0.1),
                                               jnp.clip(a, -1.0, 1.0)), (A,)),
+    # gcc 12.2 at -O3 -march=native with 512-bit vectors got this gather wrong (compiled.FLAGS):
+    "tustin_coefficients": (lambda n, d: discrete_filter(n, d, 0.012, jnp), (np.tile([0.0, 1.0], (3, 1)), np.tile([3.0, 1.0], (3, 1)))),
     "transcendentals": (lambda a: (jnp.sin(a), jnp.cos(a), jnp.arctan2(a, 0.5 * a + 1.0), jnp.tanh(a), jnp.sqrt(jnp.abs(a)), a**2 + a**3,
                                    jnp.exp(-jnp.abs(a)), jnp.sign(a)), (A,)),
 }
@@ -210,3 +213,53 @@ def test_a_residual_policy_compiles_with_its_base_washout():
     a, b = run_loop(fast, cues[:, :3], cues[:, 3:]), run_loop(reference, cues[:, :3], cues[:, 3:])
     np.testing.assert_allclose(a.q_rad, b.q_rad, rtol=0, atol=TOL)
     assert np.abs(a.q_rad - a.q_rad[0]).max() > 1e-3  # the base moved the platform
+
+
+def test_the_compiled_washout_is_the_numpy_washout():
+    """The perception-tuned washout and a wild one its supervisor must stop. Its translational high-pass (third
+    order, poles near 1) integrates the 1e-16 by which NumPy's BLAS (fused multiply-adds) and the C round
+    differently: about 1e-8 rad after 4,000 steps, so the drive is held to 1e-7 and its first 1,000 steps to 1e-9."""
+    from jaxmca.baselines import tune_washout
+    from jaxmca.baselines.washout import WashoutMCA, WashoutParams
+    from jaxmca.platform import PlatformConfig
+    from jaxmca.robot import kr500
+
+    robot, config = kr500(), PlatformConfig()
+    wild = WashoutParams(k_f_xy=1.0, k_f_z=1.0, k_omega=1.0, f_limit_m_s2=10.0, omega_limit_rad_s=1.0, hp_f_omega_xy_rad_s=0.3,
+                         hp_f_break_rad_s=0.0, tilt_max_rad=1.2, tilt_rate_max_rad_s=0.5, hp_omega_rad_s=0.05)
+    drive = simulate_split("validation")[0].cues
+    for params, cues, tol in ((tune_washout.load_tuned(tune_washout.TUNED_FELT), drive, 1e-7),
+                              (tune_washout.load_tuned(tune_washout.TUNED_FELT), drive[:1000], TOL),
+                              (wild, np.tile([4.0, 6.0, 9.81, 0.4, 0.3, 0.6], (800, 1)), TOL)):
+        fast, reference = WashoutMCA(params, robot, config), WashoutMCA(params, robot, config, backend="numpy")
+        assert fast.backend == "compiled"
+        for mca in (fast, reference):
+            mca.supervisor = Supervisor(robot, config)
+        a, b = run_loop(fast, cues[:, :3], cues[:, 3:]), run_loop(reference, cues[:, :3], cues[:, 3:])
+        np.testing.assert_allclose(a.q_rad, b.q_rad, rtol=0, atol=tol)
+        np.testing.assert_array_equal(a.supervised, b.supervised)
+    assert a.supervised.any()  # the wild one: the supervisor acted, in both alike
+
+
+def test_a_compiled_step_that_fails_its_self_test_is_not_used(monkeypatch):
+    """At load the compiled step runs a short drive beside the NumPy step (a guard against a compiler that
+    miscompiles the generated C); past the tolerance it is dropped, with a warning, or an error if required."""
+    from jaxmca.deploy import mca as mca_module
+
+    monkeypatch.setattr(mca_module, "SELF_TEST_TOL", -1.0)
+    with pytest.warns(CompiledStepWarning, match="self-test"):
+        assert NumpyMCA.load(SHIPPED_POLICY).backend == "numpy"
+    monkeypatch.setenv(compiled.REQUIRE_ENV, "1")
+    with pytest.raises(compiled.CompiledStepError, match="self-test"):
+        NumpyMCA.load(SHIPPED_POLICY)
+
+
+def test_the_shipped_compiled_sources_are_what_the_code_generates():
+    """After a change to the physics, the policy or the supervisor: ``python scripts/compiled_sources.py --write``."""
+    import pathlib
+    import subprocess
+    import sys
+
+    root = pathlib.Path(__file__).resolve().parent.parent
+    done = subprocess.run([sys.executable, str(root / "scripts" / "compiled_sources.py"), "--check"], capture_output=True, text=True, cwd=root)
+    assert done.returncode == 0, done.stderr

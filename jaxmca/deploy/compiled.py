@@ -4,7 +4,7 @@ Why generated C: the step is about 700 small array operations; NumPy pays a micr
 dispatch for each, C pays nanoseconds. The C is not written by hand: ``generate`` (at export, where JAX is
 at hand) traces the very array code NumPy runs (``jaxmca.codegen``), so there is one source of the
 physics. The policy file carries the source (``compiled/source``); loading compiles it once per machine
-with ``cc -O3 -march=native`` into a cache (``$JAXMCA_CACHE``, default ``~/.cache/jaxmca``) and loads the
+with ``cc -O3 -march=native`` (``FLAGS``) into a cache (``$JAXMCA_CACHE``, default ``~/.cache/jaxmca``) and loads the
 library. Nothing here imports JAX; a missing compiler or a failed build raises ``CompiledStepError``, and
 ``NumpyMCA`` then warns and runs the NumPy step (``JAXMCA_REQUIRE_COMPILED=1`` makes a policy's compiled step
 that cannot be built or loaded an error: CI sets it).
@@ -34,7 +34,9 @@ import numpy as np
 from jaxmca.deploy import online
 
 FUNCTION = "jaxmca_step"
-FLAGS = ("-O3", "-march=native", "-fPIC", "-shared")
+FLAGS = ("-O3", "-march=native", "-mprefer-vector-width=256", "-ffp-contract=off", "-fPIC", "-shared")
+"""``-mprefer-vector-width=256``: gcc 12.2 at ``-O3 -march=native`` with 512-bit vectors miscompiles a gather
+of the generated code (the Tustin coefficients of a first-order filter, ``tests/test_compiled_step.py``)."""
 REQUIRE_ENV = "JAXMCA_REQUIRE_COMPILED"
 CACHE_ENV = "JAXMCA_CACHE"
 
@@ -43,23 +45,39 @@ class CompiledStepError(RuntimeError):
     """The compiled step cannot be built or loaded here (the message says why)."""
 
 
+class CompiledStepMismatch(CompiledStepError):
+    """A compiled step generated for another robot, platform, network or supervisor."""
+
+
 def supervisor_settings(supervisor) -> dict:
     """What of a ``Supervisor`` the generated code bakes in: its settings and the cockpit envelope (as JSON
     reads them back)."""
     return json.loads(json.dumps({"settings": supervisor.settings.to_dict(), "cockpit": supervisor.cockpit.to_dict()}))
 
 
+def _robot_record(robot) -> dict:
+    return {f.name: np.asarray(getattr(robot, f.name)).tolist() if f.name != "limits" else
+            {g.name: np.asarray(getattr(robot.limits, g.name)).tolist() for g in dataclasses.fields(robot.limits)}
+            for f in dataclasses.fields(robot)}
+
+
+def digest(record: dict) -> str:
+    """A hash of a JSON-able record (what a generated source bakes in)."""
+    return hashlib.sha256(json.dumps(record, sort_keys=True, default=str).encode()).hexdigest()
+
+
+def model_record(robot, platform_config) -> dict:
+    """What of the platform every generated step bakes in: the robot and the platform settings."""
+    return {"robot": _robot_record(robot), "platform": platform_config.to_dict()}
+
+
 def fingerprint(policy) -> str:
     """A hash of what of ``policy`` the generated code bakes in: the robot, the platform settings and the
     network's structure (activation, output, layer shapes, mirror signs, a residual's base)."""
-    record = {"robot": {f.name: np.asarray(getattr(policy.robot, f.name)).tolist() if f.name != "limits" else
-                        {g.name: np.asarray(getattr(policy.robot.limits, g.name)).tolist() for g in dataclasses.fields(policy.robot.limits)}
-                        for f in dataclasses.fields(policy.robot)},
-              "platform": policy.platform.to_dict(), "activation": policy.activation, "output": policy.output,
-              "layers": [[list(np.shape(k)), list(np.shape(b))] for k, b in policy.layers],
-              "mirror": None if policy.mirror is None else [np.asarray(s).tolist() for s in policy.mirror],
-              "base": None if policy.base is None else policy.base.to_dict()}
-    return hashlib.sha256(json.dumps(record, sort_keys=True, default=str).encode()).hexdigest()
+    return digest(model_record(policy.robot, policy.platform) | {
+        "activation": policy.activation, "output": policy.output, "layers": [[list(np.shape(k)), list(np.shape(b))] for k, b in policy.layers],
+        "mirror": None if policy.mirror is None else [np.asarray(s).tolist() for s in policy.mirror],
+        "base": None if policy.base is None else policy.base.to_dict()})
 
 
 def generate(policy) -> tuple[str, dict]:
@@ -131,6 +149,25 @@ def _cpu_model() -> str:
         return ""
 
 
+class CFunction:
+    """A generated C function (``jaxmca.codegen``) built from its source and loaded: ``__call__()`` runs it from
+    ``inputs`` into ``outputs`` (contiguous float64 arrays, held here; fill the inputs in place)."""
+
+    def __init__(self, source: str, name: str, inputs: list, outputs: list):
+        try:
+            function = getattr(ctypes.CDLL(build(source)), name)
+        except (OSError, AttributeError) as e:
+            raise CompiledStepError(f"cannot load the compiled step: {e}") from None
+        self.inputs, self.outputs = inputs, outputs
+        in_array, out_array = ctypes.c_void_p * len(inputs), ctypes.c_void_p * len(outputs)
+        function.argtypes, function.restype = [in_array, out_array], None
+        self._args = (in_array(*[a.ctypes.data for a in inputs]), out_array(*[a.ctypes.data for a in outputs]))
+        self._function = function
+
+    def __call__(self) -> None:
+        self._function(*self._args)
+
+
 class CompiledStep:
     """The compiled step of one policy with its buffers: ``carry`` (``online.FLAT_SIZE``,), ``refs`` (6,)
     and ``action`` (6,) are filled by the caller, ``__call__(supervised, given_action)`` advances ``carry``
@@ -140,21 +177,13 @@ class CompiledStep:
         if policy.compiled_source is None:
             raise CompiledStepError("the policy carries no compiled step (export it with this jaxmca to add one)")
         if (policy.compiled_settings or {}).get("fingerprint") != fingerprint(policy):
-            raise CompiledStepError("the policy's compiled step was generated for another robot, platform or network")
-        try:
-            library = ctypes.CDLL(build(policy.compiled_source))
-            self._function = getattr(library, FUNCTION)
-        except (OSError, AttributeError) as e:
-            raise CompiledStepError(f"cannot load the compiled step: {e}") from None
-        pointer_array = ctypes.c_void_p * (6 + 2 * len(policy.layers))
-        self._function.argtypes, self._function.restype = [pointer_array, ctypes.c_void_p * 2], None
+            raise CompiledStepMismatch("the policy's compiled step was generated for another robot, platform or network")
         self.supervisor_settings = {k: policy.compiled_settings[k] for k in ("settings", "cockpit")}
         self.carry, self.refs, self.action, self.limited = np.zeros(online.FLAT_SIZE), np.zeros(6), np.zeros(6), np.zeros(1)
         self._flags = np.zeros(2)
-        self._inputs = [self.carry, self.refs, self.action, self._flags] + [np.ascontiguousarray(a, dtype=np.float64)
-                                                  for a in (policy.obs_mean, policy.obs_std, *[x for layer in policy.layers for x in layer])]
-        self._in = pointer_array(*[a.ctypes.data for a in self._inputs])
-        self._out = (ctypes.c_void_p * 2)(self.carry.ctypes.data, self.limited.ctypes.data)
+        weights = [np.ascontiguousarray(a, dtype=np.float64) for a in (policy.obs_mean, policy.obs_std, *[x for layer in policy.layers for x in layer])]
+        self._function = CFunction(policy.compiled_source, FUNCTION, [self.carry, self.refs, self.action, self._flags, *weights],
+                                   [self.carry, self.limited])
 
     def supports(self, supervisor) -> bool:
         """Whether the compiled code has this supervisor (None, or the settings it was generated with)."""
@@ -162,7 +191,7 @@ class CompiledStep:
 
     def __call__(self, supervised: bool, given_action: bool = False) -> None:
         self._flags[0], self._flags[1] = supervised, given_action
-        self._function(self._in, self._out)
+        self._function()
 
 
 def required() -> bool:

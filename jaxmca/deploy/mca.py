@@ -50,6 +50,38 @@ def _reference(name: str, value) -> np.ndarray:
 
 
 BACKENDS = ("compiled", "numpy")
+SELF_TEST_TOL = 1e-9
+"""The largest difference (rad in the joints, m/s^2 and rad/s in the cues) between a compiled step and its
+NumPy step over ``self_test_gap`` that lets the compiled one run."""
+AT_REST = (np.array([0.0, 0.0, 9.81]), np.zeros(3))
+
+
+def self_test_cues(steps: int = 100, dt_s: float = 0.012) -> np.ndarray:
+    """A fixed drive (steps, 6) that moves every channel: the compiled step's check at load."""
+    t = np.arange(steps) * dt_s
+    return np.stack([3.0 * np.sin(2.0 * t), 2.0 * np.cos(1.5 * t) - 2.0, 9.81 + 0.5 * np.sin(t),
+                     0.1 * np.sin(t), 0.05 * np.cos(2.0 * t) - 0.05, 0.2 * np.sin(0.7 * t)], axis=1)
+
+
+def self_test_gap(fast, reference, forcing, steps: int = 100, forced: int = 120) -> float:
+    """The largest difference of commands and felt cues between two MCAs (the compiled and the NumPy
+    step of one) with the default supervisor, over ``self_test_cues`` and then ``forced`` steps of
+    ``forcing(mca)`` (one that makes the supervisor act); a guard against a compiler that miscompiles the
+    generated C. Leaves both without a supervisor, reset."""
+    from jaxmca.deploy.supervisor import Supervisor
+
+    gap = 0.0
+    for mca in (fast, reference):
+        mca.supervisor = Supervisor(mca.robot, mca.config)
+        mca.reset()
+    for k, ref in enumerate(self_test_cues(steps + forced, fast.config.dt_s)):
+        a, b = ((mca.step(ref[:3], ref[3:]) if k < steps else forcing(mca)) for mca in (fast, reference))
+        gap = max(gap, float(np.max(np.abs(np.concatenate([a.q_rad - b.q_rad, a.specific_force_m_s2 - b.specific_force_m_s2,
+                                                             a.omega_rad_s - b.omega_rad_s])))))
+    for mca in (fast, reference):
+        mca.supervisor = None
+        mca.reset()
+    return gap
 
 
 class NumpyMCA:
@@ -71,6 +103,12 @@ class NumpyMCA:
         self._supervisor = None
         self._delay = 0
         self.reset()
+        if self._compiled is not None:
+            gap = self_test_gap(self, NumpyMCA(policy, backend="numpy"), lambda mca: mca.step_with_action(np.ones(6), *AT_REST))
+            if not gap <= SELF_TEST_TOL:
+                fall_back(f"the compiled step differs from the NumPy step by {gap:.1e} in its self-test (a compiler problem?)", can_require=True)
+                self._compiled = None
+            self.reset()
 
     @property
     def backend(self) -> str:
@@ -85,7 +123,7 @@ class NumpyMCA:
     @supervisor.setter
     def supervisor(self, supervisor) -> None:
         if self._compiled is not None and not self._compiled.supports(supervisor):
-            _fall_back("the compiled step bakes in the default supervisor settings, not these")
+            fall_back("the compiled step bakes in the default supervisor settings, not these")
             carry = self.carry
             self._compiled = None
             self.carry = carry
@@ -246,7 +284,7 @@ class CompiledStepWarning(RuntimeWarning):
     """The compiled step could not be used; the NumPy step runs instead (the same results, slower)."""
 
 
-def _fall_back(reason: str, can_require: bool = False) -> None:
+def fall_back(reason: str, can_require: bool = False) -> None:
     """Warn that the NumPy step runs; an error instead where ``can_require`` and ``compiled.required()``."""
     if can_require and compiled.required():
         raise compiled.CompiledStepError(f"{reason} (and {compiled.REQUIRE_ENV} is set)")
@@ -257,15 +295,15 @@ def _compiled_step(policy):
     """The policy's ``CompiledStep``, or None with a warning where it has none or it cannot be built or
     loaded (the latter an error if ``compiled.required()``)."""
     if policy.compiled_source is None:
-        _fall_back("the policy carries no compiled step (export it with this jaxmca to add one)")
+        fall_back("the policy carries no compiled step (export it with this jaxmca to add one)")
         return None
     try:
         return compiled.CompiledStep(policy)
     except compiled.CompiledStepError as e:
-        _fall_back(str(e), can_require=True)
+        fall_back(str(e), can_require=True)
         return None
 
 
-_SUPERVISING, _REJECTED = online.flat_slice("supervising").start, online.flat_slice("felt.input_rejected").start
-_COMMAND_Q, _COMMAND_QD, _STATE_Q, _FORCE, _OMEGA, _HEAD_POS, _HEAD_ROT = (online.flat_slice(name) for name in (
+_SUPERVISING, _REJECTED = online.CARRY.slice("supervising").start, online.CARRY.slice("felt.input_rejected").start
+_COMMAND_Q, _COMMAND_QD, _STATE_Q, _FORCE, _OMEGA, _HEAD_POS, _HEAD_ROT = (online.CARRY.slice(name) for name in (
     "command_q_rad", "command_qd_rad_s", "state.q_rad", "felt.specific_force_m_s2", "felt.omega_rad_s", "state.head_pos_m", "state.head_rot"))

@@ -76,6 +76,15 @@ class Supervisor:
                         lambda: proposed_margin() < s.engage_margin)
         return choose(active, lambda: xp.logical_not(release), lambda: engage, xp)
 
+    def apply(self, active, previous, proposed, proposed_felt, output_finite, xp=np, enabled=True):
+        """The step to take (pure): (whether the supervisor has control, state, felt), its own step from
+        ``previous`` where it has control, else the proposed one. ``enabled`` (traced code): a run-time
+        switch that keeps it from acting."""
+        supervising = self.decide(active, previous, proposed, proposed_felt, output_finite, xp)
+        if enabled is not True:
+            supervising = xp.logical_and(supervising, enabled)
+        return (supervising, *choose(supervising, lambda: self.take(previous, xp), lambda: (proposed, proposed_felt), xp))
+
     def take(self, previous, xp=np):
         """The supervisor's own step from ``previous``: towards the neutral pose at rest (``platform.step_pose``)."""
         return platform.step_pose(self.robot, self.config, previous, self.neutral_pos_m, self.neutral_rot, xp=xp)
@@ -83,8 +92,7 @@ class Supervisor:
     def filter(self, previous, proposed, proposed_felt, output_finite: bool = True):
         """The step to take from ``previous``: the MCA's (``proposed``, ``proposed_felt``) or the
         supervisor's own. Returns (state, felt, acted)."""
-        self.active = bool(self.decide(self.active, previous, proposed, proposed_felt, output_finite))
-        if not self.active:
-            return proposed, proposed_felt, False
-        self.steps_acted += 1
-        return *self.take(previous), True
+        active, state, felt = self.apply(self.active, previous, proposed, proposed_felt, output_finite)
+        self.active = bool(active)
+        self.steps_acted += self.active
+        return state, felt, self.active
