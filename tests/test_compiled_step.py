@@ -15,9 +15,9 @@ from hypothesis import strategies as st
 from safety import limit_violations
 
 from jaxmca import codegen, cueing
-from jaxmca.filters import discrete_filter
 from jaxmca.deploy import NumpyMCA, Supervisor, SupervisorConfig, compiled, policy_file, run_loop
 from jaxmca.deploy.mca import CompiledStepWarning
+from jaxmca.filters import discrete_filter
 from jaxmca.policies import SHIPPED_POLICY
 from jaxmca.reference.datasets import real_drive, simulate_split
 
