@@ -3,10 +3,10 @@
     python benchmarks/mca_timing.py --out reports/timing      # writes reports/timing/timing.json
 
 Each MCA steps through the same generated validation drives open loop (``run_loop``), its supervisor on, as
-``python -m jaxmca.validate`` runs them: the shipped policy with the compiled step and with the NumPy step,
-the classical washouts (NumPy), and the envelope NMPC in ``hold`` mode (real-time iteration, CasADi). The
-first 50 steps of each drive are left out (caches, the NMPC's first solves). ``scripts/report_tables.py
---write`` puts the table into README.md.
+``python -m jaxmca.validate`` runs them: the shipped policy and the J-tuned classical washout, each with the
+compiled step and with the NumPy step (the perception-tuned washout costs what the J-tuned one does), and the
+envelope NMPC in ``hold`` mode (real-time iteration, CasADi). The first 50 steps of each drive are left out
+(caches, the NMPC's first solves). ``scripts/report_tables.py --write`` puts the table into README.md.
 """
 
 from __future__ import annotations
@@ -26,17 +26,15 @@ from jaxmca.policies import SHIPPED_POLICY
 from jaxmca.reference.datasets import simulate_split
 
 MCAS = {"drl_compiled": "DRL (shipped policy), compiled step", "drl_numpy": "DRL (shipped policy), NumPy step",
-        "cw": "classical washout, tuned on J", "cw_felt": "classical washout, tuned on perception",
+        "cw_compiled": "classical washout (J-tuned), compiled step", "cw_numpy": "classical washout (J-tuned), NumPy step",
         "nmpc": "NMPC, envelope, present reference only (RTI)"}
 
 
 def make(name: str, robot, config):
     if name.startswith("drl"):
         return NumpyMCA.load(SHIPPED_POLICY, backend=name.split("_")[1])
-    if name == "cw":
-        return WashoutMCA(tune_washout.load_tuned(tune_washout.TUNED), robot, config)
-    if name == "cw_felt":
-        return WashoutMCA(tune_washout.load_tuned(tune_washout.TUNED_FELT), robot, config)
+    if name.startswith("cw"):
+        return WashoutMCA(tune_washout.load_tuned(tune_washout.TUNED), robot, config, backend=name.split("_")[1])
     return nmpc.NMPCMCA(robot, config, tune_nmpc.load_tuned(tune_nmpc.TUNED_FELT))
 
 
