@@ -82,6 +82,24 @@ def test_a_drive_replayed_over_loopback_gives_the_offline_joint_trajectory_and_v
     assert report["timing_ms"]["replies"]["steps"] == len(cues), "timed by the server's compute times"
 
 
+def test_polling_server_and_client_give_the_same_commands(mca):
+    """``--spin`` (both poll their sockets instead of sleeping) changes when packets are taken up, not what is sent."""
+    cues = real_drive(mca, 300)
+    expected = offline_q(NumpyMCA.load(SHIPPED), cues)
+    stop = threading.Event()
+    with socket.socket(socket.AF_INET, socket.SOCK_DGRAM) as sock:
+        sock.bind(("127.0.0.1", 0))
+        thread = threading.Thread(target=serve, args=(MCAServer(mca), sock, stop.is_set), kwargs={"spin": True}, daemon=True)
+        thread.start()
+        try:
+            rows = replay.replay(cues, sock.getsockname(), fast=True, timeout_s=1.0, spin=True)
+        finally:
+            stop.set()
+            thread.join(5.0)
+    assert not thread.is_alive() and not np.isnan(rows[:, 2:8]).any()
+    assert np.abs(rows[:, 2:8] - expected).max() <= 1e-9
+
+
 def test_bad_replies_files_are_named(tmp_path):
     good = np.column_stack([np.arange(1, 4), np.zeros((3, 10))])
     cases = {"header": "seq,time_s\n1,0\n", "width": ",".join(replay.COLUMNS) + "\n1,0,0\n",
