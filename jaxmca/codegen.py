@@ -3,14 +3,14 @@
 The physics is written once, as array code for ``numpy`` and ``jax.numpy``. To run a step without Python
 in the loop, ``c_source`` traces that code under ``jax.numpy`` (``jax.make_jaxpr``, float64) and writes
 each equation of the jaxpr as a C loop over static buffers: element-wise operations, index maps (every
-broadcast, slice, transpose, concatenation and gather is a table of source indices, computed here by
-NumPy on ``arange``), reductions and ``dot_general`` (strided loops the compiler vectorises). No operation
+broadcast, slice, transpose and concatenation is a table of source indices, computed here by NumPy on
+``arange``), reductions and ``dot_general`` (strided loops the compiler vectorises). No operation
 is re-implemented by hand beside the traced one, so the compiled step is the NumPy step up to rounding
 (``tests/test_compiled_step.py`` holds them to 1e-9).
 
 Every value is a C ``double`` (booleans 0/1, integers exactly); ``max``/``min`` propagate NaN as XLA's
-do, comparisons follow IEEE (NaN compares unequal). A ``cond`` (``lax.cond``) runs only its
-branch taken. The generated function is
+do, comparisons follow IEEE (NaN compares unequal). A ``cond`` (``lax.cond``) runs only the branch
+taken. The generated function is
 ``void <name>(const double *const *in, double *const *out)``: ``in`` the function's flattened arguments
 in order, ``out`` its flattened results; it reads all of ``in`` before it writes ``out``, so an output
 may share memory with an input (the state carried from step to step). Buffers are static: one call at a time.
