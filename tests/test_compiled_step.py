@@ -155,6 +155,7 @@ def test_a_policy_without_compiled_step_runs_numpy_with_a_warning(monkeypatch):
 
 def test_a_stale_compiled_step_is_not_used(monkeypatch):
     """A compiled step generated for other platform settings: refused, NumPy runs (an error when required)."""
+    monkeypatch.delenv(compiled.REQUIRE_ENV, raising=False)  # CI sets it
     policy = policy_file.read(SHIPPED_POLICY)
     other = dataclasses.replace(policy, platform=dataclasses.replace(policy.platform, jerk_scale_m_s3=policy.platform.jerk_scale_m_s3 * 2))
     with pytest.warns(CompiledStepWarning, match="another robot, platform or network"):
@@ -247,6 +248,7 @@ def test_a_compiled_step_that_fails_its_self_test_is_not_used(monkeypatch):
     from jaxmca.deploy import mca as mca_module
 
     monkeypatch.setattr(mca_module, "SELF_TEST_TOL", -1.0)
+    monkeypatch.delenv(compiled.REQUIRE_ENV, raising=False)  # CI sets it
     with pytest.warns(CompiledStepWarning, match="self-test"):
         assert NumpyMCA.load(SHIPPED_POLICY).backend == "numpy"
     monkeypatch.setenv(compiled.REQUIRE_ENV, "1")
