@@ -36,17 +36,18 @@ def main(argv=None):
     parser.add_argument("--windows", default="0,3,6,9,12,15,18,21,24,27", help="training windows (drive indices)")
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--noise", type=float, default=0.0, help="DART noise on the action")
+    parser.add_argument("--replan-every-step", action="store_true", help="the NMPC re-plans at every step it labels")
     args = parser.parse_args(argv)
     robot = kr500()
     config = platform.PlatformConfig(jerk_scale_m_s3=args.jerk_scale, ang_acc_scale_rad_s2=args.ang_acc_scale)
     settings = tune_nmpc.load_tuned()
     train, _ = datasets.split_arrays(None, 0)
     cues = windows(np.asarray(train, np.float64), args.steps, 0)
-    print(f"date {datetime.date.today()}, {pyplatform.machine()}, {os.cpu_count()} cores; {config}")
+    print(f"date {datetime.date.today()}, {pyplatform.machine()}, {os.cpu_count()} cores; {config}; re-plan every step: {args.replan_every_step}")
     rows = []
     for i in map(int, args.windows.split(",")):
         w = cues[i]
-        r = rollout(ExpertJob(w, robot, config, settings, RewardWeights(), CockpitEnvelope(), None, args.noise, i))
+        r = rollout(ExpertJob(w, robot, config, settings, RewardWeights(), CockpitEnvelope(), None, args.noise, i, args.replan_every_step))
         own = run_loop(nmpc.NMPCMCA(robot, config, settings), w[:, :3], w[:, 3:])
         row = {"window": i, "exits": int(r["outside"].sum()), "first_exit": int(np.argmax(r["outside"])) if r["outside"].any() else None,
                "clipped": float(np.mean(r["label_excess"] > 0)), "failed_solves": r["failed_solves"],

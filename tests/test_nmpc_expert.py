@@ -85,6 +85,29 @@ def test_advice_along_the_nmpcs_own_path_is_what_it_commands():
     np.testing.assert_array_equal(adviser.plan, own.plan)
 
 
+def test_a_label_replanned_every_step_answers_the_state_it_labels():
+    """Inside a stage the NMPC applies the stage's planned input whatever the state (its label blind to where a
+    student went); re-planning at every step, its label answers the state, and on the NMPC's own path it still
+    drives as the NMPC does."""
+    rng = np.random.default_rng(3)
+    ref = np.array([-2.0, 1.0, 9.81, 0.0, 0.0, 0.1])
+    state = random_moving_state(rng, steps=10)
+    moved = state.replace(qd_rad_s=state.qd_rad_s + 0.05)
+    labels = {}
+    for replan in (False, True):
+        for name, second in (("same", state), ("moved", moved)):
+            adviser = NMPCMCA(ROBOT, WIDE, EXPERT)
+            adviser.advise(state, ref[:3], ref[3:], replan)  # a stage begins: both plan from ``state``
+            labels[replan, name] = adviser.advise(second, ref[:3], ref[3:], replan)  # the stage's second step
+    np.testing.assert_array_equal(labels[False, "same"], labels[False, "moved"])  # blind within the stage
+    assert np.abs(labels[True, "same"] - labels[True, "moved"]).max() > 1e-3
+    cues = braking_and_sway(3.0)
+    out = nmpc_expert.rollout(nmpc_expert.ExpertJob(cues, ROBOT, WIDE, EXPERT, RewardWeights(), CockpitEnvelope(), replan_every_step=True))
+    report = run_loop(NMPCMCA(ROBOT, WIDE, EXPERT), cues[:, :3], cues[:, 3:])
+    assert not out["outside"].any() and out["failed_solves"] == 0
+    assert abs(metrics.perceived_error(cues, out["felt"]) - metrics.perceived_error(cues, report.felt)) < 0.05
+
+
 def test_the_labelled_rollout_drives_as_the_nmpc_does_and_a_student_is_labelled_where_it_goes():
     cues = braking_and_sway()
     job = nmpc_expert.ExpertJob(cues, ROBOT, WIDE, EXPERT, RewardWeights(), CockpitEnvelope())

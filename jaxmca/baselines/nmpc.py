@@ -426,19 +426,34 @@ class NMPCMCA:
         now = np.concatenate([np.asarray(f_ref, np.float64), np.asarray(omega_ref, np.float64)])
         if self._k % self.nmpc.stage_steps == 0:
             self._replan(now)
+        return self._planned_input()
+
+    def _planned_input(self):
+        """The plan's input (6,) rad/s^2 for the stage the step is in; with no plan left, braking."""
         if self._plan_age < self.nmpc.horizon_stages:
             start = self.problem.stage_size * self._plan_age + 12
             return self.plan[start: start + 6]
         self.solves.fallback_brake += 1  # no plan left: brake (the limiter caps the deceleration)
         return -self.state.qd_rad_s / self.config.dt_s
 
-    def advise(self, state: platform.PlatformState, f_ref, omega_ref):
+    def advise(self, state: platform.PlatformState, f_ref, omega_ref, replan_every_step: bool = False):
         """The joint accelerations (6,) rad/s^2 this NMPC would command for the next 12 ms from ``state``, a
         platform another controller drives (the expert's label in DAgger): its own platform becomes
         ``state``, it re-plans when a stage begins, as ``step`` does, from its last plan, and its clock
-        advances; it moves nothing."""
+        advances; it moves nothing. ``replan_every_step``: it re-plans from ``state`` at every step (its
+        horizon starting now, the last plan as the guess, shifted by a stage once per stage) and answers the
+        first stage's input, so the label is the NMPC's answer to this state and not the input it planned for
+        the stage from the state at the stage's start."""
         self.state = state
-        qdd = self._joint_acceleration(f_ref, omega_ref)
+        if replan_every_step:
+            now = np.concatenate([np.asarray(f_ref, np.float64), np.asarray(omega_ref, np.float64)])
+            if self._k % self.nmpc.stage_steps:
+                self._plan_age -= 1  # the guess: the last plan unshifted (``_replan`` shifts by age + 1)
+            self._replan(now)
+            self._plan_age = max(self._plan_age, 0)
+            qdd = self._planned_input()
+        else:
+            qdd = self._joint_acceleration(f_ref, omega_ref)
         self._k += 1
         return qdd
 

@@ -41,6 +41,8 @@ class ExpertJob:
     """A ``deploy.policy_file.Policy`` that drives (None: the NMPC's own label drives)."""
     noise_std: float = 0.0
     seed: int = 0
+    replan_every_step: bool = False
+    """The NMPC re-plans at every step it labels (``NMPCMCA.advise``), not once per stage."""
 
 
 def label(robot, config: platform.PlatformConfig, state: platform.PlatformState, qdd_rad_s2) -> np.ndarray:
@@ -74,7 +76,7 @@ def rollout(job: ExpertJob) -> dict:
     vestibular_state = vestibular.filter_start(np.concatenate([felt.specific_force_m_s2, felt.omega_rad_s]) - job.cues[0])
     for t, ref in enumerate(job.cues):
         obs = cueing.observation(robot, origin, state, felt, ref[:3], ref[3:])
-        raw = label(robot, config, state, expert.advise(state, ref[:3], ref[3:]))
+        raw = label(robot, config, state, expert.advise(state, ref[:3], ref[3:], job.replan_every_step))
         expert_action = np.clip(raw, -1.0, 1.0)
         action = expert_action if job.student is None else job.student.action(obs)
         if job.noise_std:
@@ -139,7 +141,7 @@ def warm_start_params(env, config, seed: int = 0, progress: bool = False, settin
     def collect(student, round_seed):
         cues = windows(references, config.warm_start_expert_steps, round_seed)
         jobs = [ExpertJob(w, env.robot, env.platform_config, settings, env.reward_weights, env.cockpit, student,
-                          config.warm_start_noise, round_seed * 1000 + i) for i, w in enumerate(cues)]
+                          config.warm_start_noise, round_seed * 1000 + i, config.warm_start_expert_replan) for i, w in enumerate(cues)]
         with tqdm(total=len(jobs), desc="NMPC expert", unit="window", disable=not progress) as bar:
             runs = run_jobs(jobs, workers, bar.update)
         stacked = {k: np.stack([r[k] for r in runs]) for k in ("observations", "actions", "rewards", "felt", "outside", "label_excess")}
