@@ -3,7 +3,6 @@ platform it does not drive, the labelled rollouts, and a warm start from them.""
 
 import dataclasses
 
-import jax
 import jax.numpy as jnp
 import numpy as np
 import pytest
@@ -65,12 +64,8 @@ def test_action_for_rates_inverts_the_suggestion_and_numpy_and_jax_agree():
     acc = state.head_acc_m_s2 + rates_w[0] * WIDE.jerk_scale_m_s3 * dt
     omega = state.head_omega_rad_s + rates_w[1] * WIDE.ang_acc_scale_rad_s2 * dt
     np.testing.assert_allclose(platform.action_for_rates(WIDE, state, acc, omega), action, atol=1e-9)
-    jax.config.update("jax_enable_x64", True)
-    try:
-        jstate = platform.PlatformState(**{name: jnp.asarray(value) for name, value in vars(state).items()})
-        from_jax = platform.action_for_rates(WIDE, jstate, jnp.asarray(acc), jnp.asarray(omega), jnp)
-    finally:
-        jax.config.update("jax_enable_x64", False)
+    jstate = platform.PlatformState(**{name: jnp.asarray(value) for name, value in vars(state).items()})  # float64: conftest.py
+    from_jax = platform.action_for_rates(WIDE, jstate, jnp.asarray(acc), jnp.asarray(omega), jnp)
     np.testing.assert_allclose(np.asarray(from_jax), action, atol=1e-9)
 
 
@@ -130,17 +125,13 @@ def test_the_labelled_rollout_drives_as_the_nmpc_does_and_a_student_is_labelled_
 
 
 def test_the_warm_start_from_the_nmpc_clones_its_rollouts_and_runs_a_dagger_round():
-    jax.config.update("jax_enable_x64", True)
-    try:
-        from jaxmca.env import MotionCueingEnv
+    from jaxmca.env import MotionCueingEnv  # float64 throughout, as conftest.py sets for every test
 
-        drives = np.stack([braking_and_sway(3.0), braking_and_sway(3.0)[:, [0, 1, 2, 3, 4, 5]] * [1, -1, 1, -1, 1, -1]])
-        config = ppo.preset("smoke", warm_start="nmpc", warm_start_expert_steps=150, warm_start_updates=300, warm_start_dagger_rounds=1,
-                            warm_start_mirrored=True)
-        env = MotionCueingEnv(drives, platform_config=WIDE, window_steps=100)
-        params, figures = nmpc_expert.warm_start_params(env, config, settings=EXPERT, workers=1)
-    finally:
-        jax.config.update("jax_enable_x64", False)
+    drives = np.stack([braking_and_sway(3.0), braking_and_sway(3.0)[:, [0, 1, 2, 3, 4, 5]] * [1, -1, 1, -1, 1, -1]])
+    config = ppo.preset("smoke", warm_start="nmpc", warm_start_expert_steps=150, warm_start_updates=300, warm_start_dagger_rounds=1,
+                        warm_start_mirrored=True)
+    env = MotionCueingEnv(drives, platform_config=WIDE, window_steps=100)
+    params, figures = nmpc_expert.warm_start_params(env, config, settings=EXPERT, workers=1)
     assert figures["transitions"] == 2 * 2 * 150 * 2  # two drives, mirrored, two rounds
     assert figures["action_mse_after"] < 0.5 * figures["action_mse_before"]
     assert figures["teacher_rollouts"]["drives_leaving_envelope"] == 0
