@@ -238,6 +238,10 @@ def _shipped_source(robot, config, supervisor):
     return source
 
 
+def _copy_state(fast, reference) -> None:
+    fast.filters, fast.state = reference.filters, reference.state
+
+
 class WashoutMCA:
     """Classical washout through the platform model, one step per 12 ms (like ``NumpyMCA``).
 
@@ -268,7 +272,7 @@ class WashoutMCA:
         self.reset()
         if self._compiled is not None:
             wild = np.array([30.0, -30.0, 40.0, 2.0, -2.0, 2.0])  # references that make the supervisor act
-            gap = self_test_gap(self, WashoutMCA(params, robot, config, backend="numpy"), lambda mca: mca.step(wild[:3], wild[3:]))
+            gap = self_test_gap(self, WashoutMCA(params, robot, config, backend="numpy"), lambda mca: mca.step(wild[:3], wild[3:]), _copy_state)
             if not gap <= SELF_TEST_TOL:
                 fall_back(f"washout: the compiled step differs from the NumPy step by {gap:.1e} in its self-test (a compiler problem?)",
                           can_require=True)

@@ -50,9 +50,12 @@ def _reference(name: str, value) -> np.ndarray:
 
 
 BACKENDS = ("compiled", "numpy")
-SELF_TEST_TOL = 1e-9
-"""The largest difference (rad in the joints, m/s^2 and rad/s in the cues) between a compiled step and its
-NumPy step over ``self_test_gap`` that lets the compiled one run."""
+SELF_TEST_TOL = 1e-5
+"""The largest difference (rad in the joints, m/s^2 and rad/s in the cues) between one compiled step and one
+NumPy step from the same state (``self_test_gap``) that lets the compiled one run: a guard against gross
+miscompilation (gcc's 512-bit gather bug gave errors of order 1), above the rounding of one step (1e-11 for the
+shipped policy and the washout, 4e-7 for a barely trained smoke policy whose felt force is the second
+difference of positions near the joint limits). Parity to 1e-9 is what the tests hold the shipped policy to."""
 AT_REST = (np.array([0.0, 0.0, 9.81]), np.zeros(3))
 
 
@@ -63,11 +66,13 @@ def self_test_cues(steps: int = 100, dt_s: float = 0.012) -> np.ndarray:
                      0.1 * np.sin(t), 0.05 * np.cos(2.0 * t) - 0.05, 0.2 * np.sin(0.7 * t)], axis=1)
 
 
-def self_test_gap(fast, reference, forcing, steps: int = 100, forced: int = 120) -> float:
-    """The largest difference of commands and felt cues between two MCAs (the compiled and the NumPy
-    step of one) with the default supervisor, over ``self_test_cues`` and then ``forced`` steps of
-    ``forcing(mca)`` (one that makes the supervisor act); a guard against a compiler that miscompiles the
-    generated C. Leaves both without a supervisor, reset."""
+def self_test_gap(fast, reference, forcing, sync, steps: int = 100, forced: int = 120) -> float:
+    """The largest difference of commands and felt cues between one step of two MCAs (the compiled and the
+    NumPy step of one) from the same state, ``sync(fast, reference)`` copying the reference's state before each
+    step, along the reference's run with the default supervisor over ``self_test_cues`` and then ``forced``
+    steps of ``forcing(mca)`` (one that makes the supervisor act). One step from one state, so the rounding
+    of a chaotic policy cannot grow into a difference; a compiler that miscompiles the generated C shows.
+    Leaves both without a supervisor, reset."""
     from jaxmca.deploy.supervisor import Supervisor
 
     gap = 0.0
@@ -75,6 +80,8 @@ def self_test_gap(fast, reference, forcing, steps: int = 100, forced: int = 120)
         mca.supervisor = Supervisor(mca.robot, mca.config)
         mca.reset()
     for k, ref in enumerate(self_test_cues(steps + forced, fast.config.dt_s)):
+        sync(fast, reference)
+        fast.supervisor.active = reference.supervisor.active
         a, b = ((mca.step(ref[:3], ref[3:]) if k < steps else forcing(mca)) for mca in (fast, reference))
         gap = max(gap, float(np.max(np.abs(np.concatenate([a.q_rad - b.q_rad, a.specific_force_m_s2 - b.specific_force_m_s2,
                                                              a.omega_rad_s - b.omega_rad_s])))))
@@ -104,7 +111,7 @@ class NumpyMCA:
         self._delay = 0
         self.reset()
         if self._compiled is not None:
-            gap = self_test_gap(self, NumpyMCA(policy, backend="numpy"), lambda mca: mca.step_with_action(np.ones(6), *AT_REST))
+            gap = self_test_gap(self, NumpyMCA(policy, backend="numpy"), lambda mca: mca.step_with_action(np.ones(6), *AT_REST), _copy_carry)
             if not gap <= SELF_TEST_TOL:
                 fall_back(f"the compiled step differs from the NumPy step by {gap:.1e} in its self-test (a compiler problem?)", can_require=True)
                 self._compiled = None
@@ -278,6 +285,10 @@ class NumpyMCA:
         (T, 6) and the felt cues (T, 6)."""
         report = run_loop(self, f_ref, omega_ref)
         return report.q_rad, report.felt
+
+
+def _copy_carry(fast, reference) -> None:
+    fast.carry = reference.carry
 
 
 class CompiledStepWarning(RuntimeWarning):
