@@ -110,7 +110,7 @@ class PPOConfig:
     warm_start_expert_replan: bool = False
     """With the NMPC as the teacher: it re-plans at every step it labels, so a label answers the state it labels
     (off: once per 48 ms stage, as the NMPC runs, its label on 3 steps of 4 the stage's input planned from the
-    stage's first state; BENCHMARKS.md)."""
+    stage's first state). Measured once: smoother labels, the same failing clone (BENCHMARKS.md)."""
     warm_start_dagger_rounds: int = 0
     """DAgger rounds after the first clone (``warm_start.warm_start_params``): the clone drives, the
     teacher labels the states it reaches, the clone goes on fitting on everything so far (0: none)."""
