@@ -39,7 +39,7 @@ def test_the_shipped_teacher_loads_within_its_bounds_and_a_bad_file_is_named(tmp
 def test_each_warm_start_name_has_its_teacher_and_a_fresh_run_takes_the_one_its_config_names(tmp_path):
     from jaxmca import run_folder
 
-    assert set(warm_start.TEACHER_FILES) == set(ppo.WARM_START_TEACHERS)
+    assert set(warm_start.TEACHER_FILES) | {"nmpc"} == set(ppo.WARM_START_TEACHERS)  # "nmpc": the NMPC expert (imitation.nmpc_expert), no file
     for name, path in warm_start.TEACHER_FILES.items():
         run_dir = tmp_path / name
         run_dir.mkdir()
