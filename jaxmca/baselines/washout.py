@@ -250,7 +250,7 @@ class WashoutMCA:
 
     def __init__(self, params: WashoutParams, robot, config: platform.PlatformConfig, backend: str = "compiled"):
         from jaxmca.deploy import compiled
-        from jaxmca.deploy.mca import BACKENDS, SELF_TEST_TOL, fall_back, self_test_gap
+        from jaxmca.deploy.mca import BACKENDS, fall_back, passes_self_test
         from jaxmca.deploy.supervisor import Supervisor
 
         if backend not in BACKENDS:
@@ -270,14 +270,10 @@ class WashoutMCA:
             except compiled.CompiledStepError as e:
                 fall_back(f"washout: {e}", can_require=not isinstance(e, compiled.CompiledStepMismatch))
         self.reset()
-        if self._compiled is not None:
-            wild = np.array([30.0, -30.0, 40.0, 2.0, -2.0, 2.0])  # references that make the supervisor act
-            gap = self_test_gap(self, WashoutMCA(params, robot, config, backend="numpy"), lambda mca: mca.step(wild[:3], wild[3:]), _copy_state)
-            if not gap <= SELF_TEST_TOL:
-                fall_back(f"washout: the compiled step differs from the NumPy step by {gap:.1e} in its self-test (a compiler problem?)",
-                          can_require=True)
-                self._compiled = None
-            self.reset()
+        wild = np.array([30.0, -30.0, 40.0, 2.0, -2.0, 2.0])  # references that make the supervisor act
+        if self._compiled is not None and not passes_self_test(self, WashoutMCA(params, robot, config, backend="numpy"),
+                                                               lambda mca: mca.step(wild[:3], wild[3:]), _copy_state, "washout: the compiled step"):
+            self._compiled = None
 
     @property
     def backend(self) -> str:

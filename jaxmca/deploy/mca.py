@@ -110,12 +110,9 @@ class NumpyMCA:
         self._supervisor = None
         self._delay = 0
         self.reset()
-        if self._compiled is not None:
-            gap = self_test_gap(self, NumpyMCA(policy, backend="numpy"), lambda mca: mca.step_with_action(np.ones(6), *AT_REST), _copy_carry)
-            if not gap <= SELF_TEST_TOL:
-                fall_back(f"the compiled step differs from the NumPy step by {gap:.1e} in its self-test (a compiler problem?)", can_require=True)
-                self._compiled = None
-            self.reset()
+        if self._compiled is not None and not passes_self_test(self, NumpyMCA(policy, backend="numpy"),
+                                                               lambda mca: mca.step_with_action(np.ones(6), *AT_REST), _copy_carry, "the compiled step"):
+            self._compiled = None
 
     @property
     def backend(self) -> str:
@@ -285,6 +282,16 @@ class NumpyMCA:
         (T, 6) and the felt cues (T, 6)."""
         report = run_loop(self, f_ref, omega_ref)
         return report.q_rad, report.felt
+
+
+def passes_self_test(fast, reference, forcing, sync, what: str) -> bool:
+    """Whether the compiled MCA ``fast`` passes ``self_test_gap`` against ``reference``; if not, says so
+    (``fall_back``: a warning, an error where required). Both are left reset."""
+    gap = self_test_gap(fast, reference, forcing, sync)
+    if gap <= SELF_TEST_TOL:
+        return True
+    fall_back(f"{what} differs from the NumPy step by {gap:.1e} in its self-test (a compiler problem?)", can_require=True)
+    return False
 
 
 def _copy_carry(fast, reference) -> None:
