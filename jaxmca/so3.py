@@ -53,8 +53,10 @@ def log_map(rot, xp):
     """The rotation vector (..., 3) of a rotation matrix, accurate for angles well below pi."""
     sin_axis_cos = matmul(rot.reshape(rot.shape[:-2] + (9,)), _FLAT_TO_SIN_AXIS_COS, xp) + _SIN_AXIS_COS_OFFSET
     sin_axis = sin_axis_cos[..., :3]
-    sin_theta = xp.sqrt(sum_squares(sin_axis, xp))
-    return (xp.arctan2(sin_theta, sin_axis_cos[..., 3:]) / xp.maximum(sin_theta, _TINY)) * sin_axis
+    # Floored inside the root: at the identity sqrt's derivative would be infinite (a NaN gradient, for
+    # the analytic policy gradient); below the floor the factor is 1, as theta / sin(theta) tends to.
+    sin_theta = xp.sqrt(xp.maximum(sum_squares(sin_axis, xp), _TINY * _TINY))
+    return (xp.arctan2(sin_theta, sin_axis_cos[..., 3:]) / sin_theta) * sin_axis
 
 
 def euler_zyx(rot, xp):
