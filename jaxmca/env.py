@@ -22,6 +22,7 @@ from __future__ import annotations
 
 import copy
 import dataclasses
+from typing import NamedTuple
 
 import jax
 import jax.numpy as jnp
@@ -51,6 +52,25 @@ class EnvState:
     window_len: jax.Array  # int32 steps of this window
     rng: jax.Array
     vestibular: jax.Array  # (6, 2) the vestibular filters of felt minus reference cues (``RewardWeights.perceived``)
+
+
+class Transition(NamedTuple):
+    """One env step (``MotionCueingEnv.transition``)."""
+
+    next: EnvState
+    """The env state after the step, or the next window's first state if the episode ended."""
+    platform: PlatformState
+    """The platform after the step (also where the episode ended)."""
+    felt: object
+    """The step's ``platform.StepOutput``."""
+    terms: dict
+    """The reward terms (``cueing.reward_terms``), by name."""
+    margin: jax.Array
+    """The cockpit envelope's relative margin after the step (``envelope.margin``; +inf without an envelope)."""
+    exited: jax.Array
+    """The step took the cockpit out of its envelope."""
+    truncated: jax.Array
+    """The window ended (not by an exit)."""
 
 
 class MotionCueingEnv(Env):
@@ -152,12 +172,17 @@ class MotionCueingEnv(Env):
         error = _cues(felt) - self.references[drive, start].astype(felt.omega_rad_s.dtype)
         return EnvState(platform, felt, drive, start, jnp.zeros((), jnp.int32), window_len, rng, vestibular.filter_start(error, xp=jnp))
 
+    def envelope_margin(self, platform, felt):
+        """The cockpit envelope's relative margin after a step (``envelope.margin``: 1 at neutral at rest, 0 on
+        the edge, negative outside; +inf without an envelope)."""
+        if self.cockpit is None:
+            return jnp.full(platform.q_rad.shape[:-1], jnp.inf, platform.q_rad.dtype)
+        return envelope_model.margin(self.cockpit, self.head_origin_m, self.head_rot0, platform.head_pos_m, platform.head_rot,
+                                     felt.specific_force_m_s2, jnp)
+
     def left_envelope(self, platform, felt):
         """Whether the cockpit is outside its envelope after a step (False without an envelope)."""
-        if self.cockpit is None:
-            return jnp.zeros(platform.q_rad.shape[:-1], bool)
-        return envelope_model.margin(self.cockpit, self.head_origin_m, self.head_rot0, platform.head_pos_m, platform.head_rot,
-                                     felt.specific_force_m_s2, jnp) < 0.0
+        return self.envelope_margin(platform, felt) < 0.0
 
     def reset(self, rng: jax.Array) -> State:
         env_state = self._fresh(rng)
@@ -165,21 +190,30 @@ class MotionCueingEnv(Env):
         metrics = {f"reward/{name}": zero for name in REWARD_TERMS} | {"limited": zero, "envelope_exit": zero}
         return State(env_state, self._observe(env_state).astype(self.interface_dtype), zero, zero, metrics, {"truncation": zero})
 
-    def step(self, state: State, action: jax.Array) -> State:
-        es: EnvState = state.pipeline_state
+    def transition(self, es: EnvState, action: jax.Array, end_on_exit: bool = True) -> "Transition":
+        """One step of one env from ``es`` under ``action`` (6,), differentiable in both (the analytic policy
+        gradient goes through it, ``jaxmca.apg``). ``end_on_exit`` False: an envelope exit is paid
+        (``RewardWeights.envelope_exit``) but the episode goes on until its window ends."""
         ref = self.references[es.drive, es.t]
         if self.base_policy is not None:  # the base acts on the observation in the platform's precision, as deployed
             action = self.applied_action(self._observe(es), action)
         platform, felt = jb.step_jerk(self.robot, self.platform_config, es.platform, action)
-        exited = self.left_envelope(platform, felt)
+        margin = self.envelope_margin(platform, felt)
+        exited = margin < 0.0
         ref_before = self.references[es.drive, jnp.maximum(es.t - 1, 0)]
         perceived, vestibular_state = vestibular.perceived_step(es.vestibular, _cues(felt) - ref, xp=jnp)
         terms = cueing.reward_terms(self.reward_weights, self.head_origin_m, platform, felt, ref[:3], ref[3:], jnp, exited,
                                     previous=(es.felt, ref_before), perceived_error=perceived)
         stepped = EnvState(platform, felt, es.drive, es.t + 1, es.window_step + 1, es.window_len, es.rng, vestibular_state)
-        truncated = jnp.logical_and(stepped.window_step >= es.window_len, jnp.logical_not(exited))
-        done = jnp.logical_or(truncated, exited)
+        ends = exited if end_on_exit else jnp.zeros_like(exited)
+        truncated = jnp.logical_and(stepped.window_step >= es.window_len, jnp.logical_not(ends))
+        done = jnp.logical_or(truncated, ends)
         nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), self._fresh(es.rng), stepped)
+        return Transition(nxt, platform, felt, terms, margin, exited, truncated)
+
+    def step(self, state: State, action: jax.Array) -> State:
+        nxt, _, felt, terms, _, exited, truncated = self.transition(state.pipeline_state, action)
+        done = jnp.logical_or(truncated, exited)
         dtype = self.interface_dtype
         metrics = {f"reward/{k}": v.astype(dtype) for k, v in terms.items()}
         metrics |= {"limited": felt.joint_limited.any().astype(dtype), "envelope_exit": exited.astype(dtype)}
