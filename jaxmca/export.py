@@ -35,6 +35,42 @@ def policy_layers(policy_params, distribution: str):
     return [(np.asarray(layer["kernel"], np.float64), np.asarray(layer["bias"], np.float64)) for layer in layers]
 
 
+def start_params(policy: policy_file.Policy, config: ppo.PPOConfig, robot, platform_config, key):
+    """Brax PPO params (normaliser, policy, value) whose policy is ``policy``'s network (``PPOConfig.start_policy``):
+    its layers, its observation mean and std (a normaliser that its count keeps where it is), the log-std of
+    ``config.init_noise_std``; the value network fresh. ``ValueError`` naming the field that does not match
+    (the network built by ``config``, the robot or the platform)."""
+    import jax
+    import jax.numpy as jnp
+    from brax.training.types import UInt64
+
+    mirror = ppo.mirror_signs(robot) if config.mirror_symmetric else None
+    checks = {"activation": (policy.activation, config.activation), "output": (policy.output, "tanh" if config.distribution == "tanh_normal" else "mean"),
+              "layer sizes": ([k.shape[1] for k, _ in policy.layers[:-1]], list(config.policy_hidden)),
+              "mirror_symmetric": (policy.mirror is not None, mirror is not None), "robot": (policy.robot.to_dict(), robot.to_dict()),
+              "platform": (policy.platform.to_dict(), platform_config.to_dict())}
+    for name, (have, want) in checks.items():
+        if have != want:
+            raise ValueError(f"PPO config 'start_policy': the policy's {name} {have!r} does not match the run's {want!r}")
+    if mirror is not None and not all(np.array_equal(a, b) for a, b in zip(policy.mirror, mirror)):
+        raise ValueError("PPO config 'start_policy': the policy's mirror signs are not the run robot's")
+    _, fresh, value = ppo.fresh_params(config, robot, key)
+    kernels = [{"kernel": jnp.asarray(k, jnp.float32), "bias": jnp.asarray(b, jnp.float32)} for k, b in policy.layers]
+    if config.distribution == "normal":
+        layers = {"MLP_0": {f"hidden_{i}": layer for i, layer in enumerate(kernels[:-1])}, "Dense_0": kernels[-1],
+                  "std_logparam": fresh["params"]["std_logparam"]}
+    else:  # 'tanh_normal': the last layer gives (loc, scale); the file keeps the loc half, the scale starts at init_noise_std
+        last = fresh["params"][f"hidden_{len(kernels) - 1}"]
+        kernels[-1] = {"kernel": last["kernel"].at[:, :6].set(kernels[-1]["kernel"]), "bias": last["bias"].at[:6].set(kernels[-1]["bias"])}
+        layers = {f"hidden_{i}": layer for i, layer in enumerate(kernels)}
+    count = 2**40  # observations the statistics stand for: a later update (PPO's) barely moves them
+    variance = np.maximum(policy.obs_std**2 - config.obs_std_eps, 0.0)  # the normaliser's std is sqrt(variance + std_eps)
+    normalizer = ppo.fresh_params(config, robot, key)[0].replace(
+        mean=jnp.asarray(policy.obs_mean, jnp.float32), std=jnp.asarray(policy.obs_std, jnp.float32),
+        summed_variance=jnp.asarray(variance * count, jnp.float32), count=UInt64(hi=count >> 32, lo=count & 0xFFFFFFFF))
+    return normalizer, jax.tree_util.tree_map(jnp.asarray, {"params": layers}), value
+
+
 def network_policy(params, config: ppo.PPOConfig, robot, platform_config, **fields) -> policy_file.Policy:
     """The deployable policy of Brax PPO params (normaliser, policy, value) of a network built by ``config``
     for ``robot`` and ``platform_config``; ``fields``: the policy file's other fields (metadata, base, ...)."""

@@ -16,6 +16,7 @@ from jaxmca import mlp
 PRESETS: dict[str, dict] = {}
 WARM_START_TEACHERS = ("feedback_washout", "feedback_washout_felt", "nmpc")
 SELECTIONS = ("J", "perceived")
+ALGORITHMS = ("ppo", "apg")
 """What ``PPOConfig.selection`` may rank checkpoints by."""
 """What ``PPOConfig.warm_start`` may name: the feedback washout tuned on J (``baselines/feedback_washout_tuned.json``)
 or on the perception score (``baselines/feedback_washout_felt.json``), ``warm_start.TEACHER_FILES``; or the
@@ -136,21 +137,49 @@ class PPOConfig:
     policy file carries the teacher's gains. The warm start then clones the residual that reproduces the
     teacher (zero), and the imitation term pulls towards it; needs ``warm_start``."""
 
+    algo: str = "ppo"
+    """The training method: 'ppo' (Brax PPO) or 'apg' (analytic policy gradients through the platform model,
+    ``jaxmca.apg``: the same networks, checkpoints and selection; PPO's batch, unroll, clipping, value and
+    discount settings unused; ``num_envs``, ``learning_rate``, ``max_grad_norm`` and the ``apg_*`` fields used)."""
+    start_policy: str | None = None
+    """A policy file (``.npz``; 'shipped': the shipped policy) whose network training starts from, its
+    normaliser and policy (``export.start_params``; the value network fresh), instead of Brax's
+    initialisation or a warm start; its network, robot and platform must be the run's. None: none."""
+    apg_horizon_steps: int = 128
+    """With ``algo="apg"``: steps of each update's unroll (back-propagation through time; 1.5 s at the default)."""
+    apg_barrier: float = 1.0
+    """With ``algo="apg"``: weight per step of the envelope barrier ``relu(b - margin)^2 / b^2`` (0: none)."""
+    apg_barrier_margin: float = 0.25
+    """With ``algo="apg"``: ``b``, the relative envelope margin (1 at neutral, 0 on the edge) below which the barrier acts."""
+    apg_end_on_exit: bool = False
+    """With ``algo="apg"``: an envelope exit ends the episode (the next window starts at rest), as in PPO; False:
+    the episode goes on outside, paying the barrier (an exit that ends the episode carries no gradient)."""
+    apg_tracking: float = 0.0
+    """With ``algo="apg"``: weight per step of the mean squared difference between the action and what the
+    platform did (``platform.action_for_rates`` of the head's motion): a gradient where the clip to [-1, 1]
+    and the joint limiter give none (0: none)."""
+
     def __post_init__(self):
         self._check_numbers()
         per_update = self.batch_size * self.num_minibatches
-        if per_update % self.num_envs:
+        if self.algo == "ppo" and per_update % self.num_envs:
             raise ValueError(f"PPO config: num_envs ({self.num_envs}) must divide batch_size * num_minibatches ({per_update})")
         if self.distribution not in ("normal", "tanh_normal"):
             raise ValueError(f"PPO config 'distribution': {self.distribution!r} is neither 'normal' nor 'tanh_normal'")
         if self.min_window_steps is not None and (isinstance(self.min_window_steps, bool) or not isinstance(self.min_window_steps, int)
                                                   or not 1 <= self.min_window_steps <= self.window_steps):
             raise ValueError(f"PPO config 'min_window_steps': must be null or an int in 1..window_steps ({self.window_steps}), got {self.min_window_steps!r}")
+        if self.algo not in ALGORITHMS:
+            raise ValueError(f"PPO config 'algo': {self.algo!r} is neither of {', '.join(ALGORITHMS)}")
+        if self.algo == "apg" and self.residual:
+            raise ValueError("PPO config 'algo': 'apg' trains a pure policy; 'residual' must be false")
+        if self.start_policy is not None and (not isinstance(self.start_policy, str) or self.warm_start is not None):
+            raise ValueError(f"PPO config 'start_policy': must be null or a policy file, and needs 'warm_start' null, got {self.start_policy!r}")
         if self.selection not in SELECTIONS:
             raise ValueError(f"PPO config 'selection': {self.selection!r} is neither of {', '.join(SELECTIONS)}")
         if self.warm_start is not None and self.warm_start not in WARM_START_TEACHERS:
             raise ValueError(f"PPO config 'warm_start': {self.warm_start!r} is neither null nor one of {WARM_START_TEACHERS}")
-        for name in ("float64_platform", "residual", "warm_start_standardise_actions", "warm_start_mirrored", "mirror_symmetric"):
+        for name in ("float64_platform", "residual", "warm_start_standardise_actions", "warm_start_mirrored", "mirror_symmetric", "apg_end_on_exit"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"PPO config {name!r}: must be true or false, got {getattr(self, name)!r}")
         if self.float64_platform and self.adaptive_kl is not None:
@@ -208,7 +237,7 @@ class PPOConfig:
 
 
 _COUNT_FIELDS = ("num_timesteps", "num_envs", "unroll_length", "batch_size", "num_minibatches", "num_updates_per_batch", "num_evals", "window_steps",
-                 "warm_start_updates", "warm_start_batch")
+                 "warm_start_updates", "warm_start_batch", "apg_horizon_steps")
 _NONNEGATIVE_COUNTS = ("warm_start_env_steps", "warm_start_expert_steps", "bank_every", "warm_start_dagger_rounds", "warm_start_relabelled_copies")
 _NUMBER_RULES = {  # field: (the rule in words, the check)
     "learning_rate": ("> 0", lambda v: v > 0),
@@ -229,6 +258,9 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "warm_start_relabelled_jitter": (">= 0", lambda v: v >= 0),
     "warm_start_stress_scale": ("> 0", lambda v: v > 0),
     "imitation_coef": (">= 0", lambda v: v >= 0),
+    "apg_barrier": (">= 0", lambda v: v >= 0),
+    "apg_barrier_margin": ("in (0, 1]", lambda v: 0 < v <= 1),
+    "apg_tracking": (">= 0", lambda v: v >= 0),
 }
 
 # The paper (Stable-Baselines3 names in brackets): n_steps 2^17 transitions per update
@@ -315,9 +347,32 @@ beyond the default scales of 20 and 1. A label that clips moves the platform off
 36 s window that drifts out of the envelope: at 100 / 5 the NMPC's own label-driven rollouts (no noise) clipped
 13 % and 34 % of labels on two of ten training windows and left the envelope on both; at 400 / 20 none clips
 and every rollout reproduces the NMPC's own run (perception score within 0.01; BENCHMARKS.md)."""
-PRESET_REWARD_WEIGHTS: dict[str, dict] = {"nmpc_teacher_felt": dict(f=0.0, omega=0.0, perceived=0.01)}
+PRESET_REWARD_WEIGHTS: dict[str, dict] = {"nmpc_teacher_felt": dict(f=0.0, omega=0.0, perceived=0.01), "apg": dict(f=0.0, omega=0.0, r=1.0, perceived=0.01)}
 """``RewardWeights`` fields a preset sets (a ``--reward-weights`` file replaces them): 0.01 per squared threshold
 unit makes holding still cost about 1-5 per step on the training drives, as the paper's f term does."""
+# Analytic policy gradients (``jaxmca.apg``) from the shipped policy, paid on what the driver perceives
+# (``PRESET_REWARD_WEIGHTS``) and kept inside the envelope by the barrier; 32 envs x 3 s horizons, the
+# robust episodes (which APG runs on without ending them at an exit), selection on the perception score.
+# A learning rate of 3e-5 or more left the envelope within 20 updates; 1e-5 improves slowly (BENCHMARKS.md).
+PRESETS["apg"] = PRESETS["robust"] | dict(
+    algo="apg",
+    start_policy="shipped",
+    num_timesteps=2_000_000,
+    num_envs=32,
+    apg_horizon_steps=256,
+    apg_barrier=10.0,
+    apg_barrier_margin=0.5,
+    learning_rate=1e-5,
+    max_grad_norm=1.0,
+    adaptive_kl=None,
+    policy_hidden=(256, 256),
+    mirror_symmetric=True,
+    init_noise_std=0.005,
+    float64_platform=True,
+    selection="perceived",
+    num_evals=9,
+    bank_every=3,
+)
 # Seconds, for CI: a few updates of tiny nets.
 PRESETS["smoke"] = dict(
     num_timesteps=6144,
@@ -363,6 +418,20 @@ def network_factory(config: PPOConfig, robot=None):
         return functools.partial(ppo_networks.make_ppo_networks, **settings)
     obs_signs, action_signs = mirror_signs(robot)
     return functools.partial(symmetric_ppo_networks, observation_signs=tuple(obs_signs.tolist()), action_signs=tuple(action_signs.tolist()), **settings)
+
+
+def fresh_params(config: PPOConfig, robot, key):
+    """(normaliser, policy, value) as Brax PPO initialises them for the MCA's observation (42) and action (6)."""
+    import jax
+    import jax.numpy as jnp
+    from brax.training.acme import running_statistics, specs
+
+    from jaxmca import cueing
+
+    networks = network_factory(config, robot)(cueing.OBSERVATION_SIZE, 6, preprocess_observations_fn=running_statistics.normalize)
+    k_policy, k_value = jax.random.split(key)
+    normalizer = running_statistics.init_state(specs.Array((cueing.OBSERVATION_SIZE,), jnp.float32), std_eps=config.obs_std_eps)
+    return normalizer, networks.policy_network.init(k_policy), networks.value_network.init(k_value)
 
 
 def mirror_signs(robot, field: str = "mirror_symmetric"):

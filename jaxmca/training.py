@@ -64,6 +64,26 @@ def selection_key(scores: dict) -> tuple:
     return scores.get("envelope_exits", 0), scores.get("selection", scores.get("selection_J", scores["test_J"]))
 
 
+def start_from_policy(config: PPOConfig, run_config: run_folder.RunConfig, seed: int):
+    """The Brax params that ``config.start_policy`` names ('shipped': the shipped policy), for ``run_config``'s
+    network, robot and platform (``export.start_params``; ``ValueError`` naming what does not match)."""
+    import jax
+
+    from jaxmca import export
+    from jaxmca.deploy import policy_file
+    from jaxmca.policies import SHIPPED_POLICY
+
+    path = SHIPPED_POLICY if config.start_policy == "shipped" else config.start_policy
+    try:
+        policy = policy_file.read(path)
+    except (OSError, policy_file.PolicyFileError) as e:
+        raise ValueError(f"PPO config 'start_policy': {e}") from None
+    try:
+        return export.start_params(policy, config, run_config.robot, run_config.platform, jax.random.PRNGKey(seed))
+    except ValueError as e:
+        raise ValueError(f"{path}: {e}") from None
+
+
 def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, data_dir: str | None = None,
         resume: bool = False, progress: bool = True, on_evaluation=None, robot: Robot | None = None,
         platform_config: PlatformConfig | None = None, preprocessing: ReferencePreprocessing | None = None,
@@ -196,8 +216,17 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
         if config.residual:  # the policy is the residual on the teacher: its target is zero
             policy_env = env.with_base(teacher)
             imitation_target = lambda obs: jnp.zeros(obs.shape[:-1] + (env.action_size,), obs.dtype)  # noqa: E731
-    ppo.train(policy_env, config, remaining, seed, progress_fn, policy_params_fn, restore_checkpoint_path=restore, restore_params=restore_params,
-              teacher=imitation_target)
+    if config.start_policy is not None and restore is None:
+        restore_params = start_from_policy(config, run_config, seed)
+    if config.algo == "apg":
+        from jaxmca import apg
+
+        if restore is not None:  # APG resumes from the checkpoint's networks (its optimiser starts afresh)
+            restore_params = brax_checkpoint.load(restore)
+        apg.train(policy_env, config, remaining, seed, progress_fn, policy_params_fn, restore_params=restore_params)
+    else:
+        ppo.train(policy_env, config, remaining, seed, progress_fn, policy_params_fn, restore_checkpoint_path=restore, restore_params=restore_params,
+                  teacher=imitation_target)
     bar.close()
     total_steps = run_folder.checkpoint_steps(run_dir)[-1]
     export.export_run(run_dir, step=best["step"], out=os.path.join(run_dir, run_folder.POLICY))

@@ -1,0 +1,148 @@
+"""Analytic policy gradients through the platform model (``PPOConfig.algo = "apg"``; issue 29, lever 3).
+
+The platform model, the vestibular model and the reward are JAX, so the gradient of a cost over a horizon
+of steps with respect to the policy's weights can be taken through them (back-propagation through time),
+as Brax's ``apg`` agent and differentiable predictive control do. Each of ``num_envs`` envs runs on along
+its own windows of the training drives; an update unrolls ``apg_horizon_steps`` steps of every env from
+where the last update left it, under the deterministic policy (the action mean), and descends
+
+    cost = mean over envs and steps of  -reward  +  apg_barrier * relu(b - margin)^2 / b^2,   b = apg_barrier_margin
+
+``reward``: the env's reward terms (``RewardWeights``; with ``perceived`` the squared perceived error above
+threshold, what the perception score is made of); ``margin``: the cockpit envelope's relative margin after
+the step (``envelope.margin``, 1 at neutral, 0 on the edge): a smooth barrier that pushes back before the
+edge, where the env's exit (an episode end, no gradient) would come too late. Gradients stop at the start
+of each horizon and where an episode ends. The networks, the normaliser and the checkpoints are Brax
+PPO's (``ppo.network_factory``), so a run exports, evaluates, resumes and can go on with PPO as any other;
+the value network is carried unchanged.
+"""
+
+from __future__ import annotations
+
+import time
+
+import jax
+import jax.numpy as jnp
+import optax
+from brax.training.acme import running_statistics
+from brax.training.agents.ppo import networks as ppo_networks
+
+from jaxmca import platform, ppo
+
+
+def make_networks(env, config: ppo.PPOConfig):
+    """Brax PPO's networks for ``env`` as ``ppo.train`` builds them (observations normalised)."""
+    return ppo.network_factory(config, env.robot)(env.observation_size, env.action_size,
+                                                  preprocess_observations_fn=running_statistics.normalize)
+
+
+def initial_params(env, config: ppo.PPOConfig, key):
+    """(normaliser, policy, value) as Brax PPO initialises them (``ppo.fresh_params``; the normaliser the
+    identity, which APG keeps: the observation is scaled to order 1 already, ``cueing.fixed_scale``, and
+    statistics of the motionless start would blow up every platform entry), but the policy's output layer zero: the policy starts as the motionless MCA (Brax's near-zero means are biased:
+    integrated as jerks, a bias of 0.01 drives the cockpit out of its envelope within seconds), and the
+    gradient still reaches every layer through the output layer's."""
+    normalizer, policy, value = ppo.fresh_params(config, env.robot, key)
+    layers = policy["params"]
+    last = "Dense_0" if "Dense_0" in layers else max(layers, key=lambda k: int(k.split("_")[-1]))
+    policy = {**policy, "params": {**layers, last: jax.tree_util.tree_map(jnp.zeros_like, layers[last])}}
+    return normalizer, policy, value
+
+
+def env_cost(policy_params, normalizer, es, env, networks, config: ppo.PPOConfig):
+    """The mean cost per step (module note) of ``apg_horizon_steps`` steps of one env from ``es`` (an
+    ``env.EnvState``) under the deterministic policy; returns (cost, (the env state after the horizon, the
+    mean of each reward term, of the barrier and of the tracking term, and the envelope exits))."""
+    policy = ppo_networks.make_inference_fn(networks)((normalizer, policy_params), deterministic=True)
+
+    def body(es, _):
+        obs = env._observe(es)
+        action = policy(obs.astype(jnp.float32), jax.random.PRNGKey(0))[0].astype(obs.dtype)
+        step = env.transition(es, action, end_on_exit=config.apg_end_on_exit)
+        barrier = jnp.square(jnp.maximum(config.apg_barrier_margin - step.margin, 0.0) / config.apg_barrier_margin)
+        # What the platform did, as an action (``platform.action_for_rates``), against what was asked: zero
+        # unless the action left [-1, 1] or the limiter or the IK could not follow it.
+        done = platform.action_for_rates(env.platform_config, es.platform, step.platform.head_acc_m_s2, step.platform.head_omega_rad_s, jnp)
+        tracking = jnp.mean(jnp.square(done - action))
+        cost = -sum(step.terms.values()) + config.apg_barrier * barrier + config.apg_tracking * tracking
+        logged = {f"reward/{k}": v for k, v in step.terms.items()} | {"barrier": barrier, "tracking": tracking, "envelope_exits": step.exited}
+        return step.next, (cost, logged)
+
+    final, (costs, logged) = jax.lax.scan(body, es, None, length=config.apg_horizon_steps)
+    figures = {k: (jnp.sum(v) if k == "envelope_exits" else jnp.mean(v)) for k, v in logged.items()}
+    return jnp.mean(costs), (final, figures)
+
+
+def horizon_cost(policy_params, normalizer, env_states, env, networks, config: ppo.PPOConfig):
+    """``env_cost`` over a batch of env states: (the mean cost, (the env states after the horizon, the
+    figures: means over the envs, exits summed))."""
+    costs, (final, figures) = jax.vmap(lambda es: env_cost(policy_params, normalizer, es, env, networks, config))(env_states)
+    return jnp.mean(costs), (final, _pooled(figures))
+
+
+def clipped_gradient(policy_params, normalizer, env_states, env, networks, config: ppo.PPOConfig):
+    """The gradient of ``horizon_cost``, with each env's own gradient clipped to the norm ``max_grad_norm``
+    (and dropped if not finite) before the mean: one env that has left the envelope, where the limiter
+    can make its gradient a billion times the others', cannot turn the update its way. Returns (gradient,
+    (cost, the env states after the horizon, the figures, with the share of envs clipped))."""
+    limit = jnp.inf if config.max_grad_norm is None else config.max_grad_norm
+
+    def one(es):
+        (cost, (final, figures)), grads = jax.value_and_grad(env_cost, has_aux=True)(policy_params, normalizer, es, env, networks, config)
+        norm = optax.global_norm(grads)
+        finite = jnp.isfinite(norm)
+        scale = jnp.where(finite, jnp.minimum(1.0, limit / jnp.maximum(norm, 1e-30)), 0.0)
+        grads = jax.tree_util.tree_map(lambda g: jnp.where(finite, g * scale, 0.0), grads)
+        return grads, cost, final, figures | {"grad_norm": jnp.where(finite, norm, jnp.inf), "clipped": (scale < 1.0) * 1.0}
+
+    grads, costs, final, figures = jax.vmap(one)(env_states)
+    figures = _pooled(figures) | {"grad_norm": jnp.median(figures["grad_norm"])}
+    return jax.tree_util.tree_map(lambda g: jnp.mean(g, axis=0), grads), (jnp.mean(costs), final, figures)
+
+
+def _pooled(figures: dict) -> dict:
+    return {k: (jnp.sum(v) if k == "envelope_exits" else jnp.mean(v)) for k, v in figures.items()}
+
+
+def train(env, config: ppo.PPOConfig, num_timesteps: int, seed: int, progress_fn, policy_params_fn, restore_params=None):
+    """Analytic policy gradients on ``env`` (a ``MotionCueingEnv``) for ``num_timesteps`` env steps from
+    ``restore_params`` ((normaliser, policy, value); None: Brax PPO's initialisation). As ``ppo.train``,
+    ``policy_params_fn(step, make_policy, params)`` is called at step 0 and every ``num_timesteps /
+    num_evals`` steps (steps counted from this call's start), and ``progress_fn(step, metrics)`` with the
+    training figures. Returns (make_policy, params, metrics)."""
+    networks = make_networks(env, config)
+    make_policy = ppo_networks.make_inference_fn(networks)
+    key = jax.random.PRNGKey(seed)
+    key, k_init, k_env = jax.random.split(key, 3)
+    normalizer, policy_params, value_params = initial_params(env, config, k_init) if restore_params is None else restore_params
+    optimizer = optax.adam(config.learning_rate)
+    opt_state = optimizer.init(policy_params)
+    states = jax.vmap(env._fresh)(jax.random.split(k_env, config.num_envs))
+
+    @jax.jit
+    def update(policy_params, opt_state, normalizer, states):
+        grads, (cost, final, figures) = clipped_gradient(policy_params, normalizer, states, env, networks, config)
+        updates, opt_state = optimizer.update(grads, opt_state, policy_params)
+        policy_params = optax.apply_updates(policy_params, updates)
+        figures = figures | {"cost": cost}
+        return policy_params, opt_state, jax.lax.stop_gradient(final), figures
+
+    steps_per_update = config.num_envs * config.apg_horizon_steps
+    updates = max(1, -(-num_timesteps // steps_per_update))
+    evaluate_every = max(1, updates // max(config.num_evals - 1, 1))
+    params = (normalizer, policy_params, value_params)
+    policy_params_fn(0, make_policy, params)
+    clock, figures = time.perf_counter(), {}
+    for index in range(1, updates + 1):
+        policy_params, opt_state, states, figures = update(policy_params, opt_state, normalizer, states)
+        if index % evaluate_every == 0 or index == updates:
+            step = index * steps_per_update
+            jax.block_until_ready(policy_params)
+            now = time.perf_counter()
+            metrics = {f"training/{k}": float(v) for k, v in figures.items()} | {
+                "training/sps": evaluate_every * steps_per_update / max(now - clock, 1e-9)}
+            progress_fn(step, metrics)
+            params = (normalizer, policy_params, value_params)
+            policy_params_fn(step, make_policy, params)
+            clock = time.perf_counter()
+    return make_policy, (normalizer, policy_params, value_params), {k: float(v) for k, v in figures.items()}

@@ -1,0 +1,155 @@
+"""Analytic policy gradients (``jaxmca.apg``): gradients through the platform are finite and right, a policy
+file converts to the networks it came from, and an ``algo="apg"`` run trains, selects, exports and resumes."""
+
+import json
+import subprocess
+import sys
+
+import jax
+import jax.numpy as jnp
+import numpy as np
+import pytest
+from test_training import ROOT, train_cmd
+
+from jaxmca import apg, cueing, export, ppo, so3
+from jaxmca.cueing import RewardWeights
+from jaxmca.deploy import policy_file
+from jaxmca.env import MotionCueingEnv
+from jaxmca.policies import SHIPPED_POLICY
+from jaxmca.reference.datasets import simulate_split
+
+
+@pytest.fixture(scope="module")
+def env():
+    refs = np.stack([log.cues for log in simulate_split("validation")[:4]])
+    return MotionCueingEnv(refs, reward_weights=RewardWeights(f=1.0, omega=5.0, r=1.0, perceived=0.01), window_steps=300)
+
+
+def test_log_map_has_the_identity_as_its_derivative_at_rest():
+    """At R = I the rotation vector of exp(w) is w to first order; sqrt at 0 once made this gradient NaN."""
+    jac = jax.jacfwd(lambda w: so3.log_map(so3.exp_map(w, jnp), jnp))(jnp.zeros(3))
+    np.testing.assert_allclose(np.asarray(jac), np.eye(3), atol=1e-12)
+    grad = jax.grad(lambda w: jnp.sum(so3.log_map(so3.exp_map(w, jnp), jnp) ** 2))(jnp.zeros(3))
+    np.testing.assert_array_equal(np.asarray(grad), 0.0)
+
+
+def test_the_horizon_cost_gradient_matches_finite_differences(env):
+    """The back-propagated gradient of a 40-step cost against a central difference along a random direction
+    in the policy's weights, from a perturbed start (the limiter and the IK active, the platform moving)."""
+    config = ppo.PPOConfig(algo="apg", num_envs=3, apg_horizon_steps=40, policy_hidden=(16, 16), apg_barrier=1.0, apg_barrier_margin=1.0)
+    networks = apg.make_networks(env, config)
+    normalizer, policy, _ = ppo.fresh_params(config, env.robot, jax.random.PRNGKey(0))  # Brax's init: biased, moving
+    policy = jax.tree_util.tree_map(lambda x: x * 30.0 if x.ndim == 2 and x.shape[1] == 6 else x, policy)  # actions of order 0.1
+    states = jax.vmap(env._fresh)(jax.random.split(jax.random.PRNGKey(1), config.num_envs))
+
+    def cost(p):
+        return apg.horizon_cost(p, normalizer, states, env, networks, config)[0]
+
+    def along(p, direction):
+        grads = jax.grad(cost)(p)
+        return sum(float(jnp.vdot(g, d)) for g, d in zip(jax.tree_util.tree_leaves(grads), jax.tree_util.tree_leaves(direction)))
+
+    leaves, tree = jax.tree_util.tree_flatten(policy)
+    keys = jax.random.split(jax.random.PRNGKey(2), len(leaves))
+    direction = jax.tree_util.tree_unflatten(tree, [jax.random.normal(k, x.shape, jnp.float64) for k, x in zip(keys, leaves)])
+    policy64 = jax.tree_util.tree_map(lambda p: p.astype(jnp.float64), policy)
+    h = 1e-7  # small: the limiter, the clip and the perception threshold are kinks a larger step crosses (1e-3: 0.5 % off)
+    numeric = (float(cost(jax.tree_util.tree_map(lambda p, d: p + h * d, policy64, direction)))
+               - float(cost(jax.tree_util.tree_map(lambda p, d: p - h * d, policy64, direction)))) / (2 * h)
+    assert abs(numeric) > 1e-6
+    assert along(policy64, direction) == pytest.approx(numeric, rel=1e-3)
+    assert along(policy, direction) == pytest.approx(numeric, rel=1e-2)  # the float32 network, as trained
+
+
+def test_apg_starts_motionless(env):
+    """``initial_params``: the output layer is zero, so the platform holds its pose exactly, and the cost still
+    has a gradient to every layer."""
+    config = ppo.PPOConfig(algo="apg", num_envs=2, apg_horizon_steps=20, policy_hidden=(16, 16))
+    networks = apg.make_networks(env, config)
+    normalizer, policy, _ = apg.initial_params(env, config, jax.random.PRNGKey(0))
+    states = jax.vmap(env._fresh)(jax.random.split(jax.random.PRNGKey(1), 2))
+    obs = jax.vmap(env._observe)(states)
+    action = ppo_action(networks, normalizer, policy, obs)
+    np.testing.assert_array_equal(np.asarray(action), 0.0)
+    grad = jax.grad(lambda p: apg.horizon_cost(p, normalizer, states, env, networks, config)[0])(policy)
+    assert all(np.isfinite(np.asarray(g)).all() for g in jax.tree_util.tree_leaves(grad))
+    assert np.abs(np.asarray(grad["params"]["Dense_0"]["kernel"])).max() > 0.0
+
+
+def ppo_action(networks, normalizer, policy, obs):
+    from brax.training.agents.ppo import networks as ppo_networks
+
+    return ppo_networks.make_inference_fn(networks)((normalizer, policy), deterministic=True)(obs, jax.random.PRNGKey(0))[0]
+
+
+def test_a_policy_file_becomes_the_networks_it_came_from(rng):
+    """``export.start_params`` of the shipped policy: Brax's policy network answers any observation as the
+    deployed NumPy policy does; exporting those params gives back the same file's network."""
+    policy = policy_file.read(SHIPPED_POLICY)
+    config = ppo.PPOConfig.from_dict(policy.metadata["training"]["ppo"])
+    params = export.start_params(policy, config, policy.robot, policy.platform, jax.random.PRNGKey(0))
+    networks = ppo.network_factory(config, policy.robot)(cueing.OBSERVATION_SIZE, 6, preprocess_observations_fn=_normalize())
+    obs = rng.normal(0.0, 1.0, (200, cueing.OBSERVATION_SIZE)) * policy.obs_std + policy.obs_mean
+    brax_action = np.asarray(ppo_action(networks, params[0], params[1], jnp.asarray(obs, jnp.float32)))
+    np.testing.assert_allclose(brax_action, policy.action(obs), atol=2e-5)  # float32 network against float64
+    again = export.network_policy(params, config, policy.robot, policy.platform)
+    for (k0, b0), (k1, b1) in zip(policy.layers, again.layers):
+        np.testing.assert_allclose(k1, k0, rtol=1e-6, atol=1e-7)
+        np.testing.assert_allclose(b1, b0, rtol=1e-6, atol=1e-7)
+    np.testing.assert_allclose(again.obs_mean, policy.obs_mean, rtol=1e-6)
+    np.testing.assert_allclose(again.obs_std, policy.obs_std, rtol=1e-6)
+    with pytest.raises(ValueError, match="layer sizes"):
+        export.start_params(policy, config.replace(policy_hidden=(64, 64)), policy.robot, policy.platform, jax.random.PRNGKey(0))
+    with pytest.raises(ValueError, match="platform"):
+        export.start_params(policy, config, policy.robot, policy.platform.replace(jerk_scale_m_s3=400.0), jax.random.PRNGKey(0))
+
+
+def _normalize():
+    from brax.training.acme import running_statistics
+
+    return running_statistics.normalize
+
+
+def test_bad_apg_settings_fail_by_name():
+    with pytest.raises(ValueError, match="'algo'"):
+        ppo.preset("smoke", algo="sgd")
+    with pytest.raises(ValueError, match="'apg_barrier_margin'"):
+        ppo.preset("smoke", algo="apg", apg_barrier_margin=0.0)
+    with pytest.raises(ValueError, match="'start_policy'"):
+        ppo.preset("smoke", start_policy="shipped", warm_start="feedback_washout")
+    assert ppo.preset("apg").algo == "apg" and ppo.PRESET_REWARD_WEIGHTS["apg"]["perceived"] > 0
+
+
+def test_an_apg_run_trains_selects_exports_and_resumes(tmp_path):
+    """``--set algo=apg`` on the smoke preset: checkpoints and their scores at every evaluation, the policy
+    exported, a killed run resumed to the same evaluations; from a start policy that does not fit the run,
+    a clear error before any training."""
+    out = tmp_path / "apg"
+    apg_cmd = train_cmd(out, "--set", 'algo="apg"', "--set", "apg_horizon_steps=16", "--set", "bank_every=45")
+    subprocess.run(apg_cmd, check=True, cwd=ROOT, timeout=900, capture_output=True)
+    records = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert len(records) >= 3 and records[0]["step"] == 0 and all(np.isfinite(r["test_J"]) for r in records)
+    training = [json.loads(line) for line in (out / "training_metrics.jsonl").read_text().splitlines()]
+    assert training and all(np.isfinite(r["training/cost"]) and "training/reward/perceived" in r for r in training)
+    assert (out / "policy.npz").exists()
+    steps = sorted(r["step"] for r in records)
+    # A run killed after its second evaluation: the later checkpoints and records gone; resumed, it trains on
+    # from the last checkpoint to the full step count (its evaluations spread over the steps left, as PPO's).
+    import shutil
+
+    from jaxmca import run_folder, training
+
+    kept = [r for r in records if r["step"] <= steps[1]]
+    for step in steps[2:]:
+        shutil.rmtree(run_folder.checkpoint_path(str(out), step))
+    (out / "metrics.jsonl").write_text("".join(json.dumps(r) + "\n" for r in kept))
+    run_folder.write_best(str(out), min(kept, key=training.selection_key))
+    resumed = subprocess.run([sys.executable, "-m", "jaxmca.train", "--out", str(out), "--resume", "--no-progress"], cwd=ROOT, timeout=900,
+                             capture_output=True, text=True)
+    assert resumed.returncode == 0, resumed.stderr[-2000:]
+    again = [json.loads(line) for line in (out / "metrics.jsonl").read_text().splitlines()]
+    assert again[:2] == kept and again[-1]["step"] == steps[-1] and all(np.isfinite(r["test_J"]) for r in again)
+    assert [r["step"] for r in again] == sorted({r["step"] for r in again}) and len(again) > 2
+    bad = subprocess.run(train_cmd(tmp_path / "bad", "--set", 'algo="apg"', "--set", 'start_policy="shipped"'), cwd=ROOT, timeout=600,
+                         capture_output=True, text=True)
+    assert bad.returncode != 0 and "start_policy" in bad.stderr and "layer sizes" in bad.stderr
