@@ -347,7 +347,8 @@ beyond the default scales of 20 and 1. A label that clips moves the platform off
 36 s window that drifts out of the envelope: at 100 / 5 the NMPC's own label-driven rollouts (no noise) clipped
 13 % and 34 % of labels on two of ten training windows and left the envelope on both; at 400 / 20 none clips
 and every rollout reproduces the NMPC's own run (perception score within 0.01; BENCHMARKS.md)."""
-PRESET_REWARD_WEIGHTS: dict[str, dict] = {"nmpc_teacher_felt": dict(f=0.0, omega=0.0, perceived=0.01), "apg": dict(f=0.0, omega=0.0, r=1.0, perceived=0.01)}
+PRESET_REWARD_WEIGHTS: dict[str, dict] = {"nmpc_teacher_felt": dict(f=0.0, omega=0.0, perceived=0.01), "apg": dict(f=0.0, omega=0.0, r=1.0, perceived=0.01),
+                                          "felt_from_shipped": dict(f=0.0, omega=0.0, r=1.0, perceived=0.01)}
 """``RewardWeights`` fields a preset sets (a ``--reward-weights`` file replaces them): 0.01 per squared threshold
 unit makes holding still cost about 1-5 per step on the training drives, as the paper's f term does."""
 # Analytic policy gradients (``jaxmca.apg``) from the shipped policy, paid on what the driver perceives
@@ -372,6 +373,17 @@ PRESETS["apg"] = PRESETS["robust"] | dict(
     selection="perceived",
     num_evals=9,
     bank_every=3,
+)
+# PPO from the shipped policy (no warm start: its network is the start, the value network fresh), paid on
+# what the driver perceives (``PRESET_REWARD_WEIGHTS``), selection on the perception score: issue 29's lever 1.
+PRESETS["felt_from_shipped"] = PRESETS["warm_start"] | dict(
+    warm_start=None,
+    start_policy="shipped",
+    warm_start_dagger_rounds=0,
+    imitation_coef=0.0,
+    selection="perceived",
+    num_timesteps=2_000_000,
+    num_evals=9,
 )
 # Seconds, for CI: a few updates of tiny nets.
 PRESETS["smoke"] = dict(

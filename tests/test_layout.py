@@ -6,7 +6,7 @@ import pathlib
 PACKAGE = pathlib.Path(__file__).resolve().parent.parent / "jaxmca"
 
 PLATFORM_MODEL = {"jaxmca.constants", "jaxmca.files", "jaxmca.records", "jaxmca.filters", "jaxmca.envelope", "jaxmca.arrays", "jaxmca.so3", "jaxmca.robot", "jaxmca.kinematics", "jaxmca.platform", "jaxmca.jax_backend"}
-LEARNING = {"jaxmca.env", "jaxmca.ppo", "jaxmca.training", "jaxmca.train", "jaxmca.sweep", "jaxmca.export", "jaxmca.run_folder", "jaxmca.gym_env", "jaxmca.warm_start"}
+LEARNING = {"jaxmca.env", "jaxmca.ppo", "jaxmca.training", "jaxmca.train", "jaxmca.sweep", "jaxmca.export", "jaxmca.run_folder", "jaxmca.gym_env", "jaxmca.warm_start", "jaxmca.apg"}
 
 
 def module_names() -> dict[str, pathlib.Path]:
