@@ -2,11 +2,17 @@
 (``imitation.nmpc_expert.rollout``, the NMPC's own label drives ``step_jerk``) against the NMPC's own run.
 
     python benchmarks/nmpc_label_rollouts.py --jerk-scale 400 --ang-acc-scale 20 --windows 0,3,18,21
+    python benchmarks/nmpc_label_rollouts.py --student runs/nmpc_replan/clone.npz --replan-every-step --windows 0 --steps 1500
 
 One window of ``--steps`` from each generated training drive (seed 0, as ``warm_start_params`` draws them);
 per window: envelope exits and the first, the fraction of labels outside [-1, 1] (clipped), failed NMPC
 solves, the perception score of the rollout and of the NMPC's own ``run_loop`` on the same cues. Prints
 one JSON line per window and a Markdown table.
+
+``--student POLICY`` (an exported clone): per window, the student's action against the NMPC's label on two
+runs, the NMPC's labels driving (the states the clone was fitted on) and the student driving (DAgger's
+states): the labels' variance, the student's mean squared error, the first exit and the mean absolute error
+per action entry over the first 100 steps; the platform scales are the student's.
 """
 
 from __future__ import annotations
@@ -37,9 +43,12 @@ def main(argv=None):
     parser.add_argument("--steps", type=int, default=3000)
     parser.add_argument("--noise", type=float, default=0.0, help="DART noise on the action")
     parser.add_argument("--replan-every-step", action="store_true", help="the NMPC re-plans at every step it labels")
+    parser.add_argument("--student", help="a policy file (an exported clone): compare its actions with the labels (module note)")
     args = parser.parse_args(argv)
     robot = kr500()
     config = platform.PlatformConfig(jerk_scale_m_s3=args.jerk_scale, ang_acc_scale_rad_s2=args.ang_acc_scale)
+    if args.student:
+        return compare_student(args, robot)
     settings = tune_nmpc.load_tuned()
     train, _ = datasets.split_arrays(None, 0)
     cues = windows(np.asarray(train, np.float64), args.steps, 0)
@@ -58,6 +67,33 @@ def main(argv=None):
     print("| window | exits | labels clipped | failed solves | perception (labels drive) | perception (NMPC's own) |\n|---|---|---|---|---|---|")
     for r in rows:
         print(f"| {r['window']} | {r['exits']} | {100 * r['clipped']:.1f} % | {r['failed_solves']} | {r['perception']:.3f} | {r['own_perception']:.3f} |")
+
+
+def compare_student(args, robot):
+    """``--student``: the student's actions against the NMPC's labels, the NMPC driving and the student driving."""
+    from jaxmca.deploy import policy_file
+
+    student = policy_file.read(args.student)
+    settings = tune_nmpc.load_tuned()
+    train, _ = datasets.split_arrays(None, 0)
+    cues = windows(np.asarray(train, np.float64), args.steps, 0)
+    print(f"date {datetime.date.today()}, {pyplatform.machine()}, {os.cpu_count()} cores; student {args.student}; {student.platform}")
+    rows = []
+    for i in map(int, args.windows.split(",")):
+        for driver in ("NMPC", "student"):
+            job = ExpertJob(cues[i], robot, student.platform, settings, RewardWeights(), CockpitEnvelope(), student if driver == "student" else None,
+                            args.noise, i, args.replan_every_step)
+            r = rollout(job)
+            error = student.action(r["observations"]) - r["actions"]
+            row = {"window": i, "driver": driver, "label_variance": float(np.mean(np.var(r["actions"], axis=0))), "mse": float(np.mean(error**2)),
+                   "first_exit": int(np.argmax(r["outside"])) if r["outside"].any() else None, "clipped": float(np.mean(r["label_excess"] > 0)),
+                   "first_100_abs_error": np.round(np.abs(error[:100]).mean(axis=0), 4).tolist(),
+                   "first_100_abs_label": np.round(np.abs(r["actions"][:100]).mean(axis=0), 4).tolist()}
+            print(json.dumps(row), flush=True)
+            rows.append(row)
+    print("| window | driver | labels' variance | student's MSE | first exit | labels clipped |\n|---|---|---|---|---|---|")
+    for r in rows:
+        print(f"| {r['window']} | {r['driver']} | {r['label_variance']:.2e} | {r['mse']:.2e} | {r['first_exit']} | {100 * r['clipped']:.1f} % |")
 
 
 if __name__ == "__main__":
