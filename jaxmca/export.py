@@ -65,9 +65,10 @@ def start_params(policy: policy_file.Policy, config: ppo.PPOConfig, robot, platf
         layers = {f"hidden_{i}": layer for i, layer in enumerate(kernels)}
     count = 2**40  # observations the statistics stand for: a later update (PPO's) barely moves them
     variance = np.maximum(policy.obs_std**2 - config.obs_std_eps, 0.0)  # the normaliser's std is sqrt(variance + std_eps)
+    real = jnp.asarray(0.0).dtype  # as Brax's update makes them: float64 under jax_enable_x64 (float64_platform)
     normalizer = ppo.fresh_params(config, robot, key)[0].replace(
-        mean=jnp.asarray(policy.obs_mean, jnp.float32), std=jnp.asarray(policy.obs_std, jnp.float32),
-        summed_variance=jnp.asarray(variance * count, jnp.float32), count=UInt64(hi=count >> 32, lo=count & 0xFFFFFFFF))
+        mean=jnp.asarray(policy.obs_mean, real), std=jnp.asarray(policy.obs_std, real),
+        summed_variance=jnp.asarray(variance * count, real), count=UInt64(hi=count >> 32, lo=count & 0xFFFFFFFF))
     return normalizer, jax.tree_util.tree_map(jnp.asarray, {"params": layers}), value
 
 
