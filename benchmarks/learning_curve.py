@@ -1,6 +1,7 @@
 """What PPO did to its start: every checkpoint of a run scored on held-out drives, as a curve.
 
     python benchmarks/learning_curve.py runs/nmpc_teacher [--no-bank]
+    python benchmarks/learning_curve.py runs/apg2 --replot     # the PNG again from learning_curve.json
 
 Each checkpoint of the run (step 0 is the warm start's clone where there is one) is exported and run by the
 NumPy MCA, supervisor off, on the 15 validation drives and the 45 robustness-bank drives (``--no-bank``:
@@ -48,7 +49,7 @@ def checkpoint_scores(run_dir: str, bank: bool = True) -> list[dict]:
     return rows
 
 
-def plot(rows: list[dict], selected_step, path: str) -> None:
+def plot(rows: list[dict], selected_step, path: str, algorithm: str = "ppo") -> None:
     import matplotlib
 
     matplotlib.use("Agg")
@@ -60,7 +61,7 @@ def plot(rows: list[dict], selected_step, path: str) -> None:
         ax.plot(steps, [r[name]["perception"] for r in rows], marker="o", label=f"{name} ({len(rows)} checkpoints)")
     if selected_step is not None:
         ax.axvline(selected_step, color="grey", linestyle=":", label=f"selected (step {selected_step})")
-    ax.set_xlabel("PPO environment steps (0: the warm start's clone)")
+    ax.set_xlabel(f"{algorithm.upper()} environment steps (0: the start, a warm start's clone or a start policy)")
     ax.set_ylabel("mean perception score (zero motion 1)")
     ax.legend()
     ax.grid(alpha=0.3)
@@ -73,15 +74,22 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("run")
     parser.add_argument("--no-bank", action="store_true", help="validation drives only")
+    parser.add_argument("--replot", action="store_true", help="only draw RUN/learning_curve.png again from RUN/learning_curve.json")
     args = parser.parse_args(argv)
     if not run_folder.checkpoint_steps(args.run):
         print(f"error: {args.run}: no checkpoints", file=sys.stderr)
         return 2
-    rows = checkpoint_scores(args.run, bank=not args.no_bank)
-    best = run_folder.read_best(args.run)
-    selected = None if best is None else best.get("step")
-    write_json(os.path.join(args.run, "learning_curve.json"), {"checkpoints": rows, "selected_step": selected})
-    plot(rows, selected, os.path.join(args.run, "learning_curve.png"))
+    algorithm = run_folder.read_config(args.run).ppo.algo
+    if args.replot:
+        with open(os.path.join(args.run, "learning_curve.json")) as f:
+            saved = json.load(f)
+        rows, selected = saved["checkpoints"], saved["selected_step"]
+    else:
+        rows = checkpoint_scores(args.run, bank=not args.no_bank)
+        best = run_folder.read_best(args.run)
+        selected = None if best is None else best.get("step")
+        write_json(os.path.join(args.run, "learning_curve.json"), {"checkpoints": rows, "selected_step": selected})
+    plot(rows, selected, os.path.join(args.run, "learning_curve.png"), algorithm)
     names = [k for k in rows[0] if k != "step"]
     print("| step | " + " | ".join(f"{n} perception | {n} J | {n} exits" for n in names) + " |")
     print("|---|" + "---|---|---|" * len(names))
