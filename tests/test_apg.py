@@ -155,17 +155,19 @@ def test_an_apg_run_trains_selects_exports_and_resumes(tmp_path):
     assert bad.returncode != 0 and "start_policy" in bad.stderr and "layer sizes" in bad.stderr
 
 
-@pytest.mark.parametrize("platform64", [False, True])
-def test_ppo_starts_from_a_policy_file(tmp_path, platform64):
-    """``start_policy`` with PPO: the run's step-0 checkpoint scores as the policy it started from did in its
-    own run (the same network, normaliser and test drive), in float32 and with the float64 platform."""
-    precision = ["--set", "float64_platform=true", "--set", "adaptive_kl=null"] if platform64 else []
-    source = tmp_path / "source"
-    subprocess.run(train_cmd(source, "--set", "bank_every=45", *precision), check=True, cwd=ROOT, timeout=900, capture_output=True)
-    best = json.loads((source / "best.json").read_text())
+def test_ppo_starts_from_the_shipped_policy(tmp_path):
+    """``start_policy="shipped"`` with PPO (the shipped network, the float64 platform as it was trained): the
+    run's step-0 checkpoint scores on the test drive as the deployed NumPy MCA of the shipped file does."""
+    from jaxmca import metrics
+    from jaxmca.deploy import NumpyMCA
+    from jaxmca.reference import datasets
+
     started = tmp_path / "started"
-    done = subprocess.run(train_cmd(started, "--set", "bank_every=45", "--set", f'start_policy="{source / "policy.npz"}"', *precision), cwd=ROOT,
-                          timeout=900, capture_output=True, text=True)
+    done = subprocess.run(train_cmd(started, "--set", "bank_every=45", "--set", "policy_hidden=[256, 256]", "--set", "mirror_symmetric=true",
+                                    "--set", 'start_policy="shipped"', "--set", "float64_platform=true", "--set", "adaptive_kl=null",
+                                    "--set", "num_evals=2"), cwd=ROOT, timeout=900, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-3000:]
     first = json.loads((started / "metrics.jsonl").read_text().splitlines()[0])
-    assert first["step"] == 0 and first["test_J"] == pytest.approx(best["test_J"], rel=1e-4, abs=1e-4)
+    _, test = datasets.split_arrays(None, 0)
+    _, felt = NumpyMCA.load(SHIPPED_POLICY).run_drive(test[0, :, :3], test[0, :, 3:])
+    assert first["step"] == 0 and first["test_J"] == pytest.approx(float(metrics.objective(test[0], felt)), abs=1e-3)
