@@ -25,7 +25,8 @@ perception-tuned envelope NMPC in ``hold`` mode (``baselines/nmpc_felt.json``, `
 
 @dataclasses.dataclass(frozen=True)
 class PPOConfig:
-    """Brax PPO hyperparameters plus the network and the environment window."""
+    """Brax PPO hyperparameters plus the network and the environment window; with ``algo="apg"`` the analytic
+    policy gradient's (``jaxmca.apg``), on the same networks."""
 
     num_timesteps: int = 20_000_000
     num_envs: int = 256
