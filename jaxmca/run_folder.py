@@ -8,6 +8,8 @@
     best.json                the best evaluation by ``training.selection_key`` (exits, then test and bank J)
     summary.json             the best evaluation's record, total steps, wall time
     policy.npz               the best checkpoint exported for ``jaxmca.deploy``
+    warm_start.json          the warm start's figures (a run with a warm start)
+    demonstrations.npz       the NMPC expert's labelled windows (``warm_start="nmpc"``)
 """
 
 from __future__ import annotations
@@ -31,6 +33,7 @@ BEST = "best.json"
 SUMMARY = "summary.json"
 PROVENANCE = "provenance.json"
 WARM_START = "warm_start.json"
+DEMONSTRATIONS = "demonstrations.npz"  # the NMPC expert's labelled windows (``imitation.nmpc_expert.save_demonstrations``)
 """What the warm start did (``jaxmca.warm_start``): the cloning's figures and the teacher."""
 POLICY = "policy.npz"
 

@@ -202,7 +202,8 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
         from jaxmca.imitation import nmpc_expert
 
         if restore is None:
-            restore_params, figures = nmpc_expert.warm_start_params(env, config, seed, progress)
+            restore_params, figures = nmpc_expert.warm_start_params(env, config, seed, progress,
+                                                                     demonstrations_path=os.path.join(run_dir, run_folder.DEMONSTRATIONS))
             write_json(os.path.join(run_dir, run_folder.WARM_START), figures)
     elif config.warm_start is not None:
         from jaxmca import warm_start

@@ -124,15 +124,19 @@ def test_the_labelled_rollout_drives_as_the_nmpc_does_and_a_student_is_labelled_
     assert np.abs(still["actions"][braking] - out["actions"][braking]).max() > 0.05  # labels of the states the student reached
 
 
-def test_the_warm_start_from_the_nmpc_clones_its_rollouts_and_runs_a_dagger_round():
+def test_the_warm_start_from_the_nmpc_clones_its_rollouts_and_runs_a_dagger_round(tmp_path):
     from jaxmca.env import MotionCueingEnv  # float64 throughout, as conftest.py sets for every test
 
     drives = np.stack([braking_and_sway(3.0), braking_and_sway(3.0)[:, [0, 1, 2, 3, 4, 5]] * [1, -1, 1, -1, 1, -1]])
     config = ppo.preset("smoke", warm_start="nmpc", warm_start_expert_steps=150, warm_start_updates=300, warm_start_dagger_rounds=1,
                         warm_start_mirrored=True)
     env = MotionCueingEnv(drives, platform_config=WIDE, window_steps=100)
-    params, figures = nmpc_expert.warm_start_params(env, config, settings=EXPERT, workers=1)
+    params, figures = nmpc_expert.warm_start_params(env, config, settings=EXPERT, workers=1, demonstrations_path=tmp_path / "demos.npz")
     assert figures["transitions"] == 2 * 2 * 150 * 2  # two drives, mirrored, two rounds
+    with np.load(tmp_path / "demos.npz") as saved:
+        assert saved["observations"].shape == (8, 150, 42) and saved["actions"].shape == (8, 150, 6)
+        np.testing.assert_array_equal(saved["set"], [0, 0, 1, 1, 2, 2, 3, 3])  # round 0, its image, round 1, its image
+        np.testing.assert_allclose(saved["observations"][2:4], saved["observations"][:2] * ppo.mirror_signs(env.robot, "x")[0])
     assert figures["action_mse_after"] < 0.5 * figures["action_mse_before"]
     assert figures["teacher_rollouts"]["drives_leaving_envelope"] == 0
     assert figures["dagger"][0]["round"] == 1 and "clone_perceived_error" in figures["dagger"][0]

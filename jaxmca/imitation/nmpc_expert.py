@@ -112,6 +112,18 @@ def run_jobs(jobs: list[ExpertJob], workers: int, progress=None) -> list[dict]:
     return results
 
 
+def save_demonstrations(path, demos: list) -> None:
+    """Labelled windows (``warm_start.Demonstrations``, each (N, T, ...)) to one ``.npz``, stacked over the sets in
+    order: observations (42), actions (the NMPC's labels, 6), rewards, felt cues (6), and ``set`` (the index of
+    the set each window came from: round 0, its mirror image if any, then each DAgger round and its image)."""
+    from jaxmca.files import atomic_path
+
+    arrays = {name: np.concatenate([getattr(d, name) for d in demos]) for name in ("observations", "actions", "rewards", "felt")}
+    arrays["set"] = np.concatenate([np.full(len(d.observations), i) for i, d in enumerate(demos)])
+    with atomic_path(path, ".npz") as tmp:
+        np.savez_compressed(tmp, **arrays)
+
+
 def windows(references: np.ndarray, steps: int, seed: int) -> np.ndarray:
     """One window of ``steps`` steps (at a random start, seeded) from each drive of references (N, T, 6)."""
     n, length, _ = references.shape
@@ -120,7 +132,7 @@ def windows(references: np.ndarray, steps: int, seed: int) -> np.ndarray:
     return np.stack([references[i, s: s + steps] for i, s in enumerate(starts)])
 
 
-def warm_start_params(env, config, seed: int = 0, progress: bool = False, settings=None, workers: int | None = None):
+def warm_start_params(env, config, seed: int = 0, progress: bool = False, settings=None, workers: int | None = None, demonstrations_path=None):
     """The warm start of ``PPOConfig.warm_start = "nmpc"`` (``config``) for ``env``'s training drives (``settings``:
     the expert's ``NMPCConfig``, None: the perception-tuned one, ``baselines/nmpc_felt.json``): the NMPC's labelled rollouts over one
     window of ``warm_start_expert_steps`` from each training drive (DART noise ``warm_start_noise``), their
@@ -164,5 +176,7 @@ def warm_start_params(env, config, seed: int = 0, progress: bool = False, settin
         rounds.append({"round": round_index} | {f"clone_{k}": v for k, v in record.items()})
         demos += more
         params, figures = clone(env, config, demos, seed + round_index, progress, start=params)
+    if demonstrations_path is not None:
+        save_demonstrations(demonstrations_path, demos)
     return params, figures | {"teacher_settings": settings.to_dict(), "teacher_rollouts": first, "noise_std": config.warm_start_noise,
                               "dagger": rounds, "residual": False}
