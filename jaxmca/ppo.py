@@ -355,7 +355,8 @@ unit makes holding still cost about 1-5 per step on the training drives, as the 
 # Analytic policy gradients (``jaxmca.apg``) from the shipped policy, paid on what the driver perceives
 # (``PRESET_REWARD_WEIGHTS``) and kept inside the envelope by the barrier; 32 envs x 3 s horizons, the
 # robust episodes (which APG runs on without ending them at an exit), selection on the perception score.
-# A learning rate of 3e-5 or more left the envelope within 20 updates; 1e-5 improves slowly (BENCHMARKS.md).
+# Measured (BENCHMARKS.md): about 0.005 better in perception by 250 k steps, then out of the envelope on whole
+# drives from 500 k; at 3e-5 out by the first evaluation. Selection keeps the last checkpoint without exits.
 PRESETS["apg"] = PRESETS["robust"] | dict(
     algo="apg",
     start_policy="shipped",
