@@ -47,18 +47,18 @@ def main(argv=None):
     args = parser.parse_args(argv)
     robot = kr500()
     config = platform.PlatformConfig(jerk_scale_m_s3=args.jerk_scale, ang_acc_scale_rad_s2=args.ang_acc_scale)
-    if args.student:
-        return compare_student(args, robot)
     settings = tune_nmpc.load_tuned()
     train, _ = datasets.split_arrays(None, 0)
     cues = windows(np.asarray(train, np.float64), args.steps, 0)
+    if args.student:
+        return compare_student(args, robot, settings, cues)
     print(f"date {datetime.date.today()}, {pyplatform.machine()}, {os.cpu_count()} cores; {config}; re-plan every step: {args.replan_every_step}")
     rows = []
     for i in map(int, args.windows.split(",")):
         w = cues[i]
         r = rollout(ExpertJob(w, robot, config, settings, RewardWeights(), CockpitEnvelope(), None, args.noise, i, args.replan_every_step))
         own = run_loop(nmpc.NMPCMCA(robot, config, settings), w[:, :3], w[:, 3:])
-        row = {"window": i, "exits": int(r["outside"].sum()), "first_exit": int(np.argmax(r["outside"])) if r["outside"].any() else None,
+        row = {"window": i, "exits": int(r["outside"].sum()), "first_exit": first_exit(r["outside"]),
                "clipped": float(np.mean(r["label_excess"] > 0)), "failed_solves": r["failed_solves"],
                "perception": float(metrics.perceived_error(w, r["felt"])), "own_perception": float(metrics.perceived_error(w, own.felt)),
                "own_exits": envelope.run_check(robot, own.q_rad, own.felt)["envelope_exits"]}
@@ -69,14 +69,17 @@ def main(argv=None):
         print(f"| {r['window']} | {r['exits']} | {100 * r['clipped']:.1f} % | {r['failed_solves']} | {r['perception']:.3f} | {r['own_perception']:.3f} |")
 
 
-def compare_student(args, robot):
-    """``--student``: the student's actions against the NMPC's labels, the NMPC driving and the student driving."""
+def first_exit(outside) -> int | None:
+    """The first step (T,) outside the envelope, None if none."""
+    return int(np.argmax(outside)) if outside.any() else None
+
+
+def compare_student(args, robot, settings, cues):
+    """``--student``: the student's actions against the NMPC's labels on ``cues`` (windows, T, 6), the NMPC
+    driving and the student driving."""
     from jaxmca.deploy import policy_file
 
     student = policy_file.read(args.student)
-    settings = tune_nmpc.load_tuned()
-    train, _ = datasets.split_arrays(None, 0)
-    cues = windows(np.asarray(train, np.float64), args.steps, 0)
     print(f"date {datetime.date.today()}, {pyplatform.machine()}, {os.cpu_count()} cores; student {args.student}; {student.platform}")
     rows = []
     for i in map(int, args.windows.split(",")):
@@ -86,7 +89,7 @@ def compare_student(args, robot):
             r = rollout(job)
             error = student.action(r["observations"]) - r["actions"]
             row = {"window": i, "driver": driver, "label_variance": float(np.mean(np.var(r["actions"], axis=0))), "mse": float(np.mean(error**2)),
-                   "first_exit": int(np.argmax(r["outside"])) if r["outside"].any() else None, "clipped": float(np.mean(r["label_excess"] > 0)),
+                   "first_exit": first_exit(r["outside"]), "clipped": float(np.mean(r["label_excess"] > 0)),
                    "first_100_abs_error": np.round(np.abs(error[:100]).mean(axis=0), 4).tolist(),
                    "first_100_abs_label": np.round(np.abs(r["actions"][:100]).mean(axis=0), 4).tolist()}
             print(json.dumps(row), flush=True)

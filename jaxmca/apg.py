@@ -24,24 +24,18 @@ import time
 import jax
 import jax.numpy as jnp
 import optax
-from brax.training.acme import running_statistics
 from brax.training.agents.ppo import networks as ppo_networks
 
 from jaxmca import platform, ppo
 
 
-def make_networks(env, config: ppo.PPOConfig):
-    """Brax PPO's networks for ``env`` as ``ppo.train`` builds them (observations normalised)."""
-    return ppo.network_factory(config, env.robot)(env.observation_size, env.action_size,
-                                                  preprocess_observations_fn=running_statistics.normalize)
-
-
 def initial_params(env, config: ppo.PPOConfig, key):
-    """(normaliser, policy, value) as Brax PPO initialises them (``ppo.fresh_params``; the normaliser the
-    identity, which APG keeps: the observation is scaled to order 1 already, ``cueing.fixed_scale``, and
-    statistics of the motionless start would blow up every platform entry), but the policy's output layer zero: the policy starts as the motionless MCA (Brax's near-zero means are biased:
-    integrated as jerks, a bias of 0.01 drives the cockpit out of its envelope within seconds), and the
-    gradient still reaches every layer through the output layer's."""
+    """(normaliser, policy, value) as Brax PPO initialises them (``ppo.fresh_params``), but the policy's output
+    layer zero: the policy starts as the motionless MCA (Brax's near-zero means are biased: integrated as
+    jerks, a bias of 0.01 drives the cockpit out of its envelope within seconds), and the gradient still
+    reaches every layer through the output layer's. The normaliser is the identity, which APG keeps: the
+    observation is scaled to order 1 already (``cueing.fixed_scale``), and statistics of the motionless
+    start would blow up every platform entry."""
     normalizer, policy, value = ppo.fresh_params(config, env.robot, key)
     layers = policy["params"]
     last = "Dense_0" if "Dense_0" in layers else max(layers, key=lambda k: int(k.split("_")[-1]))
@@ -69,8 +63,7 @@ def env_cost(policy_params, normalizer, es, env, networks, config: ppo.PPOConfig
         return step.next, (cost, logged)
 
     final, (costs, logged) = jax.lax.scan(body, es, None, length=config.apg_horizon_steps)
-    figures = {k: (jnp.sum(v) if k == "envelope_exits" else jnp.mean(v)) for k, v in logged.items()}
-    return jnp.mean(costs), (final, figures)
+    return jnp.mean(costs), (final, _pooled(logged))
 
 
 def horizon_cost(policy_params, normalizer, env_states, env, networks, config: ppo.PPOConfig):
@@ -101,16 +94,17 @@ def clipped_gradient(policy_params, normalizer, env_states, env, networks, confi
 
 
 def _pooled(figures: dict) -> dict:
+    """Figures over steps or envs (the leading axis): exits summed, the others averaged."""
     return {k: (jnp.sum(v) if k == "envelope_exits" else jnp.mean(v)) for k, v in figures.items()}
 
 
 def train(env, config: ppo.PPOConfig, num_timesteps: int, seed: int, progress_fn, policy_params_fn, restore_params=None):
     """Analytic policy gradients on ``env`` (a ``MotionCueingEnv``) for ``num_timesteps`` env steps from
-    ``restore_params`` ((normaliser, policy, value); None: Brax PPO's initialisation). As ``ppo.train``,
+    ``restore_params`` ((normaliser, policy, value); None: ``initial_params``, the motionless MCA). As ``ppo.train``,
     ``policy_params_fn(step, make_policy, params)`` is called at step 0 and every ``num_timesteps /
     num_evals`` steps (steps counted from this call's start), and ``progress_fn(step, metrics)`` with the
     training figures. Returns (make_policy, params, metrics)."""
-    networks = make_networks(env, config)
+    networks = ppo.networks(config, env.robot)
     make_policy = ppo_networks.make_inference_fn(networks)
     key = jax.random.PRNGKey(seed)
     key, k_init, k_env = jax.random.split(key, 3)
@@ -132,7 +126,7 @@ def train(env, config: ppo.PPOConfig, num_timesteps: int, seed: int, progress_fn
     evaluate_every = max(1, updates // max(config.num_evals - 1, 1))
     params = (normalizer, policy_params, value_params)
     policy_params_fn(0, make_policy, params)
-    clock, figures = time.perf_counter(), {}
+    clock, last, figures = time.perf_counter(), 0, {}
     for index in range(1, updates + 1):
         policy_params, opt_state, states, figures = update(policy_params, opt_state, normalizer, states)
         if index % evaluate_every == 0 or index == updates:
@@ -140,9 +134,9 @@ def train(env, config: ppo.PPOConfig, num_timesteps: int, seed: int, progress_fn
             jax.block_until_ready(policy_params)
             now = time.perf_counter()
             metrics = {f"training/{k}": float(v) for k, v in figures.items()} | {
-                "training/sps": evaluate_every * steps_per_update / max(now - clock, 1e-9)}
+                "training/sps": (index - last) * steps_per_update / max(now - clock, 1e-9)}
             progress_fn(step, metrics)
             params = (normalizer, policy_params, value_params)
             policy_params_fn(step, make_policy, params)
-            clock = time.perf_counter()
+            clock, last = time.perf_counter(), index
     return make_policy, (normalizer, policy_params, value_params), {k: float(v) for k, v in figures.items()}

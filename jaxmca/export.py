@@ -37,8 +37,8 @@ def policy_layers(policy_params, distribution: str):
 
 def start_params(policy: policy_file.Policy, config: ppo.PPOConfig, robot, platform_config, key):
     """Brax PPO params (normaliser, policy, value) whose policy is ``policy``'s network (``PPOConfig.start_policy``):
-    its layers, its observation mean and std (a normaliser that its count keeps where it is), the log-std of
-    ``config.init_noise_std``; the value network fresh. ``ValueError`` naming the field that does not match
+    its layers, its observation mean and std (a normaliser that its count keeps where it is), for 'normal' the
+    log-std of ``config.init_noise_std``; the value network fresh. ``ValueError`` naming the field that does not match
     (the network built by ``config``, the robot or the platform)."""
     import jax
     import jax.numpy as jnp
@@ -54,19 +54,17 @@ def start_params(policy: policy_file.Policy, config: ppo.PPOConfig, robot, platf
             raise ValueError(f"PPO config 'start_policy': the policy's {name} {have!r} does not match the run's {want!r}")
     if mirror is not None and not all(np.array_equal(a, b) for a, b in zip(policy.mirror, mirror)):
         raise ValueError("PPO config 'start_policy': the policy's mirror signs are not the run robot's")
-    _, fresh, value = ppo.fresh_params(config, robot, key)
+    fresh_normalizer, fresh, value = ppo.fresh_params(config, robot, key)
     kernels = [{"kernel": jnp.asarray(k, jnp.float32), "bias": jnp.asarray(b, jnp.float32)} for k, b in policy.layers]
-    if config.distribution == "normal":
+    if config.distribution == "normal":  # the file's layers, then the exploration std of config.init_noise_std
         layers = {"MLP_0": {f"hidden_{i}": layer for i, layer in enumerate(kernels[:-1])}, "Dense_0": kernels[-1],
                   "std_logparam": fresh["params"]["std_logparam"]}
-    else:  # 'tanh_normal': the last layer gives (loc, scale); the file keeps the loc half, the scale starts at init_noise_std
-        last = fresh["params"][f"hidden_{len(kernels) - 1}"]
-        kernels[-1] = {"kernel": last["kernel"].at[:, :6].set(kernels[-1]["kernel"]), "bias": last["bias"].at[:6].set(kernels[-1]["bias"])}
+    else:  # 'tanh_normal': the file keeps the whole last layer, (loc, scale)
         layers = {f"hidden_{i}": layer for i, layer in enumerate(kernels)}
     count = 2**40  # observations the statistics stand for: a later update (PPO's) barely moves them
     variance = np.maximum(policy.obs_std**2 - config.obs_std_eps, 0.0)  # the normaliser's std is sqrt(variance + std_eps)
     real = jnp.asarray(0.0).dtype  # as Brax's update makes them: float64 under jax_enable_x64 (float64_platform)
-    normalizer = ppo.fresh_params(config, robot, key)[0].replace(
+    normalizer = fresh_normalizer.replace(
         mean=jnp.asarray(policy.obs_mean, real), std=jnp.asarray(policy.obs_std, real),
         summed_variance=jnp.asarray(variance * count, real), count=UInt64(hi=count >> 32, lo=count & 0xFFFFFFFF))
     return normalizer, jax.tree_util.tree_map(jnp.asarray, {"params": layers}), value

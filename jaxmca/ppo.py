@@ -16,11 +16,12 @@ from jaxmca import mlp
 PRESETS: dict[str, dict] = {}
 WARM_START_TEACHERS = ("feedback_washout", "feedback_washout_felt", "nmpc")
 SELECTIONS = ("J", "perceived")
-ALGORITHMS = ("ppo", "apg")
 """What ``PPOConfig.selection`` may rank checkpoints by."""
 """What ``PPOConfig.warm_start`` may name: the feedback washout tuned on J (``baselines/feedback_washout_tuned.json``)
 or on the perception score (``baselines/feedback_washout_felt.json``), ``warm_start.TEACHER_FILES``; or the
 perception-tuned envelope NMPC in ``hold`` mode (``baselines/nmpc_felt.json``, ``jaxmca.imitation.nmpc_expert``)."""
+ALGORITHMS = ("ppo", "apg")
+"""What ``PPOConfig.algo`` may name: Brax PPO or analytic policy gradients (``jaxmca.apg``)."""
 
 
 @dataclasses.dataclass(frozen=True)
@@ -172,8 +173,8 @@ class PPOConfig:
             raise ValueError(f"PPO config 'min_window_steps': must be null or an int in 1..window_steps ({self.window_steps}), got {self.min_window_steps!r}")
         if self.algo not in ALGORITHMS:
             raise ValueError(f"PPO config 'algo': {self.algo!r} is neither of {', '.join(ALGORITHMS)}")
-        if self.algo == "apg" and self.residual:
-            raise ValueError("PPO config 'algo': 'apg' trains a pure policy; 'residual' must be false")
+        if self.algo == "apg" and (self.residual or self.imitation_coef > 0):
+            raise ValueError("PPO config 'algo': 'apg' trains a pure policy without an imitation term; 'residual' must be false and 'imitation_coef' 0")
         if self.start_policy is not None and (not isinstance(self.start_policy, str) or self.warm_start is not None):
             raise ValueError(f"PPO config 'start_policy': must be null or a policy file, and needs 'warm_start' null, got {self.start_policy!r}")
         if self.selection not in SELECTIONS:
@@ -434,6 +435,16 @@ def network_factory(config: PPOConfig, robot=None):
     return functools.partial(symmetric_ppo_networks, observation_signs=tuple(obs_signs.tolist()), action_signs=tuple(action_signs.tolist()), **settings)
 
 
+def networks(config: PPOConfig, robot):
+    """Brax PPO's networks exactly as Brax PPO builds them for this config and ``robot``: the MCA's observation
+    (42), normalised, to its action (6)."""
+    from brax.training.acme import running_statistics
+
+    from jaxmca import cueing
+
+    return network_factory(config, robot)(cueing.OBSERVATION_SIZE, 6, preprocess_observations_fn=running_statistics.normalize)
+
+
 def fresh_params(config: PPOConfig, robot, key):
     """(normaliser, policy, value) as Brax PPO initialises them for the MCA's observation (42) and action (6)."""
     import jax
@@ -442,10 +453,10 @@ def fresh_params(config: PPOConfig, robot, key):
 
     from jaxmca import cueing
 
-    networks = network_factory(config, robot)(cueing.OBSERVATION_SIZE, 6, preprocess_observations_fn=running_statistics.normalize)
+    built = networks(config, robot)
     k_policy, k_value = jax.random.split(key)
     normalizer = running_statistics.init_state(specs.Array((cueing.OBSERVATION_SIZE,), jnp.float32), std_eps=config.obs_std_eps)
-    return normalizer, networks.policy_network.init(k_policy), networks.value_network.init(k_value)
+    return normalizer, built.policy_network.init(k_policy), built.value_network.init(k_value)
 
 
 def mirror_signs(robot, field: str = "mirror_symmetric"):

@@ -402,7 +402,7 @@ def clone(env, config: PPOConfig, demonstrations: Demonstrations | list, seed: i
     from brax.training.acme import running_statistics, specs
     from tqdm import tqdm
 
-    network = _networks(env, config)
+    network = ppo.networks(config, env.robot)
     sets = demonstrations if isinstance(demonstrations, list) else [demonstrations]
     obs = np.concatenate([d.observations.reshape(-1, env.observation_size) for d in sets]).astype(np.float32)
     actions = np.concatenate([d.actions.reshape(-1, env.action_size) for d in sets]).astype(np.float32)  # inside [-1, 1]: the teacher clips
@@ -483,13 +483,6 @@ def clone(env, config: PPOConfig, demonstrations: Demonstrations | list, seed: i
     return (normalizer, params["policy"], params["value"]), figures
 
 
-def _networks(env, config: PPOConfig):
-    """The PPO networks exactly as Brax PPO builds them for this env and config."""
-    from brax.training.acme import running_statistics
-
-    return ppo.network_factory(config, env.robot)(env.observation_size, env.action_size, preprocess_observations_fn=running_statistics.normalize)
-
-
 TEACHER_FILES = {"feedback_washout": TEACHER, "feedback_washout_felt": TEACHER_FELT}
 """The teacher file of each ``PPOConfig.warm_start`` name."""
 
@@ -516,7 +509,7 @@ def run_teacher(run_dir: str) -> FeedbackWashoutParams:
 def student_actor(env, config: PPOConfig, params):
     """The deterministic policy of Brax PPO params ``(normaliser, policy, value)``: obs (..., 42) -> the
     mean action (..., 6), clipped to [-1, 1] as the env clips (JAX)."""
-    network = _networks(env, config)
+    network = ppo.networks(config, env.robot)
     return lambda obs: jnp.clip(_mean(network.policy_network.apply(params[0], params[1], obs), env.action_size), -1.0, 1.0)
 
 

@@ -8,6 +8,7 @@ import sys
 import jax
 import jax.numpy as jnp
 import numpy as np
+import optax
 import pytest
 from test_training import ROOT, train_cmd
 
@@ -37,7 +38,7 @@ def test_the_horizon_cost_gradient_matches_finite_differences(env):
     """The back-propagated gradient of a 40-step cost against a central difference along a random direction
     in the policy's weights, from a perturbed start (the limiter and the IK active, the platform moving)."""
     config = ppo.PPOConfig(algo="apg", num_envs=3, apg_horizon_steps=40, policy_hidden=(16, 16), apg_barrier=1.0, apg_barrier_margin=1.0)
-    networks = apg.make_networks(env, config)
+    networks = ppo.networks(config, env.robot)
     normalizer, policy, _ = ppo.fresh_params(config, env.robot, jax.random.PRNGKey(0))  # Brax's init: biased, moving
     policy = jax.tree_util.tree_map(lambda x: x * 30.0 if x.ndim == 2 and x.shape[1] == 6 else x, policy)  # actions of order 0.1
     states = jax.vmap(env._fresh)(jax.random.split(jax.random.PRNGKey(1), config.num_envs))
@@ -59,13 +60,20 @@ def test_the_horizon_cost_gradient_matches_finite_differences(env):
     assert abs(numeric) > 1e-6
     assert along(policy64, direction) == pytest.approx(numeric, rel=1e-3)
     assert along(policy, direction) == pytest.approx(numeric, rel=1e-2)  # the float32 network, as trained
+    # The training step's gradient: without a norm limit it is this gradient; with one, no env's share exceeds it.
+    unclipped, (mean_cost, _, _) = apg.clipped_gradient(policy64, normalizer, states, env, networks, config.replace(max_grad_norm=None))
+    for a, b in zip(jax.tree_util.tree_leaves(unclipped), jax.tree_util.tree_leaves(jax.grad(cost)(policy64))):
+        np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-9)  # summed in another order
+    assert float(mean_cost) == pytest.approx(float(cost(policy64)), rel=1e-12)
+    clipped, (_, _, figures) = apg.clipped_gradient(policy64, normalizer, states, env, networks, config.replace(max_grad_norm=1e-3))
+    assert float(figures["clipped"]) == 1.0 and float(optax.global_norm(clipped)) <= 1e-3 * (1 + 1e-9)
 
 
 def test_apg_starts_motionless(env):
     """``initial_params``: the output layer is zero, so the platform holds its pose exactly, and the cost still
     has a gradient to every layer."""
     config = ppo.PPOConfig(algo="apg", num_envs=2, apg_horizon_steps=20, policy_hidden=(16, 16))
-    networks = apg.make_networks(env, config)
+    networks = ppo.networks(config, env.robot)
     normalizer, policy, _ = apg.initial_params(env, config, jax.random.PRNGKey(0))
     states = jax.vmap(env._fresh)(jax.random.split(jax.random.PRNGKey(1), 2))
     obs = jax.vmap(env._observe)(states)
@@ -88,9 +96,8 @@ def test_a_policy_file_becomes_the_networks_it_came_from(rng):
     policy = policy_file.read(SHIPPED_POLICY)
     config = ppo.PPOConfig.from_dict(policy.metadata["training"]["ppo"])
     params = export.start_params(policy, config, policy.robot, policy.platform, jax.random.PRNGKey(0))
-    networks = ppo.network_factory(config, policy.robot)(cueing.OBSERVATION_SIZE, 6, preprocess_observations_fn=_normalize())
     obs = rng.normal(0.0, 1.0, (200, cueing.OBSERVATION_SIZE)) * policy.obs_std + policy.obs_mean
-    brax_action = np.asarray(ppo_action(networks, params[0], params[1], jnp.asarray(obs, jnp.float32)))
+    brax_action = np.asarray(ppo_action(ppo.networks(config, policy.robot), params[0], params[1], jnp.asarray(obs, jnp.float32)))
     np.testing.assert_allclose(brax_action, policy.action(obs), atol=2e-5)  # float32 network against float64
     again = export.network_policy(params, config, policy.robot, policy.platform)
     for (k0, b0), (k1, b1) in zip(policy.layers, again.layers):
@@ -104,10 +111,19 @@ def test_a_policy_file_becomes_the_networks_it_came_from(rng):
         export.start_params(policy, config, policy.robot, policy.platform.replace(jerk_scale_m_s3=400.0), jax.random.PRNGKey(0))
 
 
-def _normalize():
-    from brax.training.acme import running_statistics
-
-    return running_statistics.normalize
+@pytest.mark.parametrize("distribution", ["normal", "tanh_normal"])
+def test_both_distributions_go_from_params_to_file_and_back(rng, robot, config, distribution):
+    """Brax params of either distribution, exported and read back by ``start_params``: the same deterministic action."""
+    settings = ppo.PPOConfig(policy_hidden=(16, 16), distribution=distribution)
+    normalizer, policy_params, value = ppo.fresh_params(settings, robot, jax.random.PRNGKey(3))
+    policy_params = jax.tree_util.tree_map(lambda x: x + 0.1 * jax.random.normal(jax.random.PRNGKey(4), x.shape, x.dtype), policy_params)
+    filed = export.network_policy((normalizer, policy_params, value), settings, robot, config)
+    back = export.start_params(filed, settings, robot, config, jax.random.PRNGKey(5))
+    obs = jnp.asarray(rng.normal(0.0, 1.0, (50, cueing.OBSERVATION_SIZE)), jnp.float32)
+    networks = ppo.networks(settings, robot)
+    np.testing.assert_allclose(np.asarray(ppo_action(networks, back[0], back[1], obs)),
+                               np.asarray(ppo_action(networks, normalizer, policy_params, obs)), atol=1e-6)
+    np.testing.assert_allclose(filed.action(np.asarray(obs, np.float64)), np.asarray(ppo_action(networks, back[0], back[1], obs)), atol=1e-5)
 
 
 def test_bad_apg_settings_fail_by_name():

@@ -58,7 +58,7 @@ def test_the_clone_acts_and_drives_like_its_teacher(drives):
     teacher = warm_start.load_teacher()
     params, figures = warm_start.clone(env, config, warm_start.demonstrations(env, teacher, train, config.warm_start_noise), seed=0)
     assert figures["action_mse_after"] < 0.05 * figures["action_variance"]
-    network = warm_start._networks(env, config)
+    network = ppo.networks(config, env.robot)
     policy = lambda obs: jnp.clip(warm_start._mean(network.policy_network.apply(params[0], params[1], obs), 6), -1, 1)  # noqa: E731
     clone_j, _, _ = jax.jit(lambda r: objective_per_drive(env, policy, r))(jnp.asarray(test))
     teacher_j = warm_start.teacher_objective(env, test)(teacher)
@@ -109,7 +109,7 @@ def test_a_run_with_the_warm_start_records_it_and_starts_from_the_clone(tmp_path
 def test_the_imitation_term_is_the_mean_part_of_a_kl_to_the_teacher(drives):
     env = MotionCueingEnv(drives[:2], window_steps=100)
     config = ppo.preset("smoke", init_noise_std=0.05, warm_start="feedback_washout")
-    network = warm_start._networks(env, config)
+    network = ppo.networks(config, env.robot)
     from brax.training.acme import running_statistics, specs
     from brax.training.agents.ppo.losses import PPONetworkParams
 
