@@ -25,6 +25,7 @@ import functools
 import math
 
 import numpy as np
+import scipy.linalg
 
 from jaxmca.arrays import scan
 from jaxmca.constants import DT_S
@@ -84,3 +85,56 @@ def perceived_thresholds(dt_s: float = DT_S) -> np.ndarray:
     steps = np.zeros((int(round(10.0 / dt_s)), 6))
     steps[1:] = THRESHOLDS
     return np.abs(perceived(steps, dt_s)).max(axis=0)
+
+
+@functools.cache
+def state_space() -> tuple:
+    """The model as one continuous-time linear system ``dx/dt = A x + B u``, ``y = C x + D u`` (u: the six
+    physical cues, f in m/s^2 then omega in rad/s; y: perceived, the same units): per channel the controllable
+    canonical realisation of its transfer function, each state scaled to a peak of 1 in its response to a
+    unit step (states of the size of the cues: a well-conditioned QP in the NMPC). Returns
+    (A (12, 12), B (12, 6), C (6, 12), D (6, 6)), block-diagonal by channel (states 2i, 2i + 1 of channel i)."""
+    a_full, b_full, c_full, d_full = np.zeros((12, 12)), np.zeros((12, 6)), np.zeros((6, 12)), np.zeros((6, 6))
+    for i, (num, den) in enumerate([(OTOLITH_NUM, OTOLITH_DEN)] * 3 + [(CANAL_NUM, CANAL_DEN)] * 3):
+        (n0, n1, n2), (d0, d1, d2) = num, den  # ascending powers of s
+        direct = n2 / d2
+        a = np.array([[0.0, 1.0], [-d0 / d2, -d1 / d2]])
+        b = np.array([0.0, 1.0])
+        c = np.array([(n0 - direct * d0) / d2, (n1 - direct * d1) / d2])
+        ad, bd = _zoh(a, b[:, None], 0.01)
+        x, peak = np.zeros(2), np.zeros(2)
+        for _ in range(int(60.0 / 0.01)):  # the unit step's states over 60 s (the slowest pole: 85.7 s)
+            x = ad @ x + bd[:, 0]
+            peak = np.maximum(peak, np.abs(x))
+        scale = 1.0 / peak
+        rows = slice(2 * i, 2 * i + 2)
+        a_full[rows, rows] = scale[:, None] * a / scale[None, :]
+        b_full[rows, i] = scale * b
+        c_full[i, rows] = c / scale
+        d_full[i, i] = direct
+    return a_full, b_full, c_full, d_full
+
+
+def _zoh(a, b, dt_s: float):
+    """(A_d, B_d) of ``dx/dt = A x + B u`` with u held over dt_s (the exact zero-order-hold discretisation)."""
+    n, m = b.shape
+    block = np.zeros((n + m, n + m))
+    block[:n, :n], block[:n, n:] = a, b
+    e = scipy.linalg.expm(block * dt_s)
+    return e[:n, :n], e[:n, n:]
+
+
+@functools.cache
+def sampled(dt_s: float) -> tuple:
+    """``state_space`` sampled with each input held over dt_s: (A_d (12, 12), B_d (12, 6), C (6, 12),
+    D (6, 6)); one sample maps the state x and the cues u held over it to ``x' = A_d x + B_d u`` and the
+    perception at its end ``y = C x' + D u``."""
+    a, b, c, d = state_space()
+    ad, bd = _zoh(a, b, dt_s)
+    return ad, bd, c, d
+
+
+def held_state(x0) -> np.ndarray:
+    """The state (12,) of ``state_space`` that holds the cues x0 (6,) constant: its steady state."""
+    a, b, _, _ = state_space()
+    return -np.linalg.solve(a, b @ np.asarray(x0, np.float64))

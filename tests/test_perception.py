@@ -128,3 +128,26 @@ def test_the_perceived_reward_sums_to_the_score_numerator_squared(validation_dri
         felt, refs = np.asarray(felt, np.float64), drives.astype(np.float64)
         excess = np.maximum(np.abs(vestibular.perceived(felt - refs)) - th, 0.0) / th
         np.testing.assert_allclose(np.asarray(rewards).sum(axis=1), -np.mean(excess**2, axis=-1).sum(axis=1), rtol=rtol, err_msg=name)
+
+
+def test_the_state_space_model_has_the_transfer_functions_and_follows_the_filters():
+    a, b, c, d = vestibular.state_space()
+    for w_rad_s in (0.01, 0.3, 3.0, 30.0, 300.0):
+        s = 1j * w_rad_s
+        response = c @ np.linalg.solve(s * np.eye(12) - a, b) + d
+        for i, (num, den) in enumerate([(vestibular.OTOLITH_NUM, vestibular.OTOLITH_DEN)] * 3 + [(vestibular.CANAL_NUM, vestibular.CANAL_DEN)] * 3):
+            expected = np.polyval(num[::-1], s) / np.polyval(den[::-1], s)  # the published transfer function, evaluated directly
+            assert abs(response[i, i] - expected) < 1e-9 * max(1.0, abs(expected)), (w_rad_s, i)
+        assert np.count_nonzero(response - np.diag(np.diag(response))) == 0  # each channel on its own
+    # Sampled at 12 ms it follows the score's Tustin filters on smooth cues (the two discretisations part on
+    # content near the otoliths' fast pole, 62.5 rad/s, which a driving simulator's cues do not carry).
+    t = np.arange(3000) * 0.012
+    cues = REST + np.stack([np.sin(0.7 * t + k) * (1.0 + 0.3 * np.sin(3.1 * t)) for k in range(6)], axis=1) * [2.0, 2.0, 1.0, 0.2, 0.2, 0.2]
+    ad, bd, cd, dd = vestibular.sampled(0.012)
+    x, out = vestibular.held_state(cues[0]), []
+    for u in cues:
+        x = ad @ x + bd @ u
+        out.append(cd @ x + dd @ u)
+    tustin = vestibular.perceived(cues)
+    assert np.all(np.abs(np.array(out) - tustin).max(axis=0) < 0.01 * np.abs(tustin).max(axis=0))
+    np.testing.assert_allclose(out[0], tustin[0], rtol=1e-9, atol=1e-12)  # both start holding the first sample

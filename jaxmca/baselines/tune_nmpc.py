@@ -2,11 +2,15 @@
 
     python -m jaxmca.baselines.tune_nmpc --objective perceived   # writes jaxmca/baselines/nmpc_felt.json
     python -m jaxmca.baselines.tune_nmpc --objective J           # writes jaxmca/baselines/nmpc_j.json
+    python -m jaxmca.baselines.tune_nmpc --objective perceived --cost physical --out runs/nmpc_felt_physical.json
     python -m jaxmca.baselines.tune_nmpc --windows 2 --window-s 5 --trials 3 --out runs/nmpc.json   # a quick look
 
 The NMPC tuned is ``BASE``: the cockpit envelope as constraints, the current reference held over the horizon
-(``preview="hold"``: what a live simulator knows), 50 stages of 48 ms (2.4 s). Tuned: the weights of
-``BOUNDS`` (log-uniform; the specific-force weight stays 1, the scale of the others). Each trial runs the
+(``preview="hold"``: what a live simulator knows), 50 stages of 48 ms (2.4 s), with its cost (``--cost``, ``COSTS``)
+``physical`` (the felt cues' error, and the joints') or ``perceived`` (besides that, the vestibular model's
+perceived error above the thresholds and the tilt rate above the canals', ``NMPCConfig.perceived_weight``;
+the default for ``--objective perceived``). Tuned: the weights of the cost's bounds (log-uniform; the
+specific-force weight stays 1, the scale of the others). Each trial runs the
 NMPC from rest over ``--windows`` windows of ``--window-s``, one from each of that many training drives
 (spread over the drive), in ``--workers`` processes; the objective is ``tune_washout.objective_value``'s
 (``J``: mean J; ``perceived``: mean perception score plus ``Penalties``), so the washout and the NMPC are
@@ -41,7 +45,7 @@ TUNED_J = os.path.join(os.path.dirname(__file__), "nmpc_j.json")
 OBJECTIVES = {"perceived": TUNED_FELT, "J": TUNED_J}
 BASE = NMPCConfig(horizon_stages=50, envelope=True, preview="hold")
 """What is tuned: the envelope NMPC in ``hold`` mode at a 2.4 s horizon."""
-BOUNDS = {
+PHYSICAL_BOUNDS = {
     # name: (low, high), log-uniform
     "omega_weight": (1.0, 300.0),
     "q_weight": (0.03, 30.0),
@@ -50,6 +54,12 @@ BOUNDS = {
     "terminal_qd_weight": (1e-3, 100.0),
 }
 """Per squared unit, as ``NMPCConfig`` names them (the f weight is 1 per (m/s^2)^2)."""
+PERCEIVED_BOUNDS = PHYSICAL_BOUNDS | {"perceived_weight": (1e-3, 10.0), "tilt_rate_weight": (1e-3, 10.0)}
+"""Those, and the perceived cost's weights (per squared threshold unit)."""
+COSTS = {"physical": (BASE, PHYSICAL_BOUNDS),
+         "perceived": (BASE.replace(perceived_weight=0.1, tilt_rate_weight=0.1), PERCEIVED_BOUNDS)}
+"""The NMPC each ``--cost`` starts from (its weights the first trial) and the bounds of its tuned weights:
+0.1 per squared threshold unit weighs a perceived f error of 1 m/s^2 (16 thresholds) as about 20 of f's."""
 
 
 def load_tuned(path: str = TUNED_FELT) -> NMPCConfig:
@@ -84,8 +94,8 @@ def summary(scores: dict) -> dict:
 
 
 def tune(windows, robot, config, trials: int, objective: str, penalties: Penalties = Penalties(), workers: int = 2, seed: int = 0,
-         progress: bool = True, base: NMPCConfig = BASE) -> dict:
-    """Optuna TPE over ``BOUNDS`` for the NMPC ``base`` (its weights enqueued first); returns the best settings, the objective
+         progress: bool = True, base: NMPCConfig = BASE, bounds: dict = PHYSICAL_BOUNDS) -> dict:
+    """Optuna TPE over ``bounds`` for the NMPC ``base`` (its weights enqueued first); returns the best settings, the objective
     of the defaults and of the best, every trial's value and the wall time."""
     import optuna
     from tqdm import tqdm
@@ -94,11 +104,11 @@ def tune(windows, robot, config, trials: int, objective: str, penalties: Penalti
         raise ValueError(f"objective {objective!r}: expected one of {', '.join(OBJECTIVES)}")
     optuna.logging.set_verbosity(optuna.logging.WARNING)
     study = optuna.create_study(sampler=optuna.samplers.TPESampler(seed=seed))
-    study.enqueue_trial({name: getattr(base, name) if getattr(base, name) > 0 else BOUNDS[name][0] for name in BOUNDS})
+    study.enqueue_trial({name: getattr(base, name) if getattr(base, name) > 0 else bounds[name][0] for name in bounds})
     records = {}
 
     def run(trial):
-        settings = base.replace(**{name: trial.suggest_float(name, *BOUNDS[name], log=True) for name in BOUNDS})
+        settings = base.replace(**{name: trial.suggest_float(name, *bounds[name], log=True) for name in bounds})
         scores = scores_per_window(robot, config, settings, windows, workers)
         value = objective_value(scores, objective, penalties)
         records[trial.number] = summary(scores)
@@ -131,6 +141,8 @@ def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m jaxmca.baselines.tune_nmpc", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
                                      epilog=tools.epilog("jaxmca.baselines.tune_nmpc"))
     parser.add_argument("--objective", choices=list(OBJECTIVES), default="perceived", help="perceived (default) or J")
+    parser.add_argument("--cost", choices=list(COSTS), default=None,
+                        help="the NMPC's cost: physical or perceived (default: perceived for --objective perceived, physical for J)")
     parser.add_argument("--windows", type=int, default=16, help="tuning windows, one per training drive (default 16)")
     parser.add_argument("--window-s", type=float, default=15.0, help="length of each window, s (default 15)")
     parser.add_argument("--trials", type=int, default=40, help="Optuna trials (default 40, the first the defaults)")
@@ -151,11 +163,13 @@ def main(argv=None) -> int:
     except ValueError as e:
         parser.error(str(e))
     penalties = penalties_from_arguments(args)
-    result = tune(windows, robot, config, args.trials, args.objective, penalties, args.workers, args.seed)
+    cost = args.cost or ("perceived" if args.objective == "perceived" else "physical")
+    base, bounds = COSTS[cost]
+    result = tune(windows, robot, config, args.trials, args.objective, penalties, args.workers, args.seed, base=base, bounds=bounds)
     record = {
-        "params": result["params"].to_dict(), "objective": args.objective,
+        "params": result["params"].to_dict(), "objective": args.objective, "cost": cost,
         **({"penalties": dataclasses.asdict(penalties)} if args.objective == "perceived" else {}),
-        "tuned": list(BOUNDS), "bounds": {k: list(v) for k, v in BOUNDS.items()},
+        "tuned": list(bounds), "bounds": {k: list(v) for k, v in bounds.items()},
         "provenance": {
             "date": datetime.date.today().isoformat(), "git_revision": revision,
             "data": f"generated training split (seed {args.seed}), pre-processed: one window of {args.window_s:g} s from each of its first {args.windows} drives (starts {starts.tolist()} steps), each from rest",
