@@ -352,6 +352,15 @@ def tune_teacher(env, references, max_evals: int = 300, start: FeedbackWashoutPa
     return best["params"], before, best["value"], best["evaluations"], best["figures"]
 
 
+def window_weights(actions: np.ndarray, floor_fraction: float = 0.1) -> np.ndarray:
+    """Per transition and entry (N * T, 6) of windows of actions (N, T, 6): the inverse of the window's
+    variance of that entry (its std floored at ``floor_fraction`` of the std over all windows), scaled to
+    a mean of 1 per entry: a window of faint labels counts in a fit as much as one of strong labels."""
+    std = np.maximum(actions.std(axis=1, keepdims=True), floor_fraction * actions.reshape(-1, actions.shape[-1]).std(axis=0))
+    weights = np.broadcast_to(1.0 / std**2, actions.shape)
+    return (weights / weights.mean(axis=(0, 1))).reshape(-1, actions.shape[-1])
+
+
 def discounted_returns(rewards: np.ndarray, discount: float, done: np.ndarray | None = None) -> np.ndarray:
     """Returns-to-go ``G_t = r_t + discount * (1 - done_t) G_{t+1}`` along the last axis (0 after the
     end; ``done`` None: no episode ends inside)."""
@@ -388,10 +397,15 @@ def value_targets(demonstrations: Demonstrations, discount: float, reward_scalin
     return returns.reshape(-1).astype(np.float32), (steps_to_cut >= horizon).reshape(-1)
 
 
-def clone(env, config: PPOConfig, demonstrations: Demonstrations | list, seed: int = 0, progress: bool = False, start=None):
+def clone(env, config: PPOConfig, demonstrations: Demonstrations | list, seed: int = 0, progress: bool = False, start=None,
+          weights=None):
     """Brax PPO params ``(normaliser, policy, value)`` that imitate the demonstrations (one set or a
     list), and a dict of figures (action MSE before/after against the actions' variance, value MSE after
     against the returns').
+
+    ``weights``: per transition and action entry (transitions, 6), in the order of the demonstrations'
+    flattened actions, what each squared error counts in the action loss (None: 1 everywhere;
+    ``window_weights`` makes every window count alike).
 
     Returns cut short by a window's or a row's end are left out of the value fit (``value_targets``).
     ``start``: params ``(normaliser, policy, value)`` to go on fitting from, normaliser kept (None: the
@@ -427,18 +441,21 @@ def clone(env, config: PPOConfig, demonstrations: Demonstrations | list, seed: i
     action_scale = (np.maximum(actions.std(axis=0), ACTION_STD_FLOOR) if config.warm_start_standardise_actions
                     else np.ones(action_dims, np.float32))
 
-    def losses(p, batch_obs, batch_actions, batch_returns, batch_value_ok):
+    def losses(p, batch_obs, batch_actions, batch_returns, batch_value_ok, batch_weights):
         mean = _mean(network.policy_network.apply(normalizer, p["policy"], batch_obs), action_dims)
         action_se = (mean - batch_actions) ** 2
         value = network.value_network.apply(normalizer, p["value"], batch_obs)
         value_mse = jnp.sum(batch_value_ok * (value - batch_returns) ** 2) / jnp.maximum(jnp.sum(batch_value_ok), 1.0)
-        return jnp.mean(action_se), value_mse, jnp.mean(action_se / jnp.asarray(action_scale) ** 2)
+        return jnp.mean(action_se), value_mse, jnp.mean(batch_weights * action_se / jnp.asarray(action_scale) ** 2)
 
     def total(p, *batch):  # the two networks share no parameters: Adam fits each to its own loss
         _, value_mse, action_loss = losses(p, *batch)
         return action_loss + value_mse
 
-    data = (jnp.asarray(obs), jnp.asarray(actions), jnp.asarray(returns), jnp.asarray(value_ok, jnp.float32))
+    weights = np.ones_like(actions) if weights is None else np.asarray(weights, np.float32)
+    if weights.shape != actions.shape:
+        raise ValueError(f"clone: weights of shape {weights.shape}, expected one per transition and action entry {actions.shape}")
+    data = (jnp.asarray(obs), jnp.asarray(actions), jnp.asarray(returns), jnp.asarray(value_ok, jnp.float32), jnp.asarray(weights))
 
     @jax.jit
     def update(p, opt_state, key):

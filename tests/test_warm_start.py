@@ -301,6 +301,31 @@ def test_the_standardised_cloning_loss_fits_a_faint_action_entry_as_closely_as_a
     assert relative[True].max() < 5 * relative[True].min()  # every entry fitted about as closely against its own variance
 
 
+def test_window_weights_fit_a_faint_window_as_closely_as_a_strong_one(drives):
+    """Two windows (synthetic) of the same function of the observation, the second scaled 30 x fainter
+    (as the NMPC's labels on a quiet drive against a busy one): the per-entry loss leaves the faint window's
+    error large against its own variance; ``window_weights`` (a mean of 1 per entry) evens it out."""
+    env = MotionCueingEnv(drives[:1], window_steps=100)
+    rng = np.random.default_rng(2)
+    obs = rng.normal(size=(2, 2000, 42)).astype(np.float32)
+    obs[1, :, 0] += 3.0  # the windows tell themselves apart, as drives do
+    actions = np.tanh(obs[..., :6] @ rng.normal(size=(6, 6)) * 0.3) * np.array([[[0.1]], [[0.1 / 30]]], np.float32)
+    demo = warm_start.Demonstrations(obs, actions, None, None)
+    weights = warm_start.window_weights(actions)
+    np.testing.assert_allclose(weights.mean(axis=0), 1.0, rtol=1e-6)
+    assert weights[2000:].min() > 100 * weights[:2000].max()  # 30^2, within the floor
+    config = ppo.preset("smoke", policy_hidden=(64, 64), warm_start="feedback_washout", warm_start_updates=300, warm_start_batch=512)
+    network = ppo.networks(config, env.robot)
+    relative = {}
+    for name, w in (("entry", None), ("window", weights)):
+        params, _ = warm_start.clone(env, config, demo, weights=w)
+        mean = np.asarray(warm_start._mean(network.policy_network.apply(params[0], params[1], jnp.asarray(obs[1])), 6))
+        relative[name] = np.mean((mean - actions[1]) ** 2) / np.mean(np.var(actions[1], axis=0))
+    assert relative["entry"] > 0.3 and relative["window"] < 0.5 * relative["entry"], relative
+    with pytest.raises(ValueError, match="weights of shape"):
+        warm_start.clone(env, config, demo, weights=weights[:10])
+
+
 def test_a_cosine_decayed_cloning_rate_ends_closer_to_the_teacher_than_the_same_rate_held(drives):
     """Synthetic smooth actions, a large rate (5e-2): held, Adam's steps keep the fit noisy at the end;
     decayed to 1e-5 (``warm_start_final_learning_rate``), the last updates settle it; a final rate equal
