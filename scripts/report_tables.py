@@ -27,8 +27,9 @@ README = ROOT / "README.md"
 MODEL_CARD = ROOT / "jaxmca" / "policies" / "kr500.md"
 HEADLINE_MCAS = {"drl": "DRL (shipped policy)", "cw": "classical washout, tuned on J", "cw_felt": "classical washout, tuned on perception",
                  "nmpc": "NMPC, envelope, present reference only", "nmpc_free": "NMPC, no envelope, knows the future", "zero": "zero motion"}
-FRONTIER_MCAS = {"nmpc_free": "free (joint limits only), full preview", "nmpc_full": "envelope, full preview",
-                 "nmpc": "envelope, hold (the present reference held)", "nmpc_j": "envelope, hold, weights tuned on J"}
+FRONTIER_MCAS = {"nmpc_free": "free (joint limits only), full preview", "nmpc_full": "envelope, full preview, perceived cost",
+                 "nmpc": "envelope, hold (the present reference held), perceived cost",
+                 "nmpc_physical": "envelope, hold, physical cost", "nmpc_j": "envelope, hold, physical cost, weights tuned on J"}
 
 
 def _read(relative: str):

@@ -29,7 +29,7 @@ def test_a_tiny_study_tries_the_defaults_first_and_keeps_the_best():
     assert not scores["exits"].any()
 
 
-@pytest.mark.parametrize("path", [tune_nmpc.TUNED_FELT, tune_nmpc.TUNED_J])
+@pytest.mark.parametrize("path", [tune_nmpc.TUNED_FELT, tune_nmpc.TUNED_FELT_PHYSICAL, tune_nmpc.TUNED_J])
 def test_the_shipped_nmpcs_keep_the_envelope_and_know_only_the_present(path):
     settings = tune_nmpc.load_tuned(path)
     assert settings.envelope and settings.preview == "hold"

@@ -40,6 +40,7 @@ def test_validate_compares_all_mcas_on_a_user_drive(short_drive, tmp_path, capsy
     assert report["mcas"] == ["drl", "cw", "cw_felt", "nmpc", "nmpc_free", "zero"] and [r["drive"] for r in report["rows"]] == ["short.csv"]
     settings = report["nmpc_settings"]
     assert settings["nmpc"]["envelope"] and settings["nmpc"]["preview"] == "hold" and settings["nmpc"]["horizon_stages"] == 25
+    assert settings["nmpc"]["perceived_weight"] > 0.0  # the default NMPC pays for what the driver perceives
     assert not settings["nmpc_free"]["envelope"] and settings["nmpc_free"]["preview"] == "full"
     from jaxmca.reference.cuelog import resample
 
@@ -99,5 +100,5 @@ def test_validate_names_a_bad_drive_or_mca(tmp_path, capsys):
     assert exit_info.value.code == 2 and "bad.csv:1: missing column(s)" in capsys.readouterr().err
     with pytest.raises(SystemExit):
         validate.main(["--mca", "drl,nmpcx", "--data", str(bad), "--out", str(tmp_path / "r")])
-    assert "choose from drl, cw, cw_felt, nmpc, nmpc_full, nmpc_j, nmpc_free, zero" in capsys.readouterr().err
+    assert "choose from drl, cw, cw_felt, nmpc, nmpc_full, nmpc_physical, nmpc_j, nmpc_free, zero" in capsys.readouterr().err
     assert not (tmp_path / "r").exists()

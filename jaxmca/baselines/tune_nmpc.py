@@ -1,8 +1,8 @@
 """Tune the envelope NMPC's cost weights on the perception score or on J over training drives (Optuna).
 
-    python -m jaxmca.baselines.tune_nmpc --objective perceived   # writes jaxmca/baselines/nmpc_felt.json
-    python -m jaxmca.baselines.tune_nmpc --objective J           # writes jaxmca/baselines/nmpc_j.json
-    python -m jaxmca.baselines.tune_nmpc --objective perceived --cost physical --out runs/nmpc_felt_physical.json
+    python -m jaxmca.baselines.tune_nmpc --objective perceived                   # writes jaxmca/baselines/nmpc_felt.json
+    python -m jaxmca.baselines.tune_nmpc --objective perceived --cost physical   # writes jaxmca/baselines/nmpc_felt_physical.json
+    python -m jaxmca.baselines.tune_nmpc --objective J                           # writes jaxmca/baselines/nmpc_j.json
     python -m jaxmca.baselines.tune_nmpc --windows 2 --window-s 5 --trials 3 --out runs/nmpc.json   # a quick look
 
 The NMPC tuned is ``BASE``: the cockpit envelope as constraints, the current reference held over the horizon
@@ -39,10 +39,14 @@ from jaxmca.files import git_revision, write_json
 from jaxmca.records import load_params
 
 TUNED_FELT = os.path.join(os.path.dirname(__file__), "nmpc_felt.json")
-"""The shipped perception-tuned weights (the ``nmpc`` and ``nmpc_full`` of ``validate``)."""
+"""The shipped perception-tuned NMPC with the perceived cost (the ``nmpc`` and ``nmpc_full`` of ``validate``)."""
+TUNED_FELT_PHYSICAL = os.path.join(os.path.dirname(__file__), "nmpc_felt_physical.json")
+"""The shipped perception-tuned NMPC with the physical cost only (``nmpc_physical``)."""
 TUNED_J = os.path.join(os.path.dirname(__file__), "nmpc_j.json")
-"""The shipped J-tuned weights (``nmpc_j``)."""
-OBJECTIVES = {"perceived": TUNED_FELT, "J": TUNED_J}
+"""The shipped J-tuned weights, physical cost (``nmpc_j``)."""
+OBJECTIVES = ("perceived", "J")
+TUNED_FILES = {("perceived", "perceived"): TUNED_FELT, ("perceived", "physical"): TUNED_FELT_PHYSICAL, ("J", "physical"): TUNED_J}
+"""The shipped file of each (objective, cost) tuning (another one needs ``--out``)."""
 BASE = NMPCConfig(horizon_stages=50, envelope=True, preview="hold")
 """What is tuned: the envelope NMPC in ``hold`` mode at a 2.4 s horizon."""
 PHYSICAL_BOUNDS = {
@@ -140,7 +144,7 @@ def tuning_windows(seed: int, windows: int, window_s: float, dt_s: float):
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(prog="python -m jaxmca.baselines.tune_nmpc", description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter,
                                      epilog=tools.epilog("jaxmca.baselines.tune_nmpc"))
-    parser.add_argument("--objective", choices=list(OBJECTIVES), default="perceived", help="perceived (default) or J")
+    parser.add_argument("--objective", choices=OBJECTIVES, default="perceived", help="perceived (default) or J")
     parser.add_argument("--cost", choices=list(COSTS), default=None,
                         help="the NMPC's cost: physical or perceived (default: perceived for --objective perceived, physical for J)")
     parser.add_argument("--windows", type=int, default=16, help="tuning windows, one per training drive (default 16)")
@@ -149,10 +153,14 @@ def main(argv=None) -> int:
     parser.add_argument("--workers", type=int, default=os.cpu_count() or 1, help="processes (default: the cores)")
     add_penalty_arguments(parser)
     parser.add_argument("--seed", type=int, default=0, help="the generated datasets' and the sampler's seed")
-    parser.add_argument("--out", default=None, help="JSON to write (default: nmpc_felt.json or nmpc_j.json in jaxmca/baselines)")
+    parser.add_argument("--out", default=None, help="JSON to write (default: the shipped file of the objective and cost, TUNED_FILES)")
     args = parser.parse_args(argv)
     if args.window_s <= 0 or min(args.windows, args.trials, args.workers) < 1:
         parser.error("--window-s must be > 0; --windows, --trials and --workers >= 1")
+    cost = args.cost or ("perceived" if args.objective == "perceived" else "physical")
+    out = args.out or TUNED_FILES.get((args.objective, cost))
+    if out is None:
+        parser.error(f"--objective {args.objective} --cost {cost} has no shipped file: give --out")
     from jaxmca.platform import PlatformConfig
     from jaxmca.robot import kr500
 
@@ -163,7 +171,6 @@ def main(argv=None) -> int:
     except ValueError as e:
         parser.error(str(e))
     penalties = penalties_from_arguments(args)
-    cost = args.cost or ("perceived" if args.objective == "perceived" else "physical")
     base, bounds = COSTS[cost]
     result = tune(windows, robot, config, args.trials, args.objective, penalties, args.workers, args.seed, base=base, bounds=bounds)
     record = {
@@ -180,7 +187,6 @@ def main(argv=None) -> int:
                          "before": result["before_scores"], "after": result["after_scores"]},
         "trials": result["trials"],
     }
-    out = args.out or OBJECTIVES[args.objective]
     write_json(out, record)
     print(f"{args.objective} on the tuning windows: {result['before']:.3f} (defaults) -> {result['after']:.3f} (trial {result['best_trial']})")
     print(json.dumps(record["params"], indent=2))

@@ -9,9 +9,11 @@ with the shipped parameters SHGO-tuned on J, or ``--cw-params FILE``), ``cw_felt
 SHGO-tuned on the perception score, or ``--cw-felt-params FILE``), the NMPC (``jaxmca.baselines.nmpc``: the
 real-time iteration, or ``--nmpc-solver ipopt``; drives in ``--workers`` processes, results cached per
 drive, configuration and code) as ``nmpc`` (the cockpit envelope as constraints, the current reference
-held over the horizon as a live simulator knows it, weights tuned on the perception score:
-``baselines/nmpc_felt.json``), ``nmpc_full`` (the same knowing each drive's future over its horizon: an
-offline bound), ``nmpc_j`` (envelope, hold, weights tuned on J: ``baselines/nmpc_j.json``) and
+held over the horizon as a live simulator knows it, its cost on what the driver perceives (the vestibular
+model as NMPC states), weights tuned on the perception score: ``baselines/nmpc_felt.json``), ``nmpc_full``
+(the same knowing each drive's future over its horizon: an offline bound), ``nmpc_physical`` (envelope,
+hold, the cost on the physical cues only, tuned on the perception score: ``baselines/nmpc_felt_physical.json``),
+``nmpc_j`` (envelope, hold, physical cost, weights tuned on J: ``baselines/nmpc_j.json``) and
 ``nmpc_free`` (the paper's: joint limits only, the future known, the default weights), and ``zero``
 (the platform held still). With ``--replies`` (one replies CSV of ``python -m jaxmca.serve.replay``
 per drive) what an MCA server sent back is scored too, as ``replies``: its joint commands played through
@@ -55,9 +57,10 @@ from jaxmca.validation.nmpc_runs import NMPCRunner, default_cache_dir
 from jaxmca.validation.replies import CommandPlayback
 
 MCA_NAMES = {"drl": "DRL", "cw": "CW (J-tuned)", "cw_felt": "CW (perception-tuned)", "nmpc": "NMPC (envelope, hold)",
-             "nmpc_full": "NMPC (envelope, full preview)", "nmpc_j": "NMPC (envelope, hold, J-tuned)", "nmpc_free": "NMPC (no envelope, full preview)",
+             "nmpc_full": "NMPC (envelope, full preview)", "nmpc_physical": "NMPC (envelope, hold, physical cost)",
+             "nmpc_j": "NMPC (envelope, hold, J-tuned)", "nmpc_free": "NMPC (no envelope, full preview)",
              "zero": "zero motion", "replies": "server replies"}
-CHOICES = ("drl", "cw", "cw_felt", "nmpc", "nmpc_full", "nmpc_j", "nmpc_free", "zero")
+CHOICES = ("drl", "cw", "cw_felt", "nmpc", "nmpc_full", "nmpc_physical", "nmpc_j", "nmpc_free", "zero")
 
 
 def nmpc_settings(name: str) -> NMPCConfig:
@@ -66,6 +69,8 @@ def nmpc_settings(name: str) -> NMPCConfig:
         return tune_nmpc.load_tuned(tune_nmpc.TUNED_FELT)
     if name == "nmpc_full":
         return tune_nmpc.load_tuned(tune_nmpc.TUNED_FELT).replace(preview="full")
+    if name == "nmpc_physical":
+        return tune_nmpc.load_tuned(tune_nmpc.TUNED_FELT_PHYSICAL)
     if name == "nmpc_j":
         return tune_nmpc.load_tuned(tune_nmpc.TUNED_J)
     if name == "nmpc_free":
