@@ -5,9 +5,10 @@
 
 For each (stages, stage length) the unconstrained real-time iteration (``nmpc_free`` of validate: the
 reference known in advance) runs from rest through the drive and prints its solve times (mean, std, p99,
-max, ms), failures and the J of the segment; then the envelope NMPC in ``hold`` mode (the shipped
-``nmpc``, ``baselines/nmpc_felt.json``) at its own horizon and at 60 x 48 ms, with each one's ratio to the
-unconstrained 60 x 48 ms solve of the same run (this machine's speed drifts between days: the ratio is
+max, ms), failures and the J of the segment; then the envelope NMPC in ``hold`` mode with the cost on the
+physical cues (``nmpc_physical``, ``baselines/nmpc_felt_physical.json``) at its own horizon, and with the
+cost on what the driver perceives (the shipped ``nmpc``, ``baselines/nmpc_felt.json``: 12 more states) at its
+own horizon and at 60 x 48 ms, with each one's ratio to the unconstrained 60 x 48 ms solve of the same run (this machine's speed drifts between days: the ratio is
 the figure to compare); IPOPT to convergence runs the default horizon on the first ``--ipopt-seconds``.
 One process, one core.
 """
@@ -35,7 +36,7 @@ def measure(settings: NMPCConfig, solver: str, cues: np.ndarray) -> dict:
     mca.preview(cues[:, :3], cues[:, 3:])
     report = run_loop(mca, cues[:, :3], cues[:, 3:])
     horizon_s = settings.horizon_stages * settings.stage_steps * config.dt_s
-    return {"solver": solver, "envelope": settings.envelope, "preview": settings.preview, "stages": settings.horizon_stages, "stage_ms": settings.stage_steps * config.dt_s * 1e3,
+    return {"solver": solver, "envelope": settings.envelope, "preview": settings.preview, "cost": "perceived" if settings.perceived_weight > 0 else "physical", "stages": settings.horizon_stages, "stage_ms": settings.stage_steps * config.dt_s * 1e3,
             "horizon_s": round(horizon_s, 3), "J": round(float(metrics.objective(cues, report.felt)), 3), **mca.solves.summary()}
 
 
@@ -46,14 +47,14 @@ def main() -> int:
     args = parser.parse_args()
     cues = real_drive().cues
     rows = [measure(NMPCConfig(horizon_stages=n, stage_steps=k), "rti", cues[: int(args.seconds / 0.012)]) for n, k in HORIZONS]
-    shipped = tune_nmpc.load_tuned(tune_nmpc.TUNED_FELT)
-    rows += [measure(shipped, "rti", cues[: int(args.seconds / 0.012)]), measure(shipped.replace(horizon_stages=60, stage_steps=4), "rti", cues[: int(args.seconds / 0.012)])]
+    shipped, physical = tune_nmpc.load_tuned(tune_nmpc.TUNED_FELT), tune_nmpc.load_tuned(tune_nmpc.TUNED_FELT_PHYSICAL)
+    rows += [measure(settings, "rti", cues[: int(args.seconds / 0.012)]) for settings in (physical, shipped, shipped.replace(horizon_stages=60, stage_steps=4))]
     rows.append(measure(NMPCConfig(), "ipopt", cues[: int(args.ipopt_seconds / 0.012)]))
     free = next(r for r in rows if r["solver"] == "rti" and not r["envelope"] and (r["stages"], r["stage_ms"]) == (60, 48))
-    print("| solver | envelope, preview | stages x stage | horizon | solves | failed | solve ms mean / std / p99 / max | mean, p99 against free 60 x 48 ms | J of the segment |")
+    print("| solver | envelope, preview, cost | stages x stage | horizon | solves | failed | solve ms mean / std / p99 / max | mean, p99 against free 60 x 48 ms | J of the segment |")
     print("|---|---|---|---|---|---|---|---|---|")
     for r in rows:
-        print(f"| {r['solver']} | {'envelope' if r['envelope'] else 'free'}, {r['preview']} | {r['stages']} x {r['stage_ms']:.0f} ms | {r['horizon_s']} s | {r['solves']} | {r['failed']} | "
+        print(f"| {r['solver']} | {'envelope' if r['envelope'] else 'free'}, {r['preview']}, {r['cost']} | {r['stages']} x {r['stage_ms']:.0f} ms | {r['horizon_s']} s | {r['solves']} | {r['failed']} | "
               f"{r['ms_mean']:.1f} / {r['ms_std']:.1f} / {r['ms_p99']:.1f} / {r['ms_max']:.1f} | "
               f"{r['ms_mean'] / free['ms_mean']:.2f} x, {r['ms_p99'] / free['ms_p99']:.2f} x | {r['J']} |")
     print(json.dumps(rows))
