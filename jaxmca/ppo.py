@@ -15,11 +15,11 @@ from jaxmca import mlp
 
 PRESETS: dict[str, dict] = {}
 WARM_START_TEACHERS = ("feedback_washout", "feedback_washout_felt", "nmpc")
-SELECTIONS = ("J", "perceived")
-"""What ``PPOConfig.selection`` may rank checkpoints by."""
 """What ``PPOConfig.warm_start`` may name: the feedback washout tuned on J (``baselines/feedback_washout_tuned.json``)
 or on the perception score (``baselines/feedback_washout_felt.json``), ``warm_start.TEACHER_FILES``; or the
 perception-tuned envelope NMPC in ``hold`` mode (``baselines/nmpc_felt.json``, ``jaxmca.imitation.nmpc_expert``)."""
+SELECTIONS = ("J", "perceived")
+"""What ``PPOConfig.selection`` may rank checkpoints by."""
 ALGORITHMS = ("ppo", "apg")
 """What ``PPOConfig.algo`` may name: Brax PPO or analytic policy gradients (``jaxmca.apg``)."""
 

@@ -33,8 +33,9 @@ BEST = "best.json"
 SUMMARY = "summary.json"
 PROVENANCE = "provenance.json"
 WARM_START = "warm_start.json"
-DEMONSTRATIONS = "demonstrations.npz"  # the NMPC expert's labelled windows (``imitation.nmpc_expert.save_demonstrations``)
 """What the warm start did (``jaxmca.warm_start``): the cloning's figures and the teacher."""
+DEMONSTRATIONS = "demonstrations.npz"
+"""The NMPC expert's labelled windows (``imitation.nmpc_expert.save_demonstrations``)."""
 POLICY = "policy.npz"
 
 
