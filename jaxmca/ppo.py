@@ -137,7 +137,8 @@ class PPOConfig:
     """A residual policy, a separate variant of the MCA (not the pure policy): the platform takes the
     ``warm_start`` teacher's action plus the policy's (``MotionCueingEnv.with_base``), and the exported
     policy file carries the teacher's gains. The warm start then clones the residual that reproduces the
-    teacher (zero), and the imitation term pulls towards it; needs ``warm_start``."""
+    teacher (zero), and the imitation term pulls towards it; needs ``warm_start``. With ``algo="apg"`` there is
+    no clone: APG's start (a zero output layer) is the residual zero, the teacher exactly."""
 
     algo: str = "ppo"
     """The training method: 'ppo' (Brax PPO) or 'apg' (analytic policy gradients through the platform model,
@@ -173,8 +174,8 @@ class PPOConfig:
             raise ValueError(f"PPO config 'min_window_steps': must be null or an int in 1..window_steps ({self.window_steps}), got {self.min_window_steps!r}")
         if self.algo not in ALGORITHMS:
             raise ValueError(f"PPO config 'algo': {self.algo!r} is neither of {', '.join(ALGORITHMS)}")
-        if self.algo == "apg" and (self.residual or self.imitation_coef > 0):
-            raise ValueError("PPO config 'algo': 'apg' trains a pure policy without an imitation term; 'residual' must be false and 'imitation_coef' 0")
+        if self.algo == "apg" and self.imitation_coef > 0:
+            raise ValueError("PPO config 'algo': 'apg' trains without an imitation term; 'imitation_coef' must be 0")
         if self.start_policy is not None and (not isinstance(self.start_policy, str) or self.warm_start is not None):
             raise ValueError(f"PPO config 'start_policy': must be null or a policy file, and needs 'warm_start' null, got {self.start_policy!r}")
         if self.selection not in SELECTIONS:
@@ -350,6 +351,7 @@ beyond the default scales of 20 and 1. A label that clips moves the platform off
 13 % and 34 % of labels on two of ten training windows and left the envelope on both; at 400 / 20 none clips
 and every rollout reproduces the NMPC's own run (perception score within 0.01; BENCHMARKS.md)."""
 PRESET_REWARD_WEIGHTS: dict[str, dict] = {"nmpc_teacher_felt": dict(f=0.0, omega=0.0, perceived=0.01), "apg": dict(f=0.0, omega=0.0, r=1.0, perceived=0.01),
+                                          "apg_residual": dict(f=0.0, omega=0.0, r=1.0, perceived=0.01),
                                           "felt_from_shipped": dict(f=0.0, omega=0.0, r=1.0, perceived=0.01)}
 """``RewardWeights`` fields a preset sets (a ``--reward-weights`` file replaces them): 0.01 per squared threshold
 unit makes holding still cost about 1-5 per step on the training drives, as the paper's f term does."""
@@ -377,6 +379,10 @@ PRESETS["apg"] = PRESETS["robust"] | dict(
     num_evals=9,
     bank_every=3,
 )
+# The same on a residual over the perception-tuned feedback washout (``residual``): the network starts at zero,
+# so the platform starts as that washout moves it, with its feedback holding the cockpit, and the gradient
+# learns what to add.
+PRESETS["apg_residual"] = PRESETS["apg"] | dict(start_policy=None, warm_start="feedback_washout_felt", residual=True, warm_start_dagger_rounds=0)
 # PPO from the shipped policy (no warm start: its network is the start, the value network fresh), paid on
 # what the driver perceives (``PRESET_REWARD_WEIGHTS``), selection on the perception score: issue 29's lever 1.
 PRESETS["felt_from_shipped"] = PRESETS["warm_start"] | dict(

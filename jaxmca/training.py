@@ -211,7 +211,9 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
         teacher_params = warm_start.run_teacher(run_dir) if resume else warm_start.load_teacher(warm_start.TEACHER_FILES[config.warm_start])
         teacher = warm_start.teacher_from_observation(env, teacher_params)
         imitation_target = teacher
-        if restore is None:
+        if restore is None and config.algo == "apg" and config.residual:  # APG's zero residual is the teacher: no clone
+            write_json(os.path.join(run_dir, run_folder.WARM_START), {"teacher_params": teacher_params.to_dict(), "residual": True, "clone": None})
+        elif restore is None:
             restore_params, figures = warm_start.warm_start_params(env, config, seed, progress, teacher_params)
             write_json(os.path.join(run_dir, run_folder.WARM_START), figures)
         if config.residual:  # the policy is the residual on the teacher: its target is zero

@@ -187,3 +187,26 @@ def test_ppo_starts_from_the_shipped_policy(tmp_path):
     _, test = datasets.split_arrays(None, 0)
     _, felt = NumpyMCA.load(SHIPPED_POLICY).run_drive(test[0, :, :3], test[0, :, 3:])
     assert first["step"] == 0 and first["test_J"] == pytest.approx(float(metrics.objective(test[0], felt)), abs=1e-3)
+
+
+def test_a_residual_apg_run_starts_at_its_base_washout(tmp_path):
+    """``residual`` with APG (``--preset apg_residual``'s method on the smoke preset): no clone, the network's
+    zero output is the base, so the run's step-0 checkpoint scores on the test drive as the deployed NumPy
+    feedback washout alone does, and the exported file is a residual policy whose base is that washout."""
+    from jaxmca import metrics, warm_start
+    from jaxmca.deploy import NumpyMCA
+    from jaxmca.reference import datasets
+
+    out = tmp_path / "residual"
+    done = subprocess.run(train_cmd(out, "--set", 'algo="apg"', "--set", "apg_horizon_steps=16", "--set", "bank_every=45",
+                                    "--set", "residual=true", "--set", 'warm_start="feedback_washout_felt"', "--set", "float64_platform=true",
+                                    "--set", "adaptive_kl=null", "--set", "num_evals=2"), cwd=ROOT, timeout=900, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert json.loads((out / "warm_start.json").read_text())["clone"] is None
+    first = json.loads((out / "metrics.jsonl").read_text().splitlines()[0])
+    export.export_run(str(out), step=0, out=str(tmp_path / "start.npz"))
+    start = policy_file.read(str(tmp_path / "start.npz"))
+    assert start.variant == "residual" and start.base == warm_start.load_teacher(warm_start.TEACHER_FELT)
+    _, test = datasets.split_arrays(None, 0)
+    _, felt = NumpyMCA.load(str(tmp_path / "start.npz")).run_drive(test[0, :, :3], test[0, :, 3:])
+    assert first["step"] == 0 and first["test_J"] == pytest.approx(float(metrics.objective(test[0], felt)), abs=1e-3)
