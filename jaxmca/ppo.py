@@ -381,7 +381,8 @@ PRESETS["apg"] = PRESETS["robust"] | dict(
 )
 # The same on a residual over the perception-tuned feedback washout (``residual``): the network starts at zero,
 # so the platform starts as that washout moves it, with its feedback holding the cockpit, and the gradient
-# learns what to add.
+# learns what to add. Measured (BENCHMARKS.md): 0.007 better in perception on every set by 1.2 M steps, then on a
+# long hard braking the learnt pitch runs A5 into its position limit and the drive leaves the envelope.
 PRESETS["apg_residual"] = PRESETS["apg"] | dict(start_policy=None, warm_start="feedback_washout_felt", residual=True, warm_start_dagger_rounds=0)
 # PPO from the shipped policy (no warm start: its network is the start, the value network fresh), paid on
 # what the driver perceives (``PRESET_REWARD_WEIGHTS``), selection on the perception score: issue 29's lever 1.
