@@ -25,7 +25,6 @@ import functools
 import math
 
 import numpy as np
-import scipy.linalg
 
 from jaxmca.arrays import scan
 from jaxmca.constants import DT_S
@@ -117,6 +116,8 @@ def state_space() -> tuple:
 
 def _zoh(a, b, dt_s: float):
     """(A_d, B_d) of ``dx/dt = A x + B u`` with u held over dt_s (the exact zero-order-hold discretisation)."""
+    import scipy.linalg  # here, not at the top: the deployed MCA imports this module and needs no SciPy
+
     n, m = b.shape
     block = np.zeros((n + m, n + m))
     block[:n, :n], block[:n, n:] = a, b

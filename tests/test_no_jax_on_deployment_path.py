@@ -33,3 +33,20 @@ def test_deployment_modules_import_without_jax():
     root = os.path.join(os.path.dirname(__file__), "..")
     out = subprocess.run([sys.executable, "-c", SCRIPT], capture_output=True, text=True, timeout=120, check=True, cwd=root)
     assert out.stdout.strip().splitlines()[-1] == "none"
+
+
+NUMPY_MCA_ONLY = """
+import sys
+import numpy as np
+from jaxmca.deploy import NumpyMCA
+mca = NumpyMCA.load("policies/kr500.npz")
+mca.step(np.array([1.0, 0.0, 9.81]), np.zeros(3))
+print(",".join(sorted(m for m in sys.modules if m == "scipy" or m.startswith("scipy."))) or "none")
+"""
+
+
+def test_the_numpy_mca_steps_without_scipy():
+    """The deployed MCA needs NumPy alone: the modules it imports load SciPy only inside the functions that use it."""
+    root = os.path.join(os.path.dirname(__file__), "..")
+    out = subprocess.run([sys.executable, "-c", NUMPY_MCA_ONLY], capture_output=True, text=True, timeout=120, check=True, cwd=root)
+    assert out.stdout.strip().splitlines()[-1] == "none"

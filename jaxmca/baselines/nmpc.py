@@ -174,7 +174,7 @@ def envelope_function(robot, cockpit: CockpitEnvelope = CockpitEnvelope()):
 
 
 def dead_zone(z, width: float = DEAD_ZONE_SMOOTHING):
-    """What lies beyond +-1 of z (``sign(z) max(|z| - 1, 0)``), rounded off over ``width`` (CasADi or NumPy)."""
+    """What lies beyond +-1 of z (``sign(z) max(|z| - 1, 0)``), rounded off over ``width``: a CasADi expression (a ``DM`` for numbers)."""
     import casadi as ca
 
     return 0.5 * ((z - 1.0) + ca.sqrt((z - 1.0) ** 2 + width**2)) - 0.5 * ((-z - 1.0) + ca.sqrt((z + 1.0) ** 2 + width**2))
