@@ -7,6 +7,7 @@ its own windows of the training drives; an update unrolls ``apg_horizon_steps`` 
 where the last update left it, under the deterministic policy (the action mean), and descends
 
     cost = mean over envs and steps of  -reward  +  apg_barrier * relu(b - margin)^2 / b^2,   b = apg_barrier_margin
+                                        (+ apg_tracking * the tracking term + apg_action_weight * mean(action^2))
 
 ``reward``: the env's reward terms (``RewardWeights``; with ``perceived`` the squared perceived error above
 threshold, what the perception score is made of); ``margin``: the cockpit envelope's relative margin after
@@ -58,8 +59,10 @@ def env_cost(policy_params, normalizer, es, env, networks, config: ppo.PPOConfig
         # unless the action left [-1, 1] or the limiter or the IK could not follow it.
         done = platform.action_for_rates(env.platform_config, es.platform, step.platform.head_acc_m_s2, step.platform.head_omega_rad_s, jnp)
         tracking = jnp.mean(jnp.square(done - action))
-        cost = -sum(step.terms.values()) + config.apg_barrier * barrier + config.apg_tracking * tracking
-        logged = {f"reward/{k}": v for k, v in step.terms.items()} | {"barrier": barrier, "tracking": tracking, "envelope_exits": step.exited}
+        size = jnp.mean(jnp.square(action))  # the network's own action (a residual's: what it adds to the base)
+        cost = -sum(step.terms.values()) + config.apg_barrier * barrier + config.apg_tracking * tracking + config.apg_action_weight * size
+        logged = {f"reward/{k}": v for k, v in step.terms.items()} | {"barrier": barrier, "tracking": tracking, "action_size": size,
+                                                                      "envelope_exits": step.exited}
         return step.next, (cost, logged)
 
     final, (costs, logged) = jax.lax.scan(body, es, None, length=config.apg_horizon_steps)

@@ -161,6 +161,9 @@ class PPOConfig:
     """With ``algo="apg"``: weight per step of the mean squared difference between the action and what the
     platform did (``platform.action_for_rates`` of the head's motion): a gradient where the clip to [-1, 1]
     and the joint limiter give none (0: none)."""
+    apg_action_weight: float = 0.0
+    """With ``algo="apg"``: weight per step of the network's mean squared action (per unit of the action scales):
+    for a ``residual`` policy a pull back towards its base, a bound on what it adds (0: none)."""
 
     def __post_init__(self):
         self._check_numbers()
@@ -264,6 +267,7 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "apg_barrier": (">= 0", lambda v: v >= 0),
     "apg_barrier_margin": ("in (0, 1]", lambda v: 0 < v <= 1),
     "apg_tracking": (">= 0", lambda v: v >= 0),
+    "apg_action_weight": (">= 0", lambda v: v >= 0),
 }
 
 # The paper (Stable-Baselines3 names in brackets): n_steps 2^17 transitions per update

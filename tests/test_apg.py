@@ -84,6 +84,23 @@ def test_apg_starts_motionless(env):
     assert np.abs(np.asarray(grad["params"]["Dense_0"]["kernel"])).max() > 0.0
 
 
+def test_the_action_weight_pays_for_the_networks_own_action(env):
+    """``apg_action_weight``: with the output layer a constant c (zero kernel, bias c), the network's action is c
+    at every step, so the horizon cost grows by exactly weight * mean(c^2), and the logged size is mean(c^2)."""
+    config = ppo.PPOConfig(algo="apg", num_envs=2, apg_horizon_steps=20, policy_hidden=(16, 16))
+    networks = ppo.networks(config, env.robot)
+    normalizer, policy, _ = apg.initial_params(env, config, jax.random.PRNGKey(0))
+    last = "Dense_0"  # the normal distribution's output layer (beside the MLP and the log std)
+    bias = jnp.zeros_like(policy["params"][last]["bias"]).at[:6].set(jnp.array([0.01, -0.02, 0.0, 0.005, 0.01, 0.0]))
+    policy = {**policy, "params": {**policy["params"], last: {**policy["params"][last], "bias": bias}}}
+    states = jax.vmap(env._fresh)(jax.random.split(jax.random.PRNGKey(1), 2))
+    size = float(jnp.mean(jnp.square(bias[:6])))
+    plain, _ = apg.horizon_cost(policy, normalizer, states, env, networks, config)
+    paid, (_, figures) = apg.horizon_cost(policy, normalizer, states, env, networks, config.replace(apg_action_weight=50.0))
+    assert float(paid) - float(plain) == pytest.approx(50.0 * size, rel=1e-4)
+    assert float(figures["action_size"]) == pytest.approx(size, rel=1e-4)
+
+
 def ppo_action(networks, normalizer, policy, obs):
     from brax.training.agents.ppo import networks as ppo_networks
 
