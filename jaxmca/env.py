@@ -194,10 +194,18 @@ class MotionCueingEnv(Env):
         """One step of one env from ``es`` under ``action`` (6,), differentiable in both (the analytic policy
         gradient goes through it, ``jaxmca.apg``). ``end_on_exit`` False: an envelope exit is paid
         (``RewardWeights.envelope_exit``) but the episode goes on until its window ends."""
-        ref = self.references[es.drive, es.t]
         if self.base_policy is not None:  # the base acts on the observation in the platform's precision, as deployed
             action = self.applied_action(self._observe(es), action)
         platform, felt = jb.step_jerk(self.robot, self.platform_config, es.platform, action)
+        stepped, terms, margin, exited, truncated, done = self.settle(es, platform, felt, end_on_exit)
+        nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), self._fresh(es.rng), stepped)
+        return Transition(nxt, platform, felt, terms, margin, exited, truncated)
+
+    def settle(self, es: EnvState, platform, felt, end_on_exit: bool = True):
+        """What follows a step from ``es`` that left the platform at ``platform`` with output ``felt``:
+        (the env state after it, the reward terms, the envelope margin, exited, truncated, done), the
+        episode not yet restarted (``transition`` does that where done)."""
+        ref = self.references[es.drive, es.t]
         margin = self.envelope_margin(platform, felt)
         exited = margin < 0.0
         ref_before = self.references[es.drive, jnp.maximum(es.t - 1, 0)]
@@ -207,9 +215,7 @@ class MotionCueingEnv(Env):
         stepped = EnvState(platform, felt, es.drive, es.t + 1, es.window_step + 1, es.window_len, es.rng, vestibular_state)
         ends = exited if end_on_exit else jnp.zeros_like(exited)
         truncated = jnp.logical_and(stepped.window_step >= es.window_len, jnp.logical_not(ends))
-        done = jnp.logical_or(truncated, ends)
-        nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), self._fresh(es.rng), stepped)
-        return Transition(nxt, platform, felt, terms, margin, exited, truncated)
+        return stepped, terms, margin, exited, truncated, jnp.logical_or(truncated, ends)
 
     def step(self, state: State, action: jax.Array) -> State:
         nxt, _, felt, terms, _, exited, truncated = self.transition(state.pipeline_state, action)
