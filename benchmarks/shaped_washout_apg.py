@@ -39,7 +39,7 @@ def main(argv=None) -> int:
     from jaxmca import shaped_washout as sw
     from jaxmca.baselines import tune_washout
     from jaxmca.cueing import RewardWeights
-    from jaxmca.env import MotionCueingEnv
+    from jaxmca.env import MotionCueingEnv, drive_scores
     from jaxmca.reference import datasets
 
     config = ppo.PPOConfig(**(ppo.PRESETS["apg"] | {"start_policy": None}))
@@ -58,7 +58,7 @@ def main(argv=None) -> int:
         if "fn" not in scores:
             def fn(p, refs):
                 policy = make_policy(p, deterministic=True)
-                return sw.drive_scores(env, lambda obs: policy(obs.astype(jnp.float32), jax.random.PRNGKey(0))[0], refs)
+                return drive_scores(env, lambda obs: policy(obs.astype(jnp.float32), jax.random.PRNGKey(0))[0], refs)
             scores["fn"] = jax.jit(fn)
         test = {k: np.asarray(v) for k, v in scores["fn"](params, jnp.asarray(test_refs)).items()}
         bank = {k: np.asarray(v) for k, v in scores["fn"](params, jnp.asarray(bank_refs)).items()}

@@ -1,7 +1,7 @@
 """Held-out scores of a shaped-washout policy (``benchmarks/shaped_washout_apg.py``) against its washout alone.
 
 For each set (the 15 validation drives, comma2k19, the 45 bank drives, the nine foreign drives), every drive
-from rest through the shaped washout in JAX (``jaxmca.shaped_washout.rollout_drives``; the drives padded to
+from rest through the shaped washout in JAX (``env.rollout_drives``; the drives padded to
 one length with their last sample, scored on their own length) under the checkpoint's deterministic policy
 and under a zero action (the perception-tuned washout, as ``validate``'s ``cw_felt`` runs it): mean
 perception score, mean J, f_x / f_y amplitude, drives leaving the envelope, drives the policy scores better on.
@@ -38,7 +38,7 @@ def main(argv=None) -> int:
     from jaxmca import metrics, ppo
     from jaxmca import shaped_washout as sw
     from jaxmca.baselines import tune_washout
-    from jaxmca.env import MotionCueingEnv
+    from jaxmca.env import MotionCueingEnv, rollout_drives
     from jaxmca.reference import datasets
     from jaxmca.reference.preprocessing import ReferencePreprocessing
     from jaxmca.validation.validate import load_drives
@@ -55,7 +55,7 @@ def main(argv=None) -> int:
     policy = make_policy(params, deterministic=True)
     mcas = {"shaped": lambda obs: policy(obs.astype(jnp.float32), jax.random.PRNGKey(0))[0],
             "washout": lambda obs: jnp.zeros(obs.shape[:-1] + (6,))}
-    rollouts = {name: jax.jit(lambda r, p=p: sw.rollout_drives(env, p, r)) for name, p in mcas.items()}
+    rollouts = {name: jax.jit(lambda r, p=p: (lambda out: (out[0], out[3]))(rollout_drives(env, p, r))) for name, p in mcas.items()}
     result = {"params": args.params}
     for set_name, logs in sets.items():
         lengths = [len(log) for log in logs]

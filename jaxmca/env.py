@@ -217,6 +217,15 @@ class MotionCueingEnv(Env):
         truncated = jnp.logical_and(stepped.window_step >= es.window_len, jnp.logical_not(ends))
         return stepped, terms, margin, exited, truncated, jnp.logical_or(truncated, ends)
 
+    def drive_start(self, dtype):
+        """What ``drive_step`` carries besides the platform at a drive's start (this env: nothing)."""
+        return ()
+
+    def drive_step(self, own, platform, ref, obs, action):
+        """One step of one drive in ``rollout_drives``: (what it carries, the platform, its ``StepOutput``)
+        after the policy's ``action`` at observation ``obs`` for the reference ``ref`` (6,)."""
+        return own, *jb.step_jerk(self.robot, self.platform_config, platform, self.applied_action(obs, action))
+
     def step(self, state: State, action: jax.Array) -> State:
         nxt, _, felt, terms, _, exited, truncated = self.transition(state.pipeline_state, action)
         done = jnp.logical_or(truncated, exited)
@@ -267,30 +276,30 @@ def wrap_for_training(env: Env, episode_length=None, action_repeat=1, randomizat
 def rollout_drives(env: MotionCueingEnv, policy, references):
     """Run a deterministic policy through whole drives (N, T, 6), all at once (vmap) and step by step (scan).
 
-    ``policy(obs (N, 42)) -> actions (N, 6)``, applied as the env applies them (``applied_action``). Returns felt cues (N, T, 6), joints (N, T, 6), rewards (N, T)
+    ``policy(obs (N, 42)) -> actions (N, 6)``, applied as the env applies them (``drive_step``). Returns felt cues (N, T, 6), joints (N, T, 6), rewards (N, T)
     and whether the cockpit was outside its envelope after each step (N, T) (the drive goes on regardless).
     """
     references = jnp.asarray(references)
     n = references.shape[0]
     broadcast = lambda x: jnp.broadcast_to(x, (n,) + jnp.shape(x))  # noqa: E731
     rest = jax.tree_util.tree_map(broadcast, (env._rest, env._rest_felt))
-    start = rest + (references[:, 0], vestibular.filter_start(_cues(rest[1]) - references[:, 0], xp=jnp))
+    start = rest + (references[:, 0], vestibular.filter_start(_cues(rest[1]) - references[:, 0], xp=jnp),
+                    jax.tree_util.tree_map(broadcast, env.drive_start(references.dtype)))
 
     def observe(platform, felt, ref):
         return cueing.observation(env.robot, env.head_origin_m, platform, felt, ref[..., :3], ref[..., 3:], jnp)
 
     def body(carry, ref):
-        platform, felt_before, ref_before, vestibular_state = carry
+        platform, felt_before, ref_before, vestibular_state, own = carry
         obs = jax.vmap(observe)(platform, felt_before, ref)
-        action = env.applied_action(obs, policy(obs))
-        platform, felt = jax.vmap(lambda s, a: jb.step_jerk(env.robot, env.platform_config, s, a))(platform, action)
+        own, platform, felt = jax.vmap(env.drive_step)(own, platform, ref, obs, policy(obs))
         cues = _cues(felt)
         perceived, vestibular_state = vestibular.perceived_step(vestibular_state, cues - ref, xp=jnp)
         terms = jax.vmap(
             lambda s, o, r, o0, r0, p: cueing.reward_terms(env.reward_weights, env.head_origin_m, s, o, r[:3], r[3:], jnp, previous=(o0, r0),
                                                            perceived_error=p)
         )(platform, felt, ref, felt_before, ref_before, perceived)
-        return (platform, felt, ref, vestibular_state), (cues, platform.q_rad, sum(terms.values()), jax.vmap(env.left_envelope)(platform, felt))
+        return (platform, felt, ref, vestibular_state, own), (cues, platform.q_rad, sum(terms.values()), jax.vmap(env.left_envelope)(platform, felt))
 
     _, outputs = jax.lax.scan(body, start, jnp.swapaxes(references, 0, 1))
     return tuple(jnp.swapaxes(x, 0, 1) for x in outputs)

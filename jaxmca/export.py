@@ -87,13 +87,18 @@ def network_policy(params, config: ppo.PPOConfig, robot, platform_config, **fiel
     )
 
 
-def policy_from_params(params, run_config: run_folder.RunConfig, metadata: dict, base=None) -> policy_file.Policy:
+def policy_from_params(params, run_config: run_folder.RunConfig, metadata: dict, base=None, shaped=None) -> policy_file.Policy:
     """The deployable policy of Brax PPO params (normaliser, policy, value) trained with ``run_config``;
-    ``base``: a residual policy's ``FeedbackWashoutParams`` (None: a pure policy)."""
+    ``base``: a residual policy's ``FeedbackWashoutParams`` (None: not one); ``shaped``: a shaped-washout
+    policy's (WashoutParams, Shaping) (``shaped_washout.run_parts``; None: not one)."""
     if run_config.ppo.residual != (base is not None):
         raise ValueError(f"a {'residual' if run_config.ppo.residual else 'pure'} policy's export needs {'its base' if run_config.ppo.residual else 'no base'}")
+    if (run_config.ppo.shaped_washout is not None) != (shaped is not None):
+        raise ValueError("a shaped-washout policy's export needs its washout and shaping, and only it")
+    washout, shaping = shaped or (None, None)
     return network_policy(params, run_config.ppo, run_config.robot, run_config.platform, preprocessing=run_config.preprocessing,
-                          reward_weights=dataclasses.asdict(run_config.reward_weights), metadata=metadata, base=base)
+                          reward_weights=dataclasses.asdict(run_config.reward_weights), metadata=metadata, base=base, washout=washout,
+                          shaping=shaping)
 
 
 def checkpoint_step(run_dir, step=None) -> int:
@@ -130,7 +135,16 @@ def export_run(run_dir, step=None, out=None) -> str:
             base = warm_start.run_teacher(run_dir)
         except ValueError as e:
             raise run_folder.RunFolderError(str(e)) from None
-    policy_file.write(out, with_compiled_step(policy_from_params(params, run_config, metadata, base)))
+    shaped = None
+    if run_config.ppo.shaped_washout is not None:
+        from jaxmca import shaped_washout
+
+        try:
+            shaped = shaped_washout.run_parts(run_dir)
+        except ValueError as e:
+            raise run_folder.RunFolderError(str(e)) from None
+    policy = policy_from_params(params, run_config, metadata, base, shaped)
+    policy_file.write(out, policy if shaped is not None else with_compiled_step(policy))
     return out
 
 
@@ -138,6 +152,8 @@ def with_compiled_step(policy: policy_file.Policy) -> policy_file.Policy:
     """``policy`` with the C source of its step and what that bakes in (``compiled.generate``)."""
     from jaxmca.deploy import compiled
 
+    if policy.washout is not None:
+        raise policy_file.PolicyFileError("a shaped-washout policy has no compiled step (its MCA runs the NumPy step)")
     source, settings = compiled.generate(policy)
     return dataclasses.replace(policy, compiled_source=source, compiled_settings=settings)
 

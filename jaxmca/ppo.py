@@ -15,6 +15,8 @@ from jaxmca import mlp
 
 PRESETS: dict[str, dict] = {}
 WARM_START_TEACHERS = ("feedback_washout", "feedback_washout_felt", "nmpc")
+SHAPED_WASHOUTS = ("washout_felt",)
+"""The classical washouts a ``shaped_washout`` policy can shape: 'washout_felt' (``baselines/washout_felt.json``)."""
 """What ``PPOConfig.warm_start`` may name: the feedback washout tuned on J (``baselines/feedback_washout_tuned.json``)
 or on the perception score (``baselines/feedback_washout_felt.json``), ``warm_start.TEACHER_FILES``; or the
 perception-tuned envelope NMPC in ``hold`` mode (``baselines/nmpc_felt.json``, ``jaxmca.imitation.nmpc_expert``)."""
@@ -164,6 +166,15 @@ class PPOConfig:
     apg_action_weight: float = 0.0
     """With ``algo="apg"``: weight per step of the network's mean squared action (per unit of the action scales):
     for a ``residual`` policy a pull back towards its base, a bound on what it adds (0: none)."""
+    shaped_washout: str | None = None
+    """A shaped-washout policy, a separate variant of the MCA (``jaxmca.shaped_washout``): the network's action
+    shapes the input of this classical washout ('washout_felt': the perception-tuned one, ``SHAPED_WASHOUTS``),
+    which moves the platform; the exported policy file carries the washout's parameters. Needs ``algo="apg"`` and
+    neither a warm start, a residual nor a start policy. None: the network moves the platform (jerk actions)."""
+    shaping_f_scale_m_s2: float = 3.0
+    """With ``shaped_washout``: the specific force (m/s^2, per axis) the action adds at |a| = 1."""
+    shaping_omega_scale_rad_s: float = 0.3
+    """With ``shaped_washout``: the angular velocity (rad/s, per axis) the action adds at |a| = 1."""
 
     def __post_init__(self):
         self._check_numbers()
@@ -200,6 +211,10 @@ class PPOConfig:
                              "'warm_start_stress_scale', 'warm_start_env_steps' or 'warm_start_relabelled_copies' (they need a washout teacher)")
         if self.warm_start_dagger_rounds > 0 and self.warm_start is None:
             raise ValueError("PPO config 'warm_start_dagger_rounds': > 0 needs a teacher, but 'warm_start' is null")
+        if self.shaped_washout is not None and (self.shaped_washout not in SHAPED_WASHOUTS or self.algo != "apg" or self.warm_start is not None
+                                                or self.residual or self.start_policy is not None):
+            raise ValueError(f"PPO config 'shaped_washout': {self.shaped_washout!r} must be null or one of {', '.join(SHAPED_WASHOUTS)}, "
+                             "with 'algo' 'apg' and no 'warm_start', 'residual' or 'start_policy'")
         if self.activation not in mlp.ACTIVATIONS:
             raise ValueError(f"PPO config 'activation': {self.activation!r} is not one of {sorted(mlp.ACTIVATIONS)}")
 
@@ -268,6 +283,8 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "apg_barrier_margin": ("in (0, 1]", lambda v: 0 < v <= 1),
     "apg_tracking": (">= 0", lambda v: v >= 0),
     "apg_action_weight": (">= 0", lambda v: v >= 0),
+    "shaping_f_scale_m_s2": ("> 0", lambda v: v > 0),
+    "shaping_omega_scale_rad_s": ("> 0", lambda v: v > 0),
 }
 
 # The paper (Stable-Baselines3 names in brackets): n_steps 2^17 transitions per update
@@ -356,6 +373,7 @@ beyond the default scales of 20 and 1. A label that clips moves the platform off
 and every rollout reproduces the NMPC's own run (perception score within 0.01; BENCHMARKS.md)."""
 PRESET_REWARD_WEIGHTS: dict[str, dict] = {"nmpc_teacher_felt": dict(f=0.0, omega=0.0, perceived=0.01), "apg": dict(f=0.0, omega=0.0, r=1.0, perceived=0.01),
                                           "apg_residual": dict(f=0.0, omega=0.0, r=1.0, perceived=0.01),
+                                          "apg_shaped": dict(f=0.0, omega=0.0, r=1.0, perceived=0.01),
                                           "felt_from_shipped": dict(f=0.0, omega=0.0, r=1.0, perceived=0.01)}
 """``RewardWeights`` fields a preset sets (a ``--reward-weights`` file replaces them): 0.01 per squared threshold
 unit makes holding still cost about 1-5 per step on the training drives, as the paper's f term does."""
@@ -388,6 +406,12 @@ PRESETS["apg"] = PRESETS["robust"] | dict(
 # learns what to add. Measured (BENCHMARKS.md): 0.007 better in perception on every set by 1.2 M steps, then on a
 # long hard braking the learnt pitch runs A5 into its position limit and the drive leaves the envelope.
 PRESETS["apg_residual"] = PRESETS["apg"] | dict(start_policy=None, warm_start="feedback_washout_felt", residual=True, warm_start_dagger_rounds=0)
+# A network that shapes the perception-tuned classical washout's input (``shaped_washout``), trained by APG
+# through the washout and the platform from a zero output layer (the washout exactly), 3 s horizons (shorter ones
+# learn what the washout's return undoes seconds later), selection on the perception score. Measured
+# (BENCHMARKS.md): validation 0.693 -> 0.667, bank 0.655 -> 0.639, foreign 0.820 -> 0.724, J worse.
+PRESETS["apg_shaped"] = PRESETS["apg"] | dict(start_policy=None, shaped_washout="washout_felt", learning_rate=1e-4, num_timesteps=3_000_000,
+                                              num_evals=13)
 # PPO from the shipped policy (no warm start: its network is the start, the value network fresh), paid on
 # what the driver perceives (``PRESET_REWARD_WEIGHTS``), selection on the perception score: issue 29's lever 1.
 PRESETS["felt_from_shipped"] = PRESETS["warm_start"] | dict(

@@ -36,6 +36,8 @@ WARM_START = "warm_start.json"
 """What the warm start did (``jaxmca.warm_start``): the cloning's figures and the teacher."""
 DEMONSTRATIONS = "demonstrations.npz"
 """The NMPC expert's labelled windows (``imitation.nmpc_expert.save_demonstrations``)."""
+SHAPED_WASHOUT = "shaped_washout.json"
+"""A shaped-washout run's washout parameters and shaping (``shaped_washout.run_parts``), as its policy file carries them."""
 POLICY = "policy.npz"
 
 

@@ -312,7 +312,7 @@ def write_best_validation(best, path: str, selection: str = "J") -> None:
     """The best trial's policies (one per training seed) on the validation drives and the real one,
     against zero motion: the sweep scores the test drive only, and a checkpoint picked by it can fail
     elsewhere."""
-    from jaxmca.deploy import NumpyMCA
+    from jaxmca.deploy import load_mca
     from jaxmca.validation import evaluate
 
     policies = sorted(glob.glob(os.path.join(best.user_attrs.get("run_dir", ""), "seed*", "policy.npz")))
@@ -321,7 +321,7 @@ def write_best_validation(best, path: str, selection: str = "J") -> None:
     logs = evaluate.drives(None)
     sections = [f"# Trial {best.number} (mean best selection {selection} {best.value:.3f}) on the validation drives\n"]
     for policy in policies:
-        rows = evaluate.evaluate(NumpyMCA.load(policy), logs)
+        rows = evaluate.evaluate(load_mca(policy), logs)
         better = sum(r["J"] < r["J_zero_motion"] for r in rows)
         sections.append(f"## {os.path.relpath(policy, os.path.dirname(path))}: better than zero motion on {better} of {len(rows)}\n\n{evaluate.table(rows)}\n")
     write_text(path, "\n".join(sections))

@@ -131,7 +131,11 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
     env = MotionCueingEnv(train_refs, robot=run_config.robot, platform_config=run_config.platform,
                           reward_weights=run_config.reward_weights, window_steps=config.window_steps,
                           min_window_steps=config.min_window_steps, perturbed_start_fraction=config.perturbed_start_fraction)
-    policy_env = env  # where the policy acts: ``env``, or for a residual policy ``env.with_base(teacher)`` (below)
+    policy_env = env  # where the policy acts: ``env``, for a residual policy ``env.with_base(teacher)`` (below), or the shaped washout
+    if config.shaped_washout is not None:
+        from jaxmca import shaped_washout
+
+        policy_env = shaped_washout.ShapedWashoutEnv(env, *shaped_washout.run_parts(run_dir, config))
     remaining = max(config.num_timesteps - done_steps, 1)
     bar = tqdm(total=config.num_timesteps, initial=done_steps, unit="step", disable=not progress, dynamic_ncols=True)
     # A resumed run's clock goes on from its last checkpoint's evaluation (the killed run's time after it is not counted).

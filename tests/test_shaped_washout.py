@@ -1,4 +1,5 @@
-"""The input shaping of the classical washout (``jaxmca.shaped_washout``) against the washout's own scan."""
+"""The shaped washout (``jaxmca.shaped_washout``, ``jaxmca.deploy.shaped``) against the washout's own scan, and its
+NumPy MCA against the training env."""
 
 import dataclasses
 
@@ -7,9 +8,10 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
+from jaxmca import export
 from jaxmca import shaped_washout as sw
 from jaxmca.baselines import tune_washout, washout
-from jaxmca.env import MotionCueingEnv
+from jaxmca.env import MotionCueingEnv, rollout_drives
 
 
 @pytest.fixture(scope="module")
@@ -28,7 +30,7 @@ def env(drives):
 
 def test_a_zero_shaping_is_the_washout_and_a_constant_one_the_washout_of_shifted_cues(env, drives):
     zero = lambda obs: jnp.zeros(obs.shape[:-1] + (6,))  # noqa: E731
-    felt, _ = jax.jit(lambda r: sw.rollout_drives(env, zero, r))(jnp.asarray(drives))
+    felt = jax.jit(lambda r: rollout_drives(env, zero, r)[0])(jnp.asarray(drives))
     own = jax.jit(jax.vmap(lambda r: washout.rollout(env.robot, env.platform_config, env.params, r)[0]))(jnp.asarray(drives))
     np.testing.assert_allclose(np.asarray(felt), np.asarray(own), atol=1e-9)
     assert np.ptp(np.asarray(felt)[..., :2]) > 1.0  # the washout moves the driver on these drives
@@ -36,7 +38,7 @@ def test_a_zero_shaping_is_the_washout_and_a_constant_one_the_washout_of_shifted
     action = np.array([0.5, -0.25, 0.0, 0.0, 0.0, 2.0])  # the last entry clips to 1
     shift = np.concatenate([env.shaping.f_scale_m_s2 * action[:3], env.shaping.omega_scale_rad_s * np.minimum(action[3:], 1.0)])
     constant = lambda obs: jnp.broadcast_to(jnp.asarray(action), obs.shape[:-1] + (6,))  # noqa: E731
-    felt, _ = jax.jit(lambda r: sw.rollout_drives(env, constant, r))(jnp.asarray(drives))
+    felt = jax.jit(lambda r: rollout_drives(env, constant, r)[0])(jnp.asarray(drives))
     own = jax.jit(jax.vmap(lambda r: washout.rollout(env.robot, env.platform_config, env.params, r)[0]))(jnp.asarray(drives + shift))
     np.testing.assert_allclose(np.asarray(felt), np.asarray(own), atol=1e-9)
 
@@ -56,3 +58,93 @@ def test_the_env_steps_as_the_rollout_and_restarts_the_filters_with_the_window(e
     own = np.asarray(washout.rollout(env.robot, env.platform_config, env.params, jnp.asarray(stored))[0])
     np.testing.assert_allclose(np.array(felt), own, atol=1e-9)
     assert int(state.env.window_step) == 0 and all(np.all(np.asarray(x) == 0) for x in jax.tree_util.tree_leaves(state.filters))
+
+
+def small_shaped_policy(robot, config, rng, references_only=False):
+    """A shaped-washout policy with a small random network whose actions are of order 0.3; ``references_only``:
+    blind to the platform's entries of the observation (no feedback through it, so no rounding grows)."""
+    from jaxmca.deploy.policy_file import Policy
+
+    sizes = [42, 16, 6]
+    layers = [(rng.normal(0.0, 0.6 / np.sqrt(n), (n, m)), rng.normal(0.0, 0.05, m)) for n, m in zip(sizes[:-1], sizes[1:])]
+    if references_only:
+        layers[0][0][6:] = 0.0
+    return Policy(layers, "tanh", "mean", np.zeros(42), np.ones(42), robot, config, washout=tune_washout.load_tuned(tune_washout.TUNED_FELT),
+                  shaping=sw.Shaping())
+
+
+def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, config, drives, rng, tmp_path):
+    """The deployed NumPy MCA (no JAX) and the JAX env's whole-drive rollout, one policy: the same felt cues (a
+    policy of the references alone, whose action the platform's rounding cannot change)."""
+    from jaxmca.deploy import load_mca
+    from jaxmca.deploy.policy_file import write
+
+    policy = small_shaped_policy(robot, config, rng, references_only=True)
+    env = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400), policy.washout, policy.shaping)
+    felt_jax = np.asarray(rollout_drives(env, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
+    zero = np.asarray(rollout_drives(env, lambda obs: jnp.zeros(obs.shape[:-1] + (6,)), jnp.asarray(drives))[0])
+    assert np.abs(felt_jax - zero).max() > 0.1  # the network changes what the driver feels
+    path = str(tmp_path / "shaped.npz")
+    write(path, policy)
+    mca = load_mca(path)
+    assert type(mca).__name__ == "ShapedWashoutMCA" and mca.policy.variant == "shaped"
+    for i, drive in enumerate(drives):
+        q, felt = mca.run_drive(drive[:, :3], drive[:, 3:])
+        np.testing.assert_allclose(felt, felt_jax[i], atol=1e-6)
+        assert np.all(np.isfinite(q))
+
+
+def test_a_shaped_policy_file_reads_back_and_is_refused_where_it_cannot_run(robot, config, rng, tmp_path):
+    from jaxmca.deploy import NumpyMCA
+    from jaxmca.deploy.policy_file import PolicyFileError, read, to_arrays, write
+
+    policy = small_shaped_policy(robot, config, rng)
+    write(tmp_path / "shaped.npz", policy)
+    back = read(tmp_path / "shaped.npz")
+    assert back.variant == "shaped" and back.washout == policy.washout and back.shaping == policy.shaping
+    with pytest.raises(ValueError, match="shaped-washout"):
+        NumpyMCA(back, backend="numpy")  # its network shapes cues, not jerks
+    with pytest.raises(PolicyFileError, match="no compiled step"):
+        export.with_compiled_step(back)
+    entries = {k: v for k, v in to_arrays(policy).items() if not k.startswith("shaping/")}
+    np.savez(tmp_path / "half.npz", **entries)
+    with pytest.raises(PolicyFileError, match="half.npz.*shaping/"):
+        read(tmp_path / "half.npz")
+
+
+def test_a_shaped_apg_run_starts_at_its_washout_and_exports_a_shaped_policy(tmp_path):
+    """``shaped_washout`` on the smoke preset: the run's step-0 checkpoint, exported, is the perception-tuned
+    washout exactly (the deployed shaped MCA scores the test drive as the classical washout MCA does, and as the
+    run's own selection did)."""
+    import json
+    import subprocess
+
+    from test_training import ROOT, train_cmd
+
+    from jaxmca import metrics
+    from jaxmca.baselines.washout import WashoutMCA
+    from jaxmca.deploy import load_mca
+    from jaxmca.reference import datasets
+
+    out = tmp_path / "shaped"
+    done = subprocess.run(train_cmd(out, "--set", 'algo="apg"', "--set", "apg_horizon_steps=16", "--set", "bank_every=45",
+                                    "--set", 'shaped_washout="washout_felt"', "--set", "float64_platform=true", "--set", "adaptive_kl=null",
+                                    "--set", "num_evals=2"), cwd=ROOT, timeout=900, capture_output=True, text=True)
+    assert done.returncode == 0, done.stderr[-3000:]
+    assert json.loads((out / "shaped_washout.json").read_text())["washout"] == tune_washout.load_tuned(tune_washout.TUNED_FELT).to_dict()
+    first = json.loads((out / "metrics.jsonl").read_text().splitlines()[0])
+    export.export_run(str(out), step=0, out=str(tmp_path / "start.npz"))
+    mca = load_mca(str(tmp_path / "start.npz"))
+    _, test = datasets.split_arrays(None, 0)
+    _, felt = mca.run_drive(test[0, :, :3], test[0, :, 3:])
+    washout_mca = WashoutMCA(mca.policy.washout, mca.robot, mca.config, backend="numpy")
+    _, own = washout_mca_run(washout_mca, test[0])
+    np.testing.assert_allclose(felt, own, atol=1e-9)
+    assert first["step"] == 0 and first["test_perceived_error"] == pytest.approx(float(metrics.perceived_error(test[0], felt)), abs=1e-6)
+
+
+def washout_mca_run(mca, drive):
+    from jaxmca.deploy import run_loop
+
+    report = run_loop(mca, drive[:, :3], drive[:, 3:])
+    return report.q_rad, report.felt

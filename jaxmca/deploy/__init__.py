@@ -3,8 +3,8 @@
 (``python -m jaxmca.deploy``)."""
 
 from jaxmca.deploy.loop import LoopReport, run_loop
-from jaxmca.deploy.mca import Command, NumpyMCA
+from jaxmca.deploy.mca import Command, NumpyMCA, load_mca
 from jaxmca.deploy.policy_file import Policy, PolicyFileError
 from jaxmca.deploy.supervisor import Supervisor, SupervisorConfig
 
-__all__ = ["Command", "LoopReport", "NumpyMCA", "Policy", "PolicyFileError", "Supervisor", "SupervisorConfig", "run_loop"]
+__all__ = ["Command", "LoopReport", "NumpyMCA", "Policy", "PolicyFileError", "Supervisor", "SupervisorConfig", "load_mca", "run_loop"]

@@ -19,7 +19,7 @@ import numpy as np
 from jaxmca import metrics, tools
 from jaxmca.baselines.zero_motion import zero_motion
 from jaxmca.deploy.loop import run_loop
-from jaxmca.deploy.mca import NumpyMCA
+from jaxmca.deploy.mca import load_mca
 from jaxmca.deploy.policy_file import PolicyFileError
 from jaxmca.deploy.supervisor import Supervisor
 from jaxmca.files import atomic_path
@@ -42,7 +42,7 @@ def main(argv=None) -> int:
         if getattr(args, name) is not None and getattr(args, name) < 0:
             parser.error(f"--{name.replace('_', '-')} {getattr(args, name)}: must be >= 0")
     try:
-        mca = NumpyMCA.load(args.policy)
+        mca = load_mca(args.policy)
         log = mca.preprocessing.apply(resample(read_csv(args.drive), mca.config.dt_s))
     except (PolicyFileError, LogError) as e:
         parser.error(str(e))

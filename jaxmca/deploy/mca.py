@@ -102,6 +102,8 @@ class NumpyMCA:
     def __init__(self, policy: Policy, backend: str = "compiled"):
         if backend not in BACKENDS:
             raise ValueError(f"backend {backend!r}: choose one of {', '.join(BACKENDS)}")
+        if policy.washout is not None:
+            raise ValueError("a shaped-washout policy shapes a washout's input, not the platform's: its MCA is load_mca's ShapedWashoutMCA")
         self.policy = policy
         self.robot, self.config, self.metadata = policy.robot, policy.platform, policy.metadata
         self.preprocessing = policy.preprocessing
@@ -282,6 +284,17 @@ class NumpyMCA:
         (T, 6) and the felt cues (T, 6)."""
         report = run_loop(self, f_ref, omega_ref)
         return report.q_rad, report.felt
+
+
+def load_mca(path, backend: str = "compiled"):
+    """The MCA of a policy file: a ``NumpyMCA``, or for a shaped-washout policy (``Policy.variant`` 'shaped') a
+    ``deploy.shaped.ShapedWashoutMCA`` (NumPy only); ``PolicyFileError`` naming the file if it cannot be used."""
+    policy = policy_file.read(path)
+    if policy.washout is not None:
+        from jaxmca.deploy.shaped import ShapedWashoutMCA
+
+        return ShapedWashoutMCA(policy)
+    return NumpyMCA(policy, backend)
 
 
 def passes_self_test(fast, reference, forcing, sync, what: str) -> bool:

@@ -8,7 +8,8 @@ normaliser), ``robot/<field>`` and ``robot/limits/<field>`` (``jaxmca.robot.Robo
 (``PlatformConfig``), ``preprocessing`` (JSON of ``ReferencePreprocessing``; older files without it get
 the default), ``reward/<weight>`` (the training's reward weights), ``metadata`` (JSON: the run and
 its config) and, for a residual policy only, ``base/<gain>`` (``FeedbackWashoutParams``: the washout
-whose action the network's is added to), and optionally ``compiled/source`` (zlib-compressed UTF-8) and ``compiled/settings``
+whose action the network's is added to), for a shaped-washout policy only, ``washout/<field>`` (``WashoutParams``)
+and ``shaping/<field>`` (``deploy.shaped.Shaping``), and optionally ``compiled/source`` (zlib-compressed UTF-8) and ``compiled/settings``
 (the C of the step and what it bakes in, ``jaxmca.deploy.compiled``).
 """
 
@@ -57,6 +58,11 @@ class Policy:
     base: FeedbackWashoutParams | None = None
     """A residual policy's base (its action = the base's + the network's; a separate variant of the MCA,
     reported as such); None: a pure policy, the network alone."""
+    washout: object | None = None
+    """A shaped-washout policy's classical washout (``baselines.washout.WashoutParams``): the network's action
+    shapes the cues it is fed (``jaxmca.deploy.shaped``; a separate variant, reported as such); None: not one."""
+    shaping: object | None = None
+    """A shaped-washout policy's ``deploy.shaped.Shaping`` (with ``washout`` only)."""
     mirror: tuple[np.ndarray, np.ndarray] | None = None
     """(observation signs (42,), action signs (6,)) of a left-right symmetric network
     (``PPOConfig.mirror_symmetric``): its output is the mean of the network's at the observation and,
@@ -75,14 +81,17 @@ class Policy:
         n_in, n_out = self.layers[0][0].shape[0], self.layers[-1][0].shape[1]
         if n_in != cueing.OBSERVATION_SIZE or n_out != OUTPUTS[self.output]:
             raise PolicyFileError(f"network shape {n_in} -> {n_out} does not fit {cueing.OBSERVATION_SIZE} -> {OUTPUTS[self.output]}")
+        if (self.washout is None) != (self.shaping is None) or (self.washout is not None and self.base is not None):
+            raise PolicyFileError("a shaped-washout policy needs its washout and its shaping, and no residual base")
         if self.mirror is not None and (np.shape(self.mirror[0]) != (n_in,) or np.shape(self.mirror[1]) != (ACTION_SIZE,)
                                         or not all(np.all(np.abs(s) == 1) for s in self.mirror)):
             raise PolicyFileError(f"mirror signs: expected +-1 entries of shapes ({n_in},) and ({ACTION_SIZE},)")
 
     @property
     def variant(self) -> str:
-        """'pure' (the network is the MCA) or 'residual' (added to the base washout's action)."""
-        return "pure" if self.base is None else "residual"
+        """'pure' (the network is the MCA), 'residual' (added to the base washout's action) or 'shaped' (it
+        shapes a classical washout's input)."""
+        return "shaped" if self.washout is not None else "pure" if self.base is None else "residual"
 
     def action(self, obs, xp=np):
         """The deterministic action (..., 42) -> (..., 6) (a residual policy's: the base's plus the network's)."""
@@ -122,6 +131,9 @@ def to_arrays(policy: Policy) -> dict:
     out |= {f"reward/{k}": np.asarray(v) for k, v in policy.reward_weights.items()}
     if policy.base is not None:
         out |= {f"base/{k}": np.asarray(v) for k, v in policy.base.to_dict().items()}
+    if policy.washout is not None:
+        out |= {f"washout/{k}": np.asarray(v) for k, v in policy.washout.to_dict().items()}
+        out |= {f"shaping/{k}": np.asarray(v) for k, v in policy.shaping.to_dict().items()}
     if policy.mirror is not None:
         out |= {"mirror/observation_signs": np.asarray(policy.mirror[0], np.float64), "mirror/action_signs": np.asarray(policy.mirror[1], np.float64)}
     if policy.compiled_source is not None:
@@ -165,12 +177,13 @@ def read(path) -> Policy:
         if missing:
             raise PolicyFileError(f"{path}: a residual policy without base gain(s) {', '.join(missing)}")
         base = FeedbackWashoutParams.from_dict(base_gains) if base_gains else None
+        washout, shaping = _shaped_parts(files)
         mirror = (files["mirror/observation_signs"].astype(np.float64), files["mirror/action_signs"].astype(np.float64)) if "mirror/action_signs" in files else None
         source = zlib.decompress(files["compiled/source"].tobytes()).decode() if "compiled/source" in files else None
         compiled_settings = json.loads(str(files["compiled/settings"])) if source is not None else None
         return Policy(layers, str(files["activation"]), str(files["output"]), files["obs_mean"].astype(np.float64),
-                      files["obs_std"].astype(np.float64), robot, config, prep, weights, json.loads(str(files["metadata"])), base, mirror,
-                      source, compiled_settings)
+                      files["obs_std"].astype(np.float64), robot, config, prep, weights, json.loads(str(files["metadata"])), base, washout,
+                      shaping, mirror, source, compiled_settings)
     except zlib.error as e:
         raise PolicyFileError(f"{path}: entry 'compiled/source' is not zlib-compressed source ({e})") from None
     except KeyError as e:
@@ -179,3 +192,17 @@ def read(path) -> Policy:
         raise PolicyFileError(e.args[0] if e.args[0].startswith(path) else f"{path}: {e}") from None
     except ValueError as e:  # a field that does not check out (robot, platform, preprocessing)
         raise PolicyFileError(f"{path}: {e}") from None
+
+
+def _shaped_parts(files: dict):
+    """(WashoutParams, Shaping) of a shaped-washout policy file's ``washout/`` and ``shaping/`` entries, or (None, None)."""
+    from jaxmca.baselines.washout import WashoutParams
+    from jaxmca.deploy.shaped import Shaping
+
+    parts = []
+    for prefix, cls in (("washout", WashoutParams), ("shaping", Shaping)):
+        values = {k.split("/", 1)[1]: files[k].item() for k in files if k.startswith(prefix + "/")}
+        parts.append(cls.from_dict(values) if values else None)
+    if (parts[0] is None) != (parts[1] is None):
+        raise PolicyFileError("a shaped-washout policy needs both its washout/ and its shaping/ entries")
+    return tuple(parts)

@@ -18,7 +18,7 @@ import os
 
 from jaxmca import envelope, metrics, tools
 from jaxmca.baselines.zero_motion import zero_motion
-from jaxmca.deploy import NumpyMCA, PolicyFileError, Supervisor, run_loop
+from jaxmca.deploy import PolicyFileError, Supervisor, load_mca, run_loop
 from jaxmca.files import write_json
 from jaxmca.reference.cuelog import CueLog
 from jaxmca.reference.datasets import load_split, real_drive, simulate_split
@@ -40,7 +40,7 @@ def drives(data_dir: str | None, seed: int = 0, preprocessing: ReferencePreproce
     return logs["validation"] + [real_drive(preprocessing)] + named
 
 
-def evaluate(mca: NumpyMCA, logs: list[CueLog], out_dir: str | None = None, progress: bool = False) -> list[dict]:
+def evaluate(mca, logs: list[CueLog], out_dir: str | None = None, progress: bool = False) -> list[dict]:
     """J of the MCA and of zero motion per drive (each run from rest); with ``out_dir``, a PNG per drive."""
     from tqdm import tqdm
 
@@ -59,9 +59,13 @@ def evaluate(mca: NumpyMCA, logs: list[CueLog], out_dir: str | None = None, prog
     return rows
 
 
+VARIANT_LABELS = {"pure": "policy", "residual": "residual policy on the feedback washout", "shaped": "policy shaping the perception-tuned washout"}
+"""How the tables name each ``Policy.variant``."""
+
+
 def table(rows: list[dict]) -> str:
     variant = rows[0]["variant"] if rows else "pure"
-    lines = [f"| drive | J ({'policy' if variant == 'pure' else 'residual policy on the feedback washout'}) | J (zero motion) | better | "
+    lines = [f"| drive | J ({VARIANT_LABELS[variant]}) | J (zero motion) | better | "
              "perception score (zero motion 1) | largest false cue | f_x / f_y amplitude | largest tilt (deg) | steps outside the envelope | "
              "steps the supervisor took |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
@@ -85,7 +89,7 @@ def main(argv=None) -> int:
     parser.add_argument("--bank", action="store_true", help="also the robustness bank's 45 drives (from --data/bank, else generated)")
     args = parser.parse_args(argv)
     try:
-        mca = NumpyMCA.load(args.policy)
+        mca = load_mca(args.policy)
     except PolicyFileError as e:
         parser.error(str(e))
     if args.supervisor:

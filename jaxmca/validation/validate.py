@@ -46,13 +46,14 @@ from jaxmca.baselines.nmpc import SOLVERS, NMPCConfig
 from jaxmca.baselines.washout import WashoutMCA
 from jaxmca.baselines.zero_motion import ZeroMotionMCA
 from jaxmca.constants import DT_S
-from jaxmca.deploy import NumpyMCA, PolicyFileError, Supervisor, run_loop
+from jaxmca.deploy import PolicyFileError, Supervisor, load_mca, run_loop
 from jaxmca.files import provenance, write_json, write_text
 from jaxmca.policies import SHIPPED_POLICY
 from jaxmca.reference.cuelog import CUE_COLUMNS, LogError, read_csv, resample
 from jaxmca.reference.datasets import real_drive, simulate_split
 from jaxmca.reference.preprocessing import ReferencePreprocessing
 from jaxmca.so3 import euler_zyx
+from jaxmca.validation.evaluate import VARIANT_LABELS
 from jaxmca.validation.nmpc_runs import NMPCRunner, default_cache_dir
 from jaxmca.validation.replies import CommandPlayback
 
@@ -108,7 +109,7 @@ def make_mcas(names: list[str], robot, config, policy: str | None, cw_params: st
         raise ValueError(f"--mca {','.join(names)}: choose from {', '.join(CHOICES)}")
     mcas = {}
     if "drl" in names:
-        drl = NumpyMCA.load(policy or SHIPPED_POLICY)
+        drl = load_mca(policy or SHIPPED_POLICY)
         robot, config = drl.robot, drl.config
     for name in names:
         if name == "drl":
@@ -243,7 +244,8 @@ def _per_drive_table(names, rows, labels, key, mean) -> list[str]:
 
 def markdown(result) -> str:
     names, rows, s = result["mcas"], result["rows"], result["summary"]
-    labels = MCA_NAMES | ({"drl": "DRL residual on the feedback washout"} if result.get("drl_variant") == "residual" else {})
+    variant = result.get("drl_variant", "pure")
+    labels = MCA_NAMES | ({} if variant == "pure" else {"drl": f"DRL: {VARIANT_LABELS[variant]}"})
     head = " | ".join(labels[n] for n in names)
     lines = ["# Validation report", ""]
     if "provenance" in result:

@@ -1,0 +1,88 @@
+"""The shaped washout MCA (NumPy, no JAX): a policy network corrects the cues a classical washout is fed.
+
+Every 12 ms the network's action ``a`` (6,) for the DRL observation (``cueing.observation``), clipped to [-1, 1],
+shapes the references (``shaped_cues``) and the classical washout (``baselines.washout.online_step``: its filters,
+``platform.step_pose``, the supervisor) moves the platform on them. Trained by ``jaxmca.shaped_washout``;
+the policy file names the washout's parameters and the shaping (``policy_file``: ``washout/``, ``shaping/``).
+"""
+
+from __future__ import annotations
+
+import dataclasses
+
+import numpy as np
+
+from jaxmca import cueing, platform
+from jaxmca.baselines import washout
+from jaxmca.deploy.mca import Command, _reference
+from jaxmca.records import NumberRecord
+
+
+@dataclasses.dataclass(frozen=True)
+class Shaping(NumberRecord):
+    """The network's authority over the washout's input: its action (in [-1, 1]) times these."""
+
+    record_name = "shaping"
+
+    f_scale_m_s2: float = 3.0
+    """Added to each axis of the reference specific force (C frame), m/s^2, at |a| = 1."""
+    omega_scale_rad_s: float = 0.3
+    """Added to each axis of the reference angular velocity (C frame), rad/s, at |a| = 1."""
+
+
+def shaped_cues(shaping: Shaping, f_ref, omega_ref, action, xp=np):
+    """(f, omega) fed to the washout for the network's ``action`` (..., 6), clipped to [-1, 1] (NaN: 0)."""
+    a = xp.clip(xp.where(xp.isnan(action), 0.0, action), -1.0, 1.0)
+    return f_ref + shaping.f_scale_m_s2 * a[..., :3], omega_ref + shaping.omega_scale_rad_s * a[..., 3:]
+
+
+class ShapedWashoutMCA:
+    """A shaped-washout policy file's MCA, one NumPy step per 12 ms (``NumpyMCA``'s ``step``, ``reset``,
+    ``supervisor``, ``run_drive``; no compiled step, no closed loop: ``measured_q`` is ignored, as the washout's)."""
+
+    backend = "numpy"
+
+    def __init__(self, policy):
+        if policy.washout is None:
+            raise ValueError("ShapedWashoutMCA: the policy has no washout (not a shaped policy)")
+        self.policy, self.robot, self.config, self.metadata = policy, policy.robot, policy.platform, policy.metadata
+        self.preprocessing = policy.preprocessing
+        self.coeffs = washout.coefficients(policy.washout, self.config.dt_s)
+        self.supervisor = None
+        self.reset()
+
+    def reset(self) -> None:
+        """Start at rest at the neutral pose, the washout's filters at zero."""
+        self.state = platform.initial_state(self.robot, self.config)
+        self.head_origin_m, self.head_rot0 = self.state.head_pos_m, self.state.head_rot
+        self.felt = cueing.rest_output(self.robot, self.state)
+        self.filters = washout.initial_state()
+        self.command_q_rad = self.state.q_rad
+        if self.supervisor is not None:
+            self.supervisor.reset()
+
+    def step(self, f_ref, omega_ref, measured_q=None) -> Command:
+        """One step: references in the vehicle frame (m/s^2, rad/s) -> ``Command`` (the washout's: NaN or inf
+        references make the platform brake and hold)."""
+        f_ref, omega_ref = _reference("f_ref", f_ref), _reference("omega_ref", omega_ref)
+        obs = cueing.observation(self.robot, self.head_origin_m, self.state, self.felt, f_ref, omega_ref)
+        f, omega = shaped_cues(self.policy.shaping, f_ref, omega_ref, self.policy.action(obs))
+        supervisor = self.supervisor
+        active = supervisor is not None and supervisor.active
+        self.filters, self.state, self.felt, supervised = washout.online_step(
+            self.policy.washout, self.coeffs, self.robot, self.config, supervisor, self.head_origin_m, self.head_rot0, self.filters, self.state,
+            active, f, omega)
+        supervised = bool(supervised)
+        if supervisor is not None:
+            supervisor.active = supervised
+            supervisor.steps_acted += supervised
+        s, o = self.state, self.felt
+        self.command_q_rad = s.q_rad
+        return Command(s.q_rad, o.specific_force_m_s2, o.omega_rad_s, s.head_pos_m, s.head_rot, bool(o.input_rejected), False, supervised)
+
+    def run_drive(self, f_ref, omega_ref):
+        """Reset, then step through a whole drive (T, 3) + (T, 3); returns the joint commands (T, 6) and the felt cues (T, 6)."""
+        from jaxmca.deploy.loop import run_loop
+
+        report = run_loop(self, f_ref, omega_ref)
+        return report.q_rad, report.felt
