@@ -21,7 +21,7 @@ import tempfile
 import numpy as np
 
 from jaxmca import export, run_folder
-from jaxmca.deploy import NumpyMCA
+from jaxmca.deploy import load_mca
 from jaxmca.files import write_json
 from jaxmca.validation.evaluate import drives, evaluate
 
@@ -37,7 +37,7 @@ def checkpoint_scores(run_dir: str, bank: bool = True) -> list[dict]:
     with tempfile.TemporaryDirectory() as tmp:
         for step in run_folder.checkpoint_steps(run_dir):
             path = export.export_run(run_dir, step=step, out=os.path.join(tmp, f"{step}.npz"))
-            mca = NumpyMCA.load(path)
+            mca = load_mca(path)
             row = {"step": step}
             for name, set_logs in sets.items():
                 scores = evaluate(mca, set_logs)

@@ -1,19 +1,20 @@
-"""Held-out scores of a shaped-washout policy (``benchmarks/shaped_washout_apg.py``) against its washout alone.
+"""Held-out scores of a shaped-washout policy file against its washout alone, every set in one go.
 
 For each set (the 15 validation drives, comma2k19, the 45 bank drives, the nine foreign drives), every drive
-from rest through the shaped washout in JAX (``env.rollout_drives``; the drives padded to
-one length with their last sample, scored on their own length) under the checkpoint's deterministic policy
-and under a zero action (the perception-tuned washout, as ``validate``'s ``cw_felt`` runs it): mean
-perception score, mean J, f_x / f_y amplitude, drives leaving the envelope, drives the policy scores better on.
+from rest through the shaped washout in JAX (``env.rollout_drives``; the drives padded to one length with
+their last sample, scored on their own length) under the file's network (``Policy.action``, what the deployed
+``ShapedWashoutMCA`` runs) and under a zero action (its washout alone: the perception-tuned washout, as
+``validate``'s ``cw_felt`` runs it): mean perception score, mean J, f_x / f_y amplitude, drives leaving the
+envelope, drives the policy scores better on. Faster than ``validate`` (one compiled rollout per set); its
+figures are the JAX platform's, which rounding makes differ slightly from the NumPy MCA's on a feedback policy.
 
-    python benchmarks/shaped_washout_eval.py runs/shaped_k/params_4915200.pkl --out runs/shaped_k/eval_4915200.json
+    python benchmarks/shaped_washout_eval.py runs/apg_shaped/policy.npz --out runs/apg_shaped/heldout.json
 """
 
 from __future__ import annotations
 
 import argparse
 import os
-import pickle
 
 import numpy as np
 
@@ -22,10 +23,8 @@ FOREIGN = os.path.join(os.path.dirname(__file__), "..", "..", "shared", "data", 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
-    parser.add_argument("params", help="a params_<step>.pkl of shaped_washout_apg.py")
+    parser.add_argument("policy", help="a shaped-washout policy file (python -m jaxmca.export of an apg_shaped run)")
     parser.add_argument("--foreign", default=FOREIGN, help="folder of the foreign drives (default ../shared/data/foreign)")
-    parser.add_argument("--f-scale", type=float, default=3.0)
-    parser.add_argument("--omega-scale", type=float, default=0.3)
     parser.add_argument("--out", default=None, help="JSON to write")
     args = parser.parse_args(argv)
 
@@ -33,30 +32,24 @@ def main(argv=None) -> int:
     import jax.numpy as jnp
 
     jax.config.update("jax_enable_x64", True)
-    from brax.training.agents.ppo import networks as ppo_networks
-
-    from jaxmca import metrics, ppo
+    from jaxmca import metrics
     from jaxmca import shaped_washout as sw
-    from jaxmca.baselines import tune_washout
+    from jaxmca.deploy import policy_file
     from jaxmca.env import MotionCueingEnv, rollout_drives
     from jaxmca.reference import datasets
-    from jaxmca.reference.preprocessing import ReferencePreprocessing
     from jaxmca.validation.validate import load_drives
 
-    prep = ReferencePreprocessing()
+    policy = policy_file.read(args.policy)
+    if policy.variant != "shaped":
+        parser.error(f"{args.policy}: a {policy.variant} policy, not a shaped-washout one")
+    prep = policy.preprocessing
     sets = {"validation": load_drives(["validation"], prep)[:-1], "comma2k19": [datasets.real_drive(prep)], "bank": load_drives(["bank"], prep),
             "foreign": load_drives([args.foreign], prep)}
-    config = ppo.PPOConfig(**(ppo.PRESETS["apg"] | {"start_policy": None}))
-    train_refs, _ = datasets.split_arrays(None, 0)
-    env = sw.ShapedWashoutEnv(MotionCueingEnv(train_refs), tune_washout.load_tuned(tune_washout.TUNED_FELT), sw.Shaping(args.f_scale, args.omega_scale))
-    make_policy = ppo_networks.make_inference_fn(ppo.networks(config, env.robot))
-    with open(args.params, "rb") as f:
-        params = pickle.load(f)
-    policy = make_policy(params, deterministic=True)
-    mcas = {"shaped": lambda obs: policy(obs.astype(jnp.float32), jax.random.PRNGKey(0))[0],
-            "washout": lambda obs: jnp.zeros(obs.shape[:-1] + (6,))}
+    rest = np.tile(np.concatenate([[0.0, 0.0, 9.81], np.zeros(3)]), (1, 2, 1))
+    env = sw.ShapedWashoutEnv(MotionCueingEnv(rest, robot=policy.robot, platform_config=policy.platform, window_steps=1), policy.washout, policy.shaping)
+    mcas = {"shaped": lambda obs: policy.action(obs, jnp), "washout": lambda obs: jnp.zeros(obs.shape[:-1] + (6,))}
     rollouts = {name: jax.jit(lambda r, p=p: (lambda out: (out[0], out[3]))(rollout_drives(env, p, r))) for name, p in mcas.items()}
-    result = {"params": args.params}
+    result = {"policy": args.policy}
     for set_name, logs in sets.items():
         lengths = [len(log) for log in logs]
         padded = np.stack([np.concatenate([log.cues, np.repeat(log.cues[-1:], max(lengths) - len(log), axis=0)]) for log in logs])

@@ -410,7 +410,7 @@ PRESETS["apg_residual"] = PRESETS["apg"] | dict(start_policy=None, warm_start="f
 # through the washout and the platform from a zero output layer (the washout exactly), 3 s horizons (shorter ones
 # learn what the washout's return undoes seconds later), selection on the perception score. Measured
 # (BENCHMARKS.md): validation 0.693 -> 0.667, bank 0.655 -> 0.639, foreign 0.820 -> 0.724, J worse.
-PRESETS["apg_shaped"] = PRESETS["apg"] | dict(start_policy=None, shaped_washout="washout_felt", learning_rate=1e-4, num_timesteps=3_000_000,
+PRESETS["apg_shaped"] = PRESETS["apg"] | dict(start_policy=None, shaped_washout="washout_felt", learning_rate=3e-4, num_timesteps=3_000_000,
                                               num_evals=13)
 # PPO from the shipped policy (no warm start: its network is the start, the value network fresh), paid on
 # what the driver perceives (``PRESET_REWARD_WEIGHTS``), selection on the perception score: issue 29's lever 1.

@@ -5,6 +5,9 @@
     python scripts/report_tables.py --check   # exit 1 if either file disagrees with the reports (a test runs this)
 
 Sources: ``reports/validation/report.json`` (``python -m jaxmca.validate --out reports/validation``),
+``reports/shaped/`` (the same for the shipped shaped-washout policy: ``validation`` and ``foreign`` from
+``python -m jaxmca.validate --mca drl,cw_felt,zero --policy policies/kr500_shaped.npz [--data ../shared/data/foreign]``,
+``evaluation/supervisor_off.json`` from ``python -m jaxmca.evaluate policies/kr500_shaped.npz --bank``),
 ``reports/foreign/report.json`` (the nine foreign drives), ``reports/evaluation/supervisor_off.json``
 (``python -m jaxmca.evaluate policies/kr500.npz --bank``) and ``reports/timing/timing.json``
 (``python benchmarks/mca_timing.py --out reports/timing``). The tables sit between
@@ -102,10 +105,11 @@ def timing_table() -> str:
     return "\n".join(lines)
 
 
-def model_card_table() -> str:
-    """The shipped policy on every set (supervisor off): J, perception score, amplitude, false cues, envelope."""
-    evaluation = _read("reports/evaluation/supervisor_off.json")
-    foreign = [dict(row["mca"]["drl"], drive=row["drive"]) for row in _read("reports/foreign/report.json")["rows"]]
+def model_card_table(reports: str = "reports") -> str:
+    """A shipped policy on every set (supervisor off): J, perception score, amplitude, false cues, envelope; from
+    ``reports``' ``evaluation/supervisor_off.json`` and ``foreign/report.json``."""
+    evaluation = _read(f"{reports}/evaluation/supervisor_off.json")
+    foreign = [dict(row["mca"]["drl"], drive=row["drive"]) for row in _read(f"{reports}/foreign/report.json")["rows"]]
     validation = [r for r in evaluation if r["drive"].removesuffix(".csv") in VALIDATION_NAMES]
     comma = [r for r in evaluation if r["drive"].startswith("drive_segment")]
     bank = [r for r in evaluation if r not in validation and r not in comma]
@@ -122,10 +126,34 @@ def model_card_table() -> str:
     return "\n".join(lines)
 
 
+def shaped_table() -> str:
+    """The shipped shaped-washout policy against the washout it shapes, on validation and the foreign drives
+    (``reports/shaped``; the Wilcoxon signed-rank test, two-sided, over the set's drives)."""
+    from scipy.stats import wilcoxon
+
+    lines = ["| set | MCA | J | perception score (worst) | f_x / f_y amplitude | largest false cue | drives leaving the envelope "
+             "| DRL better on the perception score (Wilcoxon p) |", "|---|---|---|---|---|---|---|---|"]
+    for name, path in (("validation", "reports/shaped/validation/report.json"), ("9 foreign drives", "reports/shaped/foreign/report.json")):
+        report = _read(path)
+        rows = _validation_rows(report) if name == "validation" else report["rows"]
+        for mca in ("drl", "cw_felt"):
+            scores = [row["mca"][mca] for row in rows]
+            perceived = [s["perceived_error"] for s in scores]
+            amplitude = np.round(np.mean([s["amplitude"][:2] for s in scores], axis=0), 2) + 0.0
+            drl, cw = ([row["mca"][m]["perceived_error"] for row in rows] for m in ("drl", "cw_felt"))
+            test = f"{sum(a < b for a, b in zip(drl, cw))} of {len(rows)} ({wilcoxon(drl, cw).pvalue:.3f})" if mca == "drl" else ""
+            lines.append(f"| {name} | {SHAPED_MCAS[mca]} | {np.mean([s['J'] for s in scores]):.3f} | {np.mean(perceived):.3f} ({max(perceived):.3f}) "
+                         f"| {amplitude[0]:.2f} / {amplitude[1]:.2f} | {max(max(s['false_cues']) for s in scores):.2f} "
+                         f"| {sum(s['envelope_exits'] > 0 for s in scores)} | {test} |")
+    return "\n".join(lines)
+
+
+SHAPED_MCAS = {"drl": "DRL shaping the perception-tuned washout (`policies/kr500_shaped.npz`)", "cw_felt": "the perception-tuned washout alone"}
 BASELINES = ROOT / "docs" / "baselines.md"
+SHAPED_CARD = ROOT / "jaxmca" / "policies" / "kr500_shaped.md"
 TABLES = [(README, "headline", headline_table), (README, "frontier", frontier_table), (README, "timing", timing_table),
-          (BASELINES, "frontier", frontier_table),
-          (MODEL_CARD, "sets", model_card_table)]
+          (README, "shaped", shaped_table), (BASELINES, "frontier", frontier_table),
+          (MODEL_CARD, "sets", model_card_table), (SHAPED_CARD, "sets", lambda: model_card_table("reports/shaped"))]
 """Where each table goes: (file, marker name, what writes it)."""
 
 

@@ -148,3 +148,24 @@ def washout_mca_run(mca, drive):
 
     report = run_loop(mca, drive[:, :3], drive[:, 3:])
     return report.q_rad, report.felt
+
+
+def test_the_shipped_shaped_policy_is_felt_safe_and_beats_its_washout_on_a_slalom():
+    """On a validation slalom, where the washout's tilt lags (its score 1.08, worse than holding still), the shipped
+    shaped policy stays inside every joint limit, renders the lateral force and scores clearly better."""
+    from safety import limit_violations
+
+    from jaxmca import metrics
+    from jaxmca.baselines.washout import WashoutMCA
+    from jaxmca.deploy import load_mca
+    from jaxmca.policies import SHIPPED_SHAPED_POLICY
+    from jaxmca.reference.datasets import simulate_split
+
+    mca = load_mca(SHIPPED_SHAPED_POLICY)
+    assert mca.policy.variant == "shaped" and mca.policy.washout == tune_washout.load_tuned(tune_washout.TUNED_FELT)
+    log = mca.preprocessing.apply(next(log for log in simulate_split("validation") if log.name == "slalom_3.csv"))
+    q, felt = mca.run_drive(log.f_m_s2, log.omega_rad_s)
+    _, own = washout_mca_run(WashoutMCA(mca.policy.washout, mca.robot, mca.config, backend="numpy"), log.cues)
+    assert limit_violations(mca.robot, mca.config.dt_s, np.vstack([mca.robot.q_neutral_rad, q])) == 0
+    assert metrics.perceived_error(log.cues, felt) < metrics.perceived_error(log.cues, own) - 0.1
+    assert metrics.amplitude_ratio(log.cues, felt)[1] > 0.1
