@@ -59,11 +59,11 @@ def main(argv=None) -> int:
             per = [(metrics.perceived_error(log.cues, felt[i, :n]), float(metrics.objective(log.cues, felt[i, :n])),
                     metrics.amplitude_ratio(log.cues, felt[i, :n])[:2], bool(outside[i, :n].any())) for i, (log, n) in enumerate(zip(logs, lengths))]
             rows[name] = {"perception": [float(p[0]) for p in per], "J": [p[1] for p in per], "amplitude_f_xy": np.mean([p[2] for p in per], axis=0).tolist(),
-                          "exits": int(sum(p[3] for p in per))}
+                          "exits": int(sum(p[3] for p in per)), "exit_drives": [log.name for log, p in zip(logs, per) if p[3]]}
         better = int(np.sum(np.array(rows["shaped"]["perception"]) < np.array(rows["washout"]["perception"])))
         result[set_name] = {"drives": [log.name for log in logs], "better_on_perception": better} | rows
         print(f"{set_name} ({len(logs)}): perception {np.mean(rows['washout']['perception']):.4f} -> {np.mean(rows['shaped']['perception']):.4f}, "
-              f"J {np.mean(rows['washout']['J']):.3f} -> {np.mean(rows['shaped']['J']):.3f}, exits {rows['washout']['exits']} -> {rows['shaped']['exits']}, "
+              f"J {np.mean(rows['washout']['J']):.3f} -> {np.mean(rows['shaped']['J']):.3f}, exits {rows['washout']['exit_drives']} -> {rows['shaped']['exit_drives']}, "
               f"better on {better}, f_x/f_y amplitude {np.round(rows['shaped']['amplitude_f_xy'], 2).tolist()}", flush=True)
     if args.out:
         from jaxmca.files import write_json

@@ -408,8 +408,9 @@ PRESETS["apg"] = PRESETS["robust"] | dict(
 PRESETS["apg_residual"] = PRESETS["apg"] | dict(start_policy=None, warm_start="feedback_washout_felt", residual=True, warm_start_dagger_rounds=0)
 # A network that shapes the perception-tuned classical washout's input (``shaped_washout``), trained by APG
 # through the washout and the platform from a zero output layer (the washout exactly), 3 s horizons (shorter ones
-# learn what the washout's return undoes seconds later), selection on the perception score. Measured
-# (BENCHMARKS.md): validation 0.693 -> 0.667, bank 0.655 -> 0.639, foreign 0.820 -> 0.724, J worse.
+# learn what the washout's return undoes seconds later), selection on the perception score. Measured over five
+# seeds (BENCHMARKS.md): validation 0.693 -> 0.63-0.66, bank 0.655 -> 0.61-0.63, foreign 0.820 -> 0.63-0.77; no
+# envelope exit on four seeds (seed 4: three drives of 70), J worse on four seeds of five.
 PRESETS["apg_shaped"] = PRESETS["apg"] | dict(start_policy=None, shaped_washout="washout_felt", learning_rate=3e-4, num_timesteps=3_000_000,
                                               num_evals=13)
 # PPO from the shipped policy (no warm start: its network is the start, the value network fresh), paid on
