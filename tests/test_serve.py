@@ -10,9 +10,10 @@ import numpy as np
 import pytest
 from safety import limit_violations
 
-from jaxmca.deploy import NumpyMCA
+from jaxmca.deploy import NumpyMCA, load_mca
 from jaxmca.platform import PlatformConfig
 from jaxmca.policies import SHIPPED_POLICY as SHIPPED
+from jaxmca.policies import SHIPPED_SHAPED_POLICY as SHIPPED_SHAPED
 from jaxmca.reference.cuelog import read_csv, resample
 from jaxmca.reference.datasets import REAL_DRIVE
 from jaxmca.reference.preprocessing import ReferencePreprocessing
@@ -163,14 +164,19 @@ def test_ten_thousand_malformed_packets_are_counted_and_every_valid_one_is_answe
     assert server.stats.received == 10_000 + 2 * answered
 
 
-def test_the_watchdog_washes_out_to_neutral_inside_the_limits_and_resumes_without_a_jump(mca):
-    """Harsh braking (-8 m/s^2 for 2 s after 1 s at rest), then 6 s of silence, then references again."""
+@pytest.mark.parametrize("policy", [SHIPPED, SHIPPED_SHAPED], ids=["pure", "shaped"])
+def test_the_watchdog_washes_out_to_neutral_inside_the_limits_and_resumes_without_a_jump(policy):
+    """Harsh braking (-8 m/s^2 for 2 s after 1 s at rest), then 6 s of silence, then references again; for the
+    shipped policy and the shipped shaped-washout one (open loop: the robot's joints never claim closed loop)."""
+    mca = load_mca(policy, backend="numpy" if policy == SHIPPED_SHAPED else "compiled")
     server = MCAServer(mca, ServerConfig(robot=ROBOT))
     braking = np.array([[-8.0, 0.0, 9.81, 0.0, 0.0, 0.0] if 1.0 <= k * DT < 3.0 else [0.0, 0.0, 9.81, 0.0, 0.0, 0.0] for k in range(250)])
     q, flags, now = [mca.command_q_rad], [], 0.0
     for k, row in enumerate(braking):
+        server.handle(protocol.encode_joints(k + 1, now, q[-1]), ROBOT, now)  # the robot reports the last command
         (data, _), *_ = server.handle(protocol.encode_reference(k + 1, now, row[:3], row[3:]), VEHICLE, now)
         q.append(protocol.decode_command(data)[2])
+        assert bool(protocol.decode_command(data)[3] & protocol.FLAG_CLOSED_LOOP) == mca.closed_loop
         flags.append(0)
         now += DT
     moved_q = q[-1]

@@ -248,6 +248,9 @@ class WashoutMCA:
     ``backend``: "compiled" (default: ``COMPILED_SOURCE``, for the KR 500 with the default platform settings and
     supervisor; elsewhere, or without a compiler, a warning and NumPy) or "numpy" (``online_step``, the reference)."""
 
+    closed_loop = False
+    """It runs open loop on its own model (``step`` ignores ``measured_q``)."""
+
     def __init__(self, params: WashoutParams, robot, config: platform.PlatformConfig, backend: str = "compiled"):
         from jaxmca.deploy import compiled
         from jaxmca.deploy.mca import BACKENDS, fall_back, passes_self_test

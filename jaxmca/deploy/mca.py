@@ -99,6 +99,9 @@ class NumpyMCA:
     NumPy, the reference). Both compute the same step; ``backend`` says which one runs.
     """
 
+    closed_loop = True
+    """``step`` uses the joints the platform measured (``measured_q``)."""
+
     def __init__(self, policy: Policy, backend: str = "compiled"):
         if backend not in BACKENDS:
             raise ValueError(f"backend {backend!r}: choose one of {', '.join(BACKENDS)}")
@@ -288,11 +291,14 @@ class NumpyMCA:
 
 def load_mca(path, backend: str = "compiled"):
     """The MCA of a policy file: a ``NumpyMCA``, or for a shaped-washout policy (``Policy.variant`` 'shaped') a
-    ``deploy.shaped.ShapedWashoutMCA`` (NumPy only); ``PolicyFileError`` naming the file if it cannot be used."""
+    ``deploy.shaped.ShapedWashoutMCA`` (NumPy only: a ``CompiledStepWarning`` if ``backend`` asks for the compiled
+    step); ``PolicyFileError`` naming the file if it cannot be used."""
     policy = policy_file.read(path)
     if policy.washout is not None:
         from jaxmca.deploy.shaped import ShapedWashoutMCA
 
+        if backend == "compiled":
+            fall_back("a shaped-washout policy has no compiled step")
         return ShapedWashoutMCA(policy)
     return NumpyMCA(policy, backend)
 

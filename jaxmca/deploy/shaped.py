@@ -38,9 +38,12 @@ def shaped_cues(shaping: Shaping, f_ref, omega_ref, action, xp=np):
 
 class ShapedWashoutMCA:
     """A shaped-washout policy file's MCA, one NumPy step per 12 ms (``NumpyMCA``'s ``step``, ``reset``,
-    ``supervisor``, ``run_drive``; no compiled step, no closed loop: ``measured_q`` is ignored, as the washout's)."""
+    ``supervisor``, ``step_to_neutral``, ``run_drive``, so the UDP server runs it; no compiled step, no closed loop:
+    ``measured_q`` is ignored, as the washout's)."""
 
     backend = "numpy"
+    closed_loop = False
+    """It runs open loop on its own model: the server passes it no measured joints (as the washout MCA)."""
 
     def __init__(self, policy):
         if policy.washout is None:
@@ -79,6 +82,16 @@ class ShapedWashoutMCA:
         s, o = self.state, self.felt
         self.command_q_rad = s.q_rad
         return Command(s.q_rad, o.specific_force_m_s2, o.omega_rad_s, s.head_pos_m, s.head_rot, bool(o.input_rejected), False, supervised)
+
+    def step_to_neutral(self) -> Command:
+        """One 12 ms step towards the neutral pose at rest instead of the policy (no reference: the server's
+        watchdog), as ``NumpyMCA.step_to_neutral``: ``platform.step_pose`` towards neutral, inside every limit;
+        the washout's filters restart at zero, so the drive resumes from neutral. ``Command.supervised`` is set."""
+        self.state, self.felt = platform.step_pose(self.robot, self.config, self.state, self.head_origin_m, self.head_rot0)
+        self.filters = washout.initial_state()
+        s, o = self.state, self.felt
+        self.command_q_rad = s.q_rad
+        return Command(s.q_rad, o.specific_force_m_s2, o.omega_rad_s, s.head_pos_m, s.head_rot, bool(o.input_rejected), False, True)
 
     def run_drive(self, f_ref, omega_ref):
         """Reset, then step through a whole drive (T, 3) + (T, 3); returns the joint commands (T, 6) and the felt cues (T, 6)."""

@@ -18,8 +18,7 @@ import socket
 import sys
 
 from jaxmca import tools
-from jaxmca.deploy import policy_file
-from jaxmca.deploy.mca import BACKENDS, NumpyMCA
+from jaxmca.deploy.mca import BACKENDS, load_mca
 from jaxmca.deploy.supervisor import Supervisor
 from jaxmca.serve.server import MCAServer, ServerConfig, prepare_process, serve
 
@@ -61,7 +60,7 @@ def main(argv=None) -> int:
         robot = host_port(args.robot) if args.robot else None
         allowed = tuple(host_port(peer, need_port=False) for peer in args.allow)
         config = ServerConfig(watchdog_s=args.watchdog_ms / 1000.0, allowed_peers=allowed, robot=robot, stats_interval_s=args.stats_s)
-        mca = NumpyMCA(policy_file.read(args.policy), backend=args.backend)
+        mca = load_mca(args.policy, backend=args.backend)
     except (ValueError, OSError) as e:  # PolicyFileError is a ValueError
         print(f"error: {e}", file=sys.stderr)
         return 2

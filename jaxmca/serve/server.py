@@ -85,7 +85,7 @@ class Stats:
 
 
 class MCAServer:
-    """The protocol around one ``NumpyMCA`` (with or without its supervisor)."""
+    """The protocol around one MCA (``deploy.load_mca``'s: a ``NumpyMCA`` or a ``ShapedWashoutMCA``; with or without its supervisor)."""
 
     def __init__(self, mca, config: ServerConfig = ServerConfig()):
         self.mca, self.config = mca, config
@@ -165,8 +165,9 @@ class MCAServer:
         return replies
 
     def _take_measured(self):
+        """The joints the robot last reported, once; None if none came or the MCA runs open loop (``closed_loop``)."""
         measured, self.measured_q = self.measured_q, None
-        return measured
+        return measured if self.mca.closed_loop else None
 
     def _reply(self, command, seq, timestamp_s, flags, start, to_vehicle=True) -> list:
         compute_us = (time.perf_counter() - start) * 1e6
