@@ -127,28 +127,34 @@ def model_card_table(reports: str = "reports") -> str:
 
 
 def shaped_table() -> str:
-    """The shipped shaped-washout policy against the washout it shapes, on validation and the foreign drives
-    (``reports/shaped``; the Wilcoxon signed-rank test, two-sided, over the set's drives)."""
+    """The shipped shaped-washout policy against the washout it shapes and the envelope NMPC, on validation and
+    the foreign drives (``reports/shaped``, and the NMPC's runs of the same drives in ``reports/validation`` and
+    ``reports/foreign``); the Wilcoxon signed-rank test, two-sided, over the set's drives."""
     from scipy.stats import wilcoxon
 
     lines = ["| set | MCA | J | perception score (worst) | f_x / f_y amplitude | largest false cue | drives leaving the envelope "
-             "| DRL better on the perception score (Wilcoxon p) |", "|---|---|---|---|---|---|---|---|"]
-    for name, path in (("validation", "reports/shaped/validation/report.json"), ("9 foreign drives", "reports/shaped/foreign/report.json")):
-        report = _read(path)
-        rows = _validation_rows(report) if name == "validation" else report["rows"]
-        for mca in ("drl", "cw_felt"):
-            scores = [row["mca"][mca] for row in rows]
+             "| the DRL better than it on the perception score (Wilcoxon p) |", "|---|---|---|---|---|---|---|---|"]
+    for name, shaped_path, main_path in (("validation", "reports/shaped/validation/report.json", "reports/validation/report.json"),
+                                         ("9 foreign drives", "reports/shaped/foreign/report.json", "reports/foreign/report.json")):
+        shaped, main = _read(shaped_path), _read(main_path)
+        pick = _validation_rows if name == "validation" else (lambda report: report["rows"])
+        rows = {"drl": [row["mca"]["drl"] for row in pick(shaped)], "cw_felt": [row["mca"]["cw_felt"] for row in pick(shaped)],
+                "nmpc": [row["mca"]["nmpc"] for row in pick(main)]}
+        if [row["drive"] for row in pick(shaped)] != [row["drive"] for row in pick(main)]:
+            raise ValueError(f"{shaped_path} and {main_path}: not the same drives")
+        drl = [s["perceived_error"] for s in rows["drl"]]
+        for mca, scores in rows.items():
             perceived = [s["perceived_error"] for s in scores]
             amplitude = np.round(np.mean([s["amplitude"][:2] for s in scores], axis=0), 2) + 0.0
-            drl, cw = ([row["mca"][m]["perceived_error"] for row in rows] for m in ("drl", "cw_felt"))
-            test = f"{sum(a < b for a, b in zip(drl, cw))} of {len(rows)} ({wilcoxon(drl, cw).pvalue:.3f})" if mca == "drl" else ""
+            test = "" if mca == "drl" else f"{sum(a < b for a, b in zip(drl, perceived))} of {len(drl)} ({wilcoxon(drl, perceived).pvalue:.2g})"
             lines.append(f"| {name} | {SHAPED_MCAS[mca]} | {np.mean([s['J'] for s in scores]):.3f} | {np.mean(perceived):.3f} ({max(perceived):.3f}) "
                          f"| {amplitude[0]:.2f} / {amplitude[1]:.2f} | {max(max(s['false_cues']) for s in scores):.2f} "
                          f"| {sum(s['envelope_exits'] > 0 for s in scores)} | {test} |")
     return "\n".join(lines)
 
 
-SHAPED_MCAS = {"drl": "DRL shaping the perception-tuned washout (`policies/kr500_shaped.npz`)", "cw_felt": "the perception-tuned washout alone"}
+SHAPED_MCAS = {"drl": "DRL shaping the perception-tuned washout (`policies/kr500_shaped.npz`)", "cw_felt": "the perception-tuned washout alone",
+               "nmpc": "NMPC, envelope, present reference only"}
 BASELINES = ROOT / "docs" / "baselines.md"
 SHAPED_CARD = ROOT / "jaxmca" / "policies" / "kr500_shaped.md"
 TABLES = [(README, "headline", headline_table), (README, "frontier", frontier_table), (README, "timing", timing_table),
