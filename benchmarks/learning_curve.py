@@ -21,8 +21,8 @@ import tempfile
 import numpy as np
 
 from jaxmca import export, run_folder
-from jaxmca.deploy import load_mca
 from jaxmca.files import write_json
+from jaxmca.shaped_mca import load_mca
 from jaxmca.validation.evaluate import drives, evaluate
 
 

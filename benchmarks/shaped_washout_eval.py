@@ -34,6 +34,7 @@ def main(argv=None) -> int:
     jax.config.update("jax_enable_x64", True)
     from jaxmca import metrics
     from jaxmca import shaped_washout as sw
+    from jaxmca.baselines.washout import WashoutParams
     from jaxmca.deploy import policy_file
     from jaxmca.env import MotionCueingEnv, rollout_drives
     from jaxmca.reference import datasets
@@ -46,7 +47,8 @@ def main(argv=None) -> int:
     sets = {"validation": load_drives(["validation"], prep)[:-1], "comma2k19": [datasets.real_drive(prep)], "bank": load_drives(["bank"], prep),
             "foreign": load_drives([args.foreign], prep)}
     rest = np.tile(np.concatenate([[0.0, 0.0, 9.81], np.zeros(3)]), (1, 2, 1))
-    env = sw.ShapedWashoutEnv(MotionCueingEnv(rest, robot=policy.robot, platform_config=policy.platform, window_steps=1), policy.washout, policy.shaping)
+    env = sw.ShapedWashoutEnv(MotionCueingEnv(rest, robot=policy.robot, platform_config=policy.platform, window_steps=1),
+                              WashoutParams.from_dict(policy.washout), sw.Shaping.from_dict(policy.shaping))
     mcas = {"shaped": lambda obs: policy.action(obs, jnp), "washout": lambda obs: jnp.zeros(obs.shape[:-1] + (6,))}
     rollouts = {name: jax.jit(lambda r, p=p: (lambda out: (out[0], out[3]))(rollout_drives(env, p, r))) for name, p in mcas.items()}
     result = {"policy": args.policy}

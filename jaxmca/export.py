@@ -95,7 +95,7 @@ def policy_from_params(params, run_config: run_folder.RunConfig, metadata: dict,
         raise ValueError(f"a {'residual' if run_config.ppo.residual else 'pure'} policy's export needs {'its base' if run_config.ppo.residual else 'no base'}")
     if (run_config.ppo.shaped_washout is not None) != (shaped is not None):
         raise ValueError("a shaped-washout policy's export needs its washout and shaping, and only it")
-    washout, shaping = shaped or (None, None)
+    washout, shaping = (None, None) if shaped is None else (shaped[0].to_dict(), shaped[1].to_dict())
     return network_policy(params, run_config.ppo, run_config.robot, run_config.platform, preprocessing=run_config.preprocessing,
                           reward_weights=dataclasses.asdict(run_config.reward_weights), metadata=metadata, base=base, washout=washout,
                           shaping=shaping)

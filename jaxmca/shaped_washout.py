@@ -3,7 +3,7 @@
 The perception-tuned classical washout (``baselines/washout_felt.json``) holds the cockpit in its envelope with
 filters that remember the drive, which no memoryless network of the platform's state can reproduce
 (``feedback_washout``'s note). Here the network does not replace it but shapes what it is given
-(``jaxmca.deploy.shaped``: ``f_ref + f_scale_m_s2 * a[:3]``, ``omega_ref + omega_scale_rad_s * a[3:]``, ``a`` the
+(``jaxmca.shaped_mca``: ``f_ref + f_scale_m_s2 * a[:3]``, ``omega_ref + omega_scale_rad_s * a[3:]``, ``a`` the
 action clipped to [-1, 1]); the washout's filters run on the shaped cues and the platform follows their pose
 (``platform.step_pose``) as the washout MCA's does. An action of zero is the washout exactly; its filters,
 tilt-rate limit and return to neutral stay in the loop whatever the network says, and the platform model's
@@ -22,8 +22,8 @@ import jax.numpy as jnp
 
 from jaxmca import jax_backend as jb
 from jaxmca.baselines import washout
-from jaxmca.deploy.shaped import Shaping, shaped_cues
 from jaxmca.env import EnvState, MotionCueingEnv, Transition
+from jaxmca.shaped_mca import Shaping, shaped_cues
 
 
 @jax.tree_util.register_dataclass

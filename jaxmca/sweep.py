@@ -312,7 +312,7 @@ def write_best_validation(best, path: str, selection: str = "J") -> None:
     """The best trial's policies (one per training seed) on the validation drives and the real one,
     against zero motion: the sweep scores the test drive only, and a checkpoint picked by it can fail
     elsewhere."""
-    from jaxmca.deploy import load_mca
+    from jaxmca.shaped_mca import load_mca
     from jaxmca.validation import evaluate
 
     policies = sorted(glob.glob(os.path.join(best.user_attrs.get("run_dir", ""), "seed*", "policy.npz")))

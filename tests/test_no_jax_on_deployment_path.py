@@ -24,11 +24,12 @@ cw.step(np.array([1.0, 0.0, 9.81]), np.zeros(3))
 drl = deploy.NumpyMCA.load("policies/kr500.npz")
 drl.supervisor = deploy.Supervisor(drl.robot, drl.config)
 drl.step(np.array([1.0, 0.0, 9.81]), np.zeros(3))
-from jaxmca.deploy import shaped
+from jaxmca import shaped_mca as shaped
 rng = np.random.default_rng(0)
 layers = [(rng.normal(0.0, 0.1, (42, 8)), np.zeros(8)), (rng.normal(0.0, 0.1, (8, 6)), np.zeros(6))]
 shaped_mca = shaped.ShapedWashoutMCA(policy_file.Policy(layers, "tanh", "mean", np.zeros(42), np.ones(42), robot, config,
-                                                        washout=tune_washout.load_tuned(tune_washout.TUNED_FELT), shaping=shaped.Shaping()))
+                                                        washout=tune_washout.load_tuned(tune_washout.TUNED_FELT).to_dict(),
+                                                        shaping=shaped.Shaping().to_dict()))
 shaped_mca.supervisor = deploy.Supervisor(robot, config)
 shaped_mca.step(np.array([1.0, 0.0, 9.81]), np.zeros(3))
 loaded = sorted(m for m in sys.modules if m == "jax" or m.startswith(("jax.", "jaxlib", "flax", "brax")))

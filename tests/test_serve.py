@@ -10,7 +10,7 @@ import numpy as np
 import pytest
 from safety import limit_violations
 
-from jaxmca.deploy import NumpyMCA, load_mca
+from jaxmca.deploy import NumpyMCA
 from jaxmca.platform import PlatformConfig
 from jaxmca.policies import SHIPPED_POLICY as SHIPPED
 from jaxmca.policies import SHIPPED_SHAPED_POLICY as SHIPPED_SHAPED
@@ -21,6 +21,7 @@ from jaxmca.robot import kr500
 from jaxmca.serve import protocol, replay
 from jaxmca.serve.__main__ import main as serve_main
 from jaxmca.serve.server import DROP_REASONS, MCAServer, ServerConfig, serve
+from jaxmca.shaped_mca import load_mca
 from jaxmca.validation import validate
 
 VEHICLE, ROBOT, STRANGER = ("127.0.0.1", 6001), ("127.0.0.1", 6002), ("10.0.0.9", 6001)

@@ -1,4 +1,4 @@
-"""The shaped washout (``jaxmca.shaped_washout``, ``jaxmca.deploy.shaped``) against the washout's own scan, and its
+"""The shaped washout (``jaxmca.shaped_washout``, ``jaxmca.shaped_mca``) against the washout's own scan, and its
 NumPy MCA against the training env."""
 
 import dataclasses
@@ -69,18 +69,19 @@ def small_shaped_policy(robot, config, rng, references_only=False):
     layers = [(rng.normal(0.0, 0.6 / np.sqrt(n), (n, m)), rng.normal(0.0, 0.05, m)) for n, m in zip(sizes[:-1], sizes[1:])]
     if references_only:
         layers[0][0][6:] = 0.0
-    return Policy(layers, "tanh", "mean", np.zeros(42), np.ones(42), robot, config, washout=tune_washout.load_tuned(tune_washout.TUNED_FELT),
-                  shaping=sw.Shaping())
+    return Policy(layers, "tanh", "mean", np.zeros(42), np.ones(42), robot, config, washout=tune_washout.load_tuned(tune_washout.TUNED_FELT).to_dict(),
+                  shaping=sw.Shaping().to_dict())
 
 
 def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, config, drives, rng, tmp_path):
     """The deployed NumPy MCA (no JAX) and the JAX env's whole-drive rollout, one policy: the same felt cues (a
     policy of the references alone, whose action the platform's rounding cannot change)."""
-    from jaxmca.deploy import load_mca
     from jaxmca.deploy.policy_file import write
+    from jaxmca.shaped_mca import load_mca
 
     policy = small_shaped_policy(robot, config, rng, references_only=True)
-    env = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400), policy.washout, policy.shaping)
+    env = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400),
+                              washout.WashoutParams.from_dict(policy.washout), sw.Shaping.from_dict(policy.shaping))
     felt_jax = np.asarray(rollout_drives(env, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
     zero = np.asarray(rollout_drives(env, lambda obs: jnp.zeros(obs.shape[:-1] + (6,)), jnp.asarray(drives))[0])
     assert np.abs(felt_jax - zero).max() > 0.1  # the network changes what the driver feels
@@ -123,8 +124,8 @@ def test_a_shaped_apg_run_starts_at_its_washout_and_exports_a_shaped_policy(tmp_
 
     from jaxmca import metrics
     from jaxmca.baselines.washout import WashoutMCA
-    from jaxmca.deploy import load_mca
     from jaxmca.reference import datasets
+    from jaxmca.shaped_mca import load_mca
 
     out = tmp_path / "shaped"
     done = subprocess.run(train_cmd(out, "--set", 'algo="apg"', "--set", "apg_horizon_steps=16", "--set", "bank_every=45",
@@ -137,7 +138,7 @@ def test_a_shaped_apg_run_starts_at_its_washout_and_exports_a_shaped_policy(tmp_
     mca = load_mca(str(tmp_path / "start.npz"))
     _, test = datasets.split_arrays(None, 0)
     _, felt = mca.run_drive(test[0, :, :3], test[0, :, 3:])
-    washout_mca = WashoutMCA(mca.policy.washout, mca.robot, mca.config, backend="numpy")
+    washout_mca = WashoutMCA(mca.params, mca.robot, mca.config, backend="numpy")
     _, own = washout_mca_run(washout_mca, test[0])
     np.testing.assert_allclose(felt, own, atol=1e-9)
     assert first["step"] == 0 and first["test_perceived_error"] == pytest.approx(float(metrics.perceived_error(test[0], felt)), abs=1e-6)
@@ -157,15 +158,15 @@ def test_the_shipped_shaped_policy_is_felt_safe_and_beats_its_washout_on_a_slalo
 
     from jaxmca import metrics
     from jaxmca.baselines.washout import WashoutMCA
-    from jaxmca.deploy import load_mca
     from jaxmca.policies import SHIPPED_SHAPED_POLICY
     from jaxmca.reference.datasets import simulate_split
+    from jaxmca.shaped_mca import load_mca
 
     mca = load_mca(SHIPPED_SHAPED_POLICY)
-    assert mca.policy.variant == "shaped" and mca.policy.washout == tune_washout.load_tuned(tune_washout.TUNED_FELT)
+    assert mca.policy.variant == "shaped" and mca.params == tune_washout.load_tuned(tune_washout.TUNED_FELT)
     log = mca.preprocessing.apply(next(log for log in simulate_split("validation") if log.name == "slalom_3.csv"))
     q, felt = mca.run_drive(log.f_m_s2, log.omega_rad_s)
-    _, own = washout_mca_run(WashoutMCA(mca.policy.washout, mca.robot, mca.config, backend="numpy"), log.cues)
+    _, own = washout_mca_run(WashoutMCA(mca.params, mca.robot, mca.config, backend="numpy"), log.cues)
     assert limit_violations(mca.robot, mca.config.dt_s, np.vstack([mca.robot.q_neutral_rad, q])) == 0
     assert metrics.perceived_error(log.cues, felt) < metrics.perceived_error(log.cues, own) - 0.1
     assert metrics.amplitude_ratio(log.cues, felt)[1] > 0.1

@@ -19,13 +19,13 @@ import numpy as np
 from jaxmca import metrics, tools
 from jaxmca.baselines.zero_motion import zero_motion
 from jaxmca.deploy.loop import run_loop
-from jaxmca.deploy.mca import load_mca
 from jaxmca.deploy.policy_file import PolicyFileError
 from jaxmca.deploy.supervisor import Supervisor
 from jaxmca.files import atomic_path
 from jaxmca.reference.cuelog import CueLog, LogError, read_csv, resample
 from jaxmca.reference.datasets import REAL_DRIVE
 from jaxmca.reference.plots import plot_cues
+from jaxmca.shaped_mca import load_mca
 
 
 def main(argv=None) -> int:

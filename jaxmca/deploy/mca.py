@@ -106,7 +106,7 @@ class NumpyMCA:
         if backend not in BACKENDS:
             raise ValueError(f"backend {backend!r}: choose one of {', '.join(BACKENDS)}")
         if policy.washout is not None:
-            raise ValueError("a shaped-washout policy shapes a washout's input, not the platform's: its MCA is load_mca's ShapedWashoutMCA")
+            raise ValueError("a shaped-washout policy shapes a washout's input, not the platform's: its MCA is jaxmca.shaped_mca.load_mca's ShapedWashoutMCA")
         self.policy = policy
         self.robot, self.config, self.metadata = policy.robot, policy.platform, policy.metadata
         self.preprocessing = policy.preprocessing
@@ -287,20 +287,6 @@ class NumpyMCA:
         (T, 6) and the felt cues (T, 6)."""
         report = run_loop(self, f_ref, omega_ref)
         return report.q_rad, report.felt
-
-
-def load_mca(path, backend: str = "compiled"):
-    """The MCA of a policy file: a ``NumpyMCA``, or for a shaped-washout policy (``Policy.variant`` 'shaped') a
-    ``deploy.shaped.ShapedWashoutMCA`` (NumPy only: a ``CompiledStepWarning`` if ``backend`` asks for the compiled
-    step); ``PolicyFileError`` naming the file if it cannot be used."""
-    policy = policy_file.read(path)
-    if policy.washout is not None:
-        from jaxmca.deploy.shaped import ShapedWashoutMCA
-
-        if backend == "compiled":
-            fall_back("a shaped-washout policy has no compiled step")
-        return ShapedWashoutMCA(policy)
-    return NumpyMCA(policy, backend)
 
 
 def passes_self_test(fast, reference, forcing, sync, what: str) -> bool:

@@ -9,7 +9,7 @@ normaliser), ``robot/<field>`` and ``robot/limits/<field>`` (``jaxmca.robot.Robo
 the default), ``reward/<weight>`` (the training's reward weights), ``metadata`` (JSON: the run and
 its config) and, for a residual policy only, ``base/<gain>`` (``FeedbackWashoutParams``: the washout
 whose action the network's is added to), for a shaped-washout policy only, ``washout/<field>`` (``WashoutParams``)
-and ``shaping/<field>`` (``deploy.shaped.Shaping``), and optionally ``compiled/source`` (zlib-compressed UTF-8) and ``compiled/settings``
+and ``shaping/<field>`` (``shaped_mca.Shaping``), and optionally ``compiled/source`` (zlib-compressed UTF-8) and ``compiled/settings``
 (the C of the step and what it bakes in, ``jaxmca.deploy.compiled``).
 """
 
@@ -58,11 +58,12 @@ class Policy:
     base: FeedbackWashoutParams | None = None
     """A residual policy's base (its action = the base's + the network's; a separate variant of the MCA,
     reported as such); None: a pure policy, the network alone."""
-    washout: object | None = None
-    """A shaped-washout policy's classical washout (``baselines.washout.WashoutParams``): the network's action
-    shapes the cues it is fed (``jaxmca.deploy.shaped``; a separate variant, reported as such); None: not one."""
-    shaping: object | None = None
-    """A shaped-washout policy's ``deploy.shaped.Shaping`` (with ``washout`` only)."""
+    washout: dict | None = None
+    """A shaped-washout policy's classical washout, its ``baselines.washout.WashoutParams`` as numbers by field:
+    the network's action shapes the cues it is fed (``jaxmca.shaped_mca``, which checks the fields; a separate
+    variant, reported as such); None: not one."""
+    shaping: dict | None = None
+    """A shaped-washout policy's ``shaped_mca.Shaping`` as numbers by field (with ``washout`` only)."""
     mirror: tuple[np.ndarray, np.ndarray] | None = None
     """(observation signs (42,), action signs (6,)) of a left-right symmetric network
     (``PPOConfig.mirror_symmetric``): its output is the mean of the network's at the observation and,
@@ -132,8 +133,8 @@ def to_arrays(policy: Policy) -> dict:
     if policy.base is not None:
         out |= {f"base/{k}": np.asarray(v) for k, v in policy.base.to_dict().items()}
     if policy.washout is not None:
-        out |= {f"washout/{k}": np.asarray(v) for k, v in policy.washout.to_dict().items()}
-        out |= {f"shaping/{k}": np.asarray(v) for k, v in policy.shaping.to_dict().items()}
+        out |= {f"washout/{k}": np.asarray(v) for k, v in policy.washout.items()}
+        out |= {f"shaping/{k}": np.asarray(v) for k, v in policy.shaping.items()}
     if policy.mirror is not None:
         out |= {"mirror/observation_signs": np.asarray(policy.mirror[0], np.float64), "mirror/action_signs": np.asarray(policy.mirror[1], np.float64)}
     if policy.compiled_source is not None:
@@ -195,14 +196,8 @@ def read(path) -> Policy:
 
 
 def _shaped_parts(files: dict):
-    """(WashoutParams, Shaping) of a shaped-washout policy file's ``washout/`` and ``shaping/`` entries, or (None, None)."""
-    from jaxmca.baselines.washout import WashoutParams
-    from jaxmca.deploy.shaped import Shaping
-
-    parts = []
-    for prefix, cls in (("washout", WashoutParams), ("shaping", Shaping)):
-        values = {k.split("/", 1)[1]: files[k].item() for k in files if k.startswith(prefix + "/")}
-        parts.append(cls.from_dict(values) if values else None)
+    """The ``washout/`` and ``shaping/`` entries of a shaped-washout policy file as numbers by field, or (None, None)."""
+    parts = [{k.split("/", 1)[1]: float(files[k]) for k in files if k.startswith(prefix + "/")} or None for prefix in ("washout", "shaping")]
     if (parts[0] is None) != (parts[1] is None):
         raise PolicyFileError("a shaped-washout policy needs both its washout/ and its shaping/ entries")
     return tuple(parts)

@@ -18,9 +18,10 @@ import socket
 import sys
 
 from jaxmca import tools
-from jaxmca.deploy.mca import BACKENDS, load_mca
+from jaxmca.deploy.mca import BACKENDS
 from jaxmca.deploy.supervisor import Supervisor
 from jaxmca.serve.server import MCAServer, ServerConfig, prepare_process, serve
+from jaxmca.shaped_mca import load_mca
 
 
 def host_port(text: str, need_port: bool = True):

@@ -85,7 +85,7 @@ class Stats:
 
 
 class MCAServer:
-    """The protocol around one MCA (``deploy.load_mca``'s: a ``NumpyMCA`` or a ``ShapedWashoutMCA``; with or without its supervisor)."""
+    """The protocol around one MCA (``shaped_mca.load_mca``'s: a ``NumpyMCA`` or a ``ShapedWashoutMCA``; with or without its supervisor)."""
 
     def __init__(self, mca, config: ServerConfig = ServerConfig()):
         self.mca, self.config = mca, config

@@ -18,12 +18,13 @@ import os
 
 from jaxmca import envelope, metrics, tools
 from jaxmca.baselines.zero_motion import zero_motion
-from jaxmca.deploy import PolicyFileError, Supervisor, load_mca, run_loop
+from jaxmca.deploy import PolicyFileError, Supervisor, run_loop
 from jaxmca.files import write_json
 from jaxmca.reference.cuelog import CueLog
 from jaxmca.reference.datasets import load_split, real_drive, simulate_split
 from jaxmca.reference.plots import plot_cues
 from jaxmca.reference.preprocessing import ReferencePreprocessing
+from jaxmca.shaped_mca import load_mca
 
 
 def drives(data_dir: str | None, seed: int = 0, preprocessing: ReferencePreprocessing = ReferencePreprocessing(), bank: bool = False) -> list[CueLog]:

@@ -46,12 +46,13 @@ from jaxmca.baselines.nmpc import SOLVERS, NMPCConfig
 from jaxmca.baselines.washout import WashoutMCA
 from jaxmca.baselines.zero_motion import ZeroMotionMCA
 from jaxmca.constants import DT_S
-from jaxmca.deploy import PolicyFileError, Supervisor, load_mca, run_loop
+from jaxmca.deploy import PolicyFileError, Supervisor, run_loop
 from jaxmca.files import provenance, write_json, write_text
 from jaxmca.policies import SHIPPED_POLICY
 from jaxmca.reference.cuelog import CUE_COLUMNS, LogError, read_csv, resample
 from jaxmca.reference.datasets import real_drive, simulate_split
 from jaxmca.reference.preprocessing import ReferencePreprocessing
+from jaxmca.shaped_mca import load_mca
 from jaxmca.so3 import euler_zyx
 from jaxmca.validation.evaluate import VARIANT_LABELS
 from jaxmca.validation.nmpc_runs import NMPCRunner, default_cache_dir

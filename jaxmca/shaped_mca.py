@@ -1,5 +1,8 @@
 """The shaped washout MCA (NumPy, no JAX): a policy network corrects the cues a classical washout is fed.
 
+Outside ``jaxmca.deploy``, which the classical washout builds on (``deploy.online``, ``deploy.mca.Command``): this
+MCA builds on both. ``load_mca`` loads any policy file.
+
 Every 12 ms the network's action ``a`` (6,) for the DRL observation (``cueing.observation``), clipped to [-1, 1],
 shapes the references (``shaped_cues``) and the classical washout (``baselines.washout.online_step``: its filters,
 ``platform.step_pose``, the supervisor) moves the platform on them. Trained by ``jaxmca.shaped_washout``;
@@ -14,7 +17,8 @@ import numpy as np
 
 from jaxmca import cueing, platform
 from jaxmca.baselines import washout
-from jaxmca.deploy.mca import Command, _reference
+from jaxmca.deploy import policy_file
+from jaxmca.deploy.mca import Command, NumpyMCA, _reference, fall_back
 from jaxmca.records import NumberRecord
 
 
@@ -50,7 +54,9 @@ class ShapedWashoutMCA:
             raise ValueError("ShapedWashoutMCA: the policy has no washout (not a shaped policy)")
         self.policy, self.robot, self.config, self.metadata = policy, policy.robot, policy.platform, policy.metadata
         self.preprocessing = policy.preprocessing
-        self.coeffs = washout.coefficients(policy.washout, self.config.dt_s)
+        self.params, self.shaping = washout.WashoutParams.from_dict(policy.washout), Shaping.from_dict(policy.shaping)
+        """The classical washout and the shaping (``WashoutParams``, ``Shaping``) of the policy file's entries."""
+        self.coeffs = washout.coefficients(self.params, self.config.dt_s)
         self.supervisor = None
         self.reset()
 
@@ -69,11 +75,11 @@ class ShapedWashoutMCA:
         references make the platform brake and hold)."""
         f_ref, omega_ref = _reference("f_ref", f_ref), _reference("omega_ref", omega_ref)
         obs = cueing.observation(self.robot, self.head_origin_m, self.state, self.felt, f_ref, omega_ref)
-        f, omega = shaped_cues(self.policy.shaping, f_ref, omega_ref, self.policy.action(obs))
+        f, omega = shaped_cues(self.shaping, f_ref, omega_ref, self.policy.action(obs))
         supervisor = self.supervisor
         active = supervisor is not None and supervisor.active
         self.filters, self.state, self.felt, supervised = washout.online_step(
-            self.policy.washout, self.coeffs, self.robot, self.config, supervisor, self.head_origin_m, self.head_rot0, self.filters, self.state,
+            self.params, self.coeffs, self.robot, self.config, supervisor, self.head_origin_m, self.head_rot0, self.filters, self.state,
             active, f, omega)
         supervised = bool(supervised)
         if supervisor is not None:
@@ -99,3 +105,18 @@ class ShapedWashoutMCA:
 
         report = run_loop(self, f_ref, omega_ref)
         return report.q_rad, report.felt
+
+
+def load_mca(path, backend: str = "compiled"):
+    """The MCA of a policy file: a ``NumpyMCA``, or for a shaped-washout policy (``Policy.variant`` 'shaped') a
+    ``ShapedWashoutMCA`` (NumPy only: a ``CompiledStepWarning`` if ``backend`` asks for the compiled step);
+    ``PolicyFileError`` naming the file if it cannot be used."""
+    policy = policy_file.read(path)
+    if policy.washout is None:
+        return NumpyMCA(policy, backend)
+    if backend == "compiled":
+        fall_back("a shaped-washout policy has no compiled step")
+    try:
+        return ShapedWashoutMCA(policy)
+    except ValueError as e:
+        raise policy_file.PolicyFileError(f"{path}: {e}") from None
