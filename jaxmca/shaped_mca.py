@@ -18,6 +18,7 @@ import numpy as np
 from jaxmca import cueing, platform
 from jaxmca.baselines import washout
 from jaxmca.deploy import policy_file
+from jaxmca.deploy.loop import run_loop
 from jaxmca.deploy.mca import Command, NumpyMCA, _reference, fall_back
 from jaxmca.records import NumberRecord
 
@@ -85,9 +86,7 @@ class ShapedWashoutMCA:
         if supervisor is not None:
             supervisor.active = supervised
             supervisor.steps_acted += supervised
-        s, o = self.state, self.felt
-        self.command_q_rad = s.q_rad
-        return Command(s.q_rad, o.specific_force_m_s2, o.omega_rad_s, s.head_pos_m, s.head_rot, bool(o.input_rejected), False, supervised)
+        return self._command(supervised)
 
     def step_to_neutral(self) -> Command:
         """One 12 ms step towards the neutral pose at rest instead of the policy (no reference: the server's
@@ -95,14 +94,16 @@ class ShapedWashoutMCA:
         the washout's filters restart at zero, so the drive resumes from neutral. ``Command.supervised`` is set."""
         self.state, self.felt = platform.step_pose(self.robot, self.config, self.state, self.head_origin_m, self.head_rot0)
         self.filters = washout.initial_state()
+        return self._command(True)
+
+    def _command(self, supervised: bool) -> Command:
+        """The ``Command`` of the platform model's last step (the command is the model's q: open loop)."""
         s, o = self.state, self.felt
         self.command_q_rad = s.q_rad
-        return Command(s.q_rad, o.specific_force_m_s2, o.omega_rad_s, s.head_pos_m, s.head_rot, bool(o.input_rejected), False, True)
+        return Command(s.q_rad, o.specific_force_m_s2, o.omega_rad_s, s.head_pos_m, s.head_rot, bool(o.input_rejected), False, supervised)
 
     def run_drive(self, f_ref, omega_ref):
         """Reset, then step through a whole drive (T, 3) + (T, 3); returns the joint commands (T, 6) and the felt cues (T, 6)."""
-        from jaxmca.deploy.loop import run_loop
-
         report = run_loop(self, f_ref, omega_ref)
         return report.q_rad, report.felt
 
