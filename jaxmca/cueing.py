@@ -38,15 +38,33 @@ _VECTOR_MIRROR, _AXIAL_MIRROR = np.array([1.0, -1.0, 1.0]), np.array([-1.0, 1.0,
 mirror y -> -y of W and C."""
 
 
-def mirror_signs(joint_signs) -> tuple[np.ndarray, np.ndarray]:
+PERCEIVED_SIZE = 12
+"""Entries ``perceived_observation`` appends to the observation where a policy observes what is perceived."""
+PERCEIVED_SCALE = 10.0
+"""``perceived_observation``'s unit: this many perception thresholds (``vestibular.perceived_thresholds``)."""
+
+
+def mirror_signs(joint_signs, perceived: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """(observation signs (42,), action signs (6,)): the mirror image of a state, its observation times
     the first, and of an action, times the second, for a robot whose mirror flips the joints by
     ``joint_signs`` (``kinematics.mirror_joint_signs``). An MCA that is fair to left and right turns
-    answers the mirrored observation with the mirrored action."""
+    answers the mirrored observation with the mirrored action. ``perceived``: the observation ends with
+    ``perceived_observation``'s entries (54 signs)."""
+    cue = np.concatenate([_VECTOR_MIRROR, _AXIAL_MIRROR])
     by_field = {"f_ref": _VECTOR_MIRROR, "omega_ref": _AXIAL_MIRROR, "q": joint_signs, "qd": joint_signs, "qdd": joint_signs,
                 "head_offset": _VECTOR_MIRROR, "head_vel": _VECTOR_MIRROR, "head_acc": _VECTOR_MIRROR, "euler": _AXIAL_MIRROR,
                 "f_felt": _VECTOR_MIRROR, "omega_felt": _AXIAL_MIRROR}
-    return np.concatenate([np.asarray(by_field[name], dtype=np.float64) for name, _ in OBSERVATION_FIELDS]), np.concatenate([_VECTOR_MIRROR, _AXIAL_MIRROR])
+    obs = [np.asarray(by_field[name], dtype=np.float64) for name, _ in OBSERVATION_FIELDS]
+    return np.concatenate(obs + ([np.repeat(cue, PERCEIVED_SIZE // 6)] if perceived else [])), cue
+
+
+def perceived_observation(vestibular_state, xp=np):
+    """The vestibular model's state (..., 6, 2) of the perceived error (felt minus reference cues, f then
+    omega, ``vestibular.perceived_step``) as observation entries (..., 12), in units of ``PERCEIVED_SCALE``
+    perception thresholds of their channel: the memory of what the driver has been perceiving wrongly."""
+    th = xp.asarray(vestibular.perceived_thresholds(), dtype=vestibular_state.dtype)
+    scaled = vestibular_state / (PERCEIVED_SCALE * th[:, None])
+    return scaled.reshape(scaled.shape[:-2] + (PERCEIVED_SIZE,))
 GRAVITY_C = (0.0, 0.0, GRAVITY_M_S2)
 """The specific force felt at rest, m/s^2, in the cockpit (and vehicle) frame."""
 

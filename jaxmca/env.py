@@ -163,7 +163,13 @@ class MotionCueingEnv(Env):
 
     def _observe(self, env_state: EnvState):
         ref = self.references[env_state.drive, env_state.t]
-        return cueing.observation(self.robot, self.head_origin_m, env_state.platform, env_state.felt, ref[:3], ref[3:], jnp)
+        return self.drive_observation(env_state.platform, env_state.felt, ref, env_state.vestibular)
+
+    def drive_observation(self, platform, felt, ref, vestibular_state):
+        """The policy's observation of one env: the platform after the last step with its ``felt`` output, the
+        reference ``ref`` (6,) to produce now and the vestibular state (6, 2) of the perceived error so far
+        (this env: ``cueing.observation``, 42)."""
+        return cueing.observation(self.robot, self.head_origin_m, platform, felt, ref[:3], ref[3:], jnp)
 
     def _fresh(self, rng) -> EnvState:
         rng, drive, start, window_len = self._draw_window(rng)
@@ -276,7 +282,7 @@ def wrap_for_training(env: Env, episode_length=None, action_repeat=1, randomizat
 def rollout_drives(env: MotionCueingEnv, policy, references):
     """Run a deterministic policy through whole drives (N, T, 6), all at once (vmap) and step by step (scan).
 
-    ``policy(obs (N, 42)) -> actions (N, 6)``, applied as the env applies them (``drive_step``). Returns felt cues (N, T, 6), joints (N, T, 6), rewards (N, T)
+    ``policy(obs (N, env.observation_size)) -> actions (N, 6)`` (``env.drive_observation``), applied as the env applies them (``drive_step``). Returns felt cues (N, T, 6), joints (N, T, 6), rewards (N, T)
     and whether the cockpit was outside its envelope after each step (N, T) (the drive goes on regardless).
     """
     references = jnp.asarray(references)
@@ -286,12 +292,9 @@ def rollout_drives(env: MotionCueingEnv, policy, references):
     start = rest + (references[:, 0], vestibular.filter_start(_cues(rest[1]) - references[:, 0], xp=jnp),
                     jax.tree_util.tree_map(broadcast, env.drive_start(references.dtype)))
 
-    def observe(platform, felt, ref):
-        return cueing.observation(env.robot, env.head_origin_m, platform, felt, ref[..., :3], ref[..., 3:], jnp)
-
     def body(carry, ref):
         platform, felt_before, ref_before, vestibular_state, own = carry
-        obs = jax.vmap(observe)(platform, felt_before, ref)
+        obs = jax.vmap(env.drive_observation)(platform, felt_before, ref, vestibular_state)
         own, platform, felt = jax.vmap(env.drive_step)(own, platform, ref, obs, policy(obs))
         cues = _cues(felt)
         perceived, vestibular_state = vestibular.perceived_step(vestibular_state, cues - ref, xp=jnp)

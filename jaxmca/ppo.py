@@ -175,6 +175,9 @@ class PPOConfig:
     """With ``shaped_washout``: the specific force (m/s^2, per axis) the action adds at |a| = 1."""
     shaping_omega_scale_rad_s: float = 0.3
     """With ``shaped_washout``: the angular velocity (rad/s, per axis) the action adds at |a| = 1."""
+    observe_perceived: bool = False
+    """With ``shaped_washout``: the policy also observes the vestibular model's state of the perceived error
+    (``cueing.perceived_observation``, 12 entries after the 42): the memory the perception score is made of."""
 
     def __post_init__(self):
         self._check_numbers()
@@ -196,7 +199,8 @@ class PPOConfig:
             raise ValueError(f"PPO config 'selection': {self.selection!r} is neither of {', '.join(SELECTIONS)}")
         if self.warm_start is not None and self.warm_start not in WARM_START_TEACHERS:
             raise ValueError(f"PPO config 'warm_start': {self.warm_start!r} is neither null nor one of {WARM_START_TEACHERS}")
-        for name in ("float64_platform", "residual", "warm_start_standardise_actions", "warm_start_mirrored", "mirror_symmetric", "apg_end_on_exit"):
+        for name in ("float64_platform", "residual", "warm_start_standardise_actions", "warm_start_mirrored", "mirror_symmetric", "apg_end_on_exit",
+                     "observe_perceived"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"PPO config {name!r}: must be true or false, got {getattr(self, name)!r}")
         if self.float64_platform and self.adaptive_kl is not None:
@@ -215,6 +219,8 @@ class PPOConfig:
                                                 or self.residual or self.start_policy is not None):
             raise ValueError(f"PPO config 'shaped_washout': {self.shaped_washout!r} must be null or one of {', '.join(SHAPED_WASHOUTS)}, "
                              "with 'algo' 'apg' and no 'warm_start', 'residual' or 'start_policy'")
+        if self.observe_perceived is True and self.shaped_washout is None:
+            raise ValueError("PPO config 'observe_perceived': true needs 'shaped_washout' (its MCA alone tracks the perceived error)")
         if self.activation not in mlp.ACTIVATIONS:
             raise ValueError(f"PPO config 'activation': {self.activation!r} is not one of {sorted(mlp.ACTIVATIONS)}")
 
@@ -467,44 +473,48 @@ def network_factory(config: PPOConfig, robot=None):
     )
     if not config.mirror_symmetric:
         return functools.partial(ppo_networks.make_ppo_networks, **settings)
-    obs_signs, action_signs = mirror_signs(robot)
+    obs_signs, action_signs = mirror_signs(robot, perceived=config.observe_perceived)
     return functools.partial(symmetric_ppo_networks, observation_signs=tuple(obs_signs.tolist()), action_signs=tuple(action_signs.tolist()), **settings)
 
 
-def networks(config: PPOConfig, robot):
-    """Brax PPO's networks exactly as Brax PPO builds them for this config and ``robot``: the MCA's observation
-    (42), normalised, to its action (6)."""
-    from brax.training.acme import running_statistics
-
+def observation_size(config: PPOConfig) -> int:
+    """The policy's observation size: the MCA's 42, and 12 more with ``observe_perceived``."""
     from jaxmca import cueing
 
-    return network_factory(config, robot)(cueing.OBSERVATION_SIZE, 6, preprocess_observations_fn=running_statistics.normalize)
+    return cueing.OBSERVATION_SIZE + (cueing.PERCEIVED_SIZE if config.observe_perceived else 0)
+
+
+def networks(config: PPOConfig, robot):
+    """Brax PPO's networks exactly as Brax PPO builds them for this config and ``robot``: the policy's observation
+    (``observation_size``), normalised, to its action (6)."""
+    from brax.training.acme import running_statistics
+
+    return network_factory(config, robot)(observation_size(config), 6, preprocess_observations_fn=running_statistics.normalize)
 
 
 def fresh_params(config: PPOConfig, robot, key):
-    """(normaliser, policy, value) as Brax PPO initialises them for the MCA's observation (42) and action (6)."""
+    """(normaliser, policy, value) as Brax PPO initialises them for the policy's observation (``observation_size``)
+    and action (6)."""
     import jax
     import jax.numpy as jnp
     from brax.training.acme import running_statistics, specs
 
-    from jaxmca import cueing
-
     built = networks(config, robot)
     k_policy, k_value = jax.random.split(key)
-    normalizer = running_statistics.init_state(specs.Array((cueing.OBSERVATION_SIZE,), jnp.float32), std_eps=config.obs_std_eps)
+    normalizer = running_statistics.init_state(specs.Array((observation_size(config),), jnp.float32), std_eps=config.obs_std_eps)
     return normalizer, built.policy_network.init(k_policy), built.value_network.init(k_value)
 
 
-def mirror_signs(robot, field: str = "mirror_symmetric"):
+def mirror_signs(robot, field: str = "mirror_symmetric", perceived: bool = False):
     """(observation signs (42,), action signs (6,)) of ``robot``'s left-right mirror image (``cueing.
-    mirror_signs``); ``ValueError`` naming the PPO config ``field`` that needs it if the robot has none
-    (or is None)."""
+    mirror_signs``; ``perceived``: with ``observe_perceived``'s entries, 54); ``ValueError`` naming the PPO
+    config ``field`` that needs it if the robot has none (or is None)."""
     from jaxmca import cueing, kinematics
 
     joint_signs = None if robot is None else kinematics.mirror_joint_signs(robot)
     if joint_signs is None:
         raise ValueError(f"PPO config {field!r}: the robot is not its own mirror image about its neutral pose")
-    return cueing.mirror_signs(joint_signs)
+    return cueing.mirror_signs(joint_signs, perceived)
 
 
 def symmetric_ppo_networks(observation_size, action_size, preprocess_observations_fn=None, *, observation_signs, action_signs, **settings):

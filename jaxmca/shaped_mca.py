@@ -15,7 +15,7 @@ import dataclasses
 
 import numpy as np
 
-from jaxmca import cueing, platform
+from jaxmca import cueing, platform, vestibular
 from jaxmca.baselines import washout
 from jaxmca.deploy import policy_file
 from jaxmca.deploy.loop import run_loop
@@ -33,6 +33,18 @@ class Shaping(NumberRecord):
     """Added to each axis of the reference specific force (C frame), m/s^2, at |a| = 1."""
     omega_scale_rad_s: float = 0.3
     """Added to each axis of the reference angular velocity (C frame), rad/s, at |a| = 1."""
+    observe_perceived: int = 0
+    """1: the network also observes the perceived error's vestibular state (``cueing.perceived_observation``,
+    after the 42 entries of ``cueing.observation``); 0: it does not."""
+
+    def __post_init__(self):
+        if self.observe_perceived not in (0, 1):
+            raise ValueError(f"shaping 'observe_perceived': expected 0 or 1, got {self.observe_perceived!r}")
+
+    @property
+    def observation_size(self) -> int:
+        """The network's observation size: 42, or 54 with ``observe_perceived``."""
+        return cueing.OBSERVATION_SIZE + (cueing.PERCEIVED_SIZE if self.observe_perceived else 0)
 
 
 def shaped_cues(shaping: Shaping, f_ref, omega_ref, action, xp=np):
@@ -67,6 +79,9 @@ class ShapedWashoutMCA:
         self.head_origin_m, self.head_rot0 = self.state.head_pos_m, self.state.head_rot
         self.felt = cueing.rest_output(self.robot, self.state)
         self.filters = washout.initial_state()
+        self.perceived_state = None
+        """The vestibular state (6, 2) of the perceived error (``Shaping.observe_perceived``); None: from the next
+        reference on, as a driver who has sat still in it."""
         self.command_q_rad = self.state.q_rad
         if self.supervisor is not None:
             self.supervisor.reset()
@@ -76,6 +91,8 @@ class ShapedWashoutMCA:
         references make the platform brake and hold)."""
         f_ref, omega_ref = _reference("f_ref", f_ref), _reference("omega_ref", omega_ref)
         obs = cueing.observation(self.robot, self.head_origin_m, self.state, self.felt, f_ref, omega_ref)
+        if self.shaping.observe_perceived:
+            obs = np.concatenate([obs, cueing.perceived_observation(self._perceived_state(f_ref, omega_ref))])
         f, omega = shaped_cues(self.shaping, f_ref, omega_ref, self.policy.action(obs))
         supervisor = self.supervisor
         active = supervisor is not None and supervisor.active
@@ -86,14 +103,30 @@ class ShapedWashoutMCA:
         if supervisor is not None:
             supervisor.active = supervised
             supervisor.steps_acted += supervised
+        if self.shaping.observe_perceived:
+            error = self._error(f_ref, omega_ref)
+            if np.all(np.isfinite(error)):  # a reference that is not finite leaves the memory as it was
+                self.perceived_state = vestibular.perceived_step(self.perceived_state, error)[1]
         return self._command(supervised)
+
+    def _error(self, f_ref, omega_ref):
+        """Felt minus reference cues (6,) after the last step."""
+        return np.concatenate([self.felt.specific_force_m_s2 - f_ref, self.felt.omega_rad_s - omega_ref])
+
+    def _perceived_state(self, f_ref, omega_ref):
+        """The perceived error's vestibular state before this step, as the training env's (``EnvState.vestibular``):
+        at a drive's first reference (or the first after the watchdog) the steady state of the error now."""
+        if self.perceived_state is None:
+            error = self._error(f_ref, omega_ref)
+            self.perceived_state = vestibular.filter_start(np.where(np.isfinite(error), error, 0.0))
+        return self.perceived_state
 
     def step_to_neutral(self) -> Command:
         """One 12 ms step towards the neutral pose at rest instead of the policy (no reference: the server's
         watchdog), as ``NumpyMCA.step_to_neutral``: ``platform.step_pose`` towards neutral, inside every limit;
         the washout's filters restart at zero, so the drive resumes from neutral. ``Command.supervised`` is set."""
         self.state, self.felt = platform.step_pose(self.robot, self.config, self.state, self.head_origin_m, self.head_rot0)
-        self.filters = washout.initial_state()
+        self.filters, self.perceived_state = washout.initial_state(), None
         return self._command(True)
 
     def _command(self, supervised: bool) -> Command:

@@ -20,6 +20,7 @@ import os
 import jax
 import jax.numpy as jnp
 
+from jaxmca import cueing
 from jaxmca import jax_backend as jb
 from jaxmca.baselines import washout
 from jaxmca.env import EnvState, MotionCueingEnv, Transition
@@ -76,6 +77,18 @@ class ShapedWashoutEnv(MotionCueingEnv):
     def _observe(self, s: ShapedState):
         return super()._observe(s.env)
 
+    @property
+    def observation_size(self) -> int:
+        return self.shaping.observation_size
+
+    def drive_observation(self, platform, felt, ref, vestibular_state):
+        """``MotionCueingEnv``'s observation, and with ``Shaping.observe_perceived`` the perceived error's
+        vestibular state after it (``cueing.perceived_observation``), as ``ShapedWashoutMCA`` observes."""
+        obs = super().drive_observation(platform, felt, ref, vestibular_state)
+        if not self.shaping.observe_perceived:
+            return obs
+        return jnp.concatenate([obs, cueing.perceived_observation(vestibular_state.astype(obs.dtype), jnp)], axis=-1)
+
     def transition(self, s: ShapedState, action, end_on_exit: bool = True) -> Transition:
         """One step under ``action`` (6,), as ``MotionCueingEnv.transition``; ``next`` is a ``ShapedState``."""
         ref = self.references[s.env.drive, s.env.t].astype(s.env.platform.q_rad.dtype)  # the washout in the platform's precision
@@ -105,7 +118,8 @@ def run_parts(run_dir: str, config=None) -> tuple[washout.WashoutParams, Shaping
         if config is None:
             raise ValueError(f"{path}: missing (the run was not trained as a shaped washout)")
         recorded = {"washout": washout_params(config.shaped_washout).to_dict(),
-                    "shaping": Shaping(config.shaping_f_scale_m_s2, config.shaping_omega_scale_rad_s).to_dict()}
+                    "shaping": Shaping(config.shaping_f_scale_m_s2, config.shaping_omega_scale_rad_s,
+                                       int(config.observe_perceived)).to_dict()}
         write_json(path, recorded)
     try:
         return washout.WashoutParams.from_dict(recorded["washout"]), Shaping.from_dict(recorded["shaping"])

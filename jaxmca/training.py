@@ -144,7 +144,7 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
     bank_refs = datasets.bank_array(run_config.data_dir, seed, run_config.preprocessing, config.bank_every) if config.bank_every else None
     nothing_yet = {"step": None, "test_J": float("inf"), "selection_J": float("inf"), "selection": float("inf"), "envelope_exits": float("inf")}  # ranks last
     best = (run_folder.read_best(run_dir) if resume else None) or nothing_yet
-    ckpt_config = brax_checkpoint.network_config(env.observation_size, env.action_size, True, ppo.network_factory(config, env.robot))
+    ckpt_config = brax_checkpoint.network_config(policy_env.observation_size, env.action_size, True, ppo.network_factory(config, env.robot))
     compiled = {}
 
     def evaluate(make_policy, params) -> dict:

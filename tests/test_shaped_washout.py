@@ -8,7 +8,7 @@ import jax.numpy as jnp
 import numpy as np
 import pytest
 
-from jaxmca import export
+from jaxmca import export, ppo
 from jaxmca import shaped_washout as sw
 from jaxmca.baselines import tune_washout, washout
 from jaxmca.env import MotionCueingEnv, rollout_drives
@@ -60,26 +60,31 @@ def test_the_env_steps_as_the_rollout_and_restarts_the_filters_with_the_window(e
     assert int(state.env.window_step) == 0 and all(np.all(np.asarray(x) == 0) for x in jax.tree_util.tree_leaves(state.filters))
 
 
-def small_shaped_policy(robot, config, rng, references_only=False):
+def small_shaped_policy(robot, config, rng, references_only=False, perceived=False):
     """A shaped-washout policy with a small random network whose actions are of order 0.3; ``references_only``:
-    blind to the platform's entries of the observation (no feedback through it, so no rounding grows)."""
+    blind to the platform's entries of the observation (no feedback through it, so no rounding grows);
+    ``perceived``: it also observes the perceived error (``Shaping.observe_perceived``)."""
     from jaxmca.deploy.policy_file import Policy
 
-    sizes = [42, 16, 6]
+    shaping = sw.Shaping(observe_perceived=int(perceived))
+    n_in = shaping.observation_size
+    sizes = [n_in, 16, 6]
     layers = [(rng.normal(0.0, 0.6 / np.sqrt(n), (n, m)), rng.normal(0.0, 0.05, m)) for n, m in zip(sizes[:-1], sizes[1:])]
     if references_only:
-        layers[0][0][6:] = 0.0
-    return Policy(layers, "tanh", "mean", np.zeros(42), np.ones(42), robot, config, washout=tune_washout.load_tuned(tune_washout.TUNED_FELT).to_dict(),
-                  shaping=sw.Shaping().to_dict())
+        layers[0][0][6:42] = 0.0
+    return Policy(layers, "tanh", "mean", np.zeros(n_in), np.ones(n_in), robot, config,
+                  washout=tune_washout.load_tuned(tune_washout.TUNED_FELT).to_dict(), shaping=shaping.to_dict())
 
 
-def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, config, drives, rng, tmp_path):
+@pytest.mark.parametrize("perceived", [False, True], ids=["platform", "perceived"])
+def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, config, drives, rng, tmp_path, perceived):
     """The deployed NumPy MCA (no JAX) and the JAX env's whole-drive rollout, one policy: the same felt cues (a
-    policy of the references alone, whose action the platform's rounding cannot change)."""
+    policy blind to the platform's entries, whose action the platform's rounding cannot change; ``perceived``: it
+    sees the perceived error's memory besides, which the MCA and the env each track)."""
     from jaxmca.deploy.policy_file import write
     from jaxmca.shaped_mca import load_mca
 
-    policy = small_shaped_policy(robot, config, rng, references_only=True)
+    policy = small_shaped_policy(robot, config, rng, references_only=True, perceived=perceived)
     env = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400),
                               washout.WashoutParams.from_dict(policy.washout), sw.Shaping.from_dict(policy.shaping))
     felt_jax = np.asarray(rollout_drives(env, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
@@ -89,10 +94,35 @@ def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, confi
     write(path, policy)
     mca = load_mca(path)
     assert type(mca).__name__ == "ShapedWashoutMCA" and mca.policy.variant == "shaped"
+    steps = 400 if perceived else None  # the memory closes a loop through the platform, where rounding grows (1e-12 at first)
     for i, drive in enumerate(drives):
         q, felt = mca.run_drive(drive[:, :3], drive[:, 3:])
-        np.testing.assert_allclose(felt, felt_jax[i], atol=1e-6)
+        np.testing.assert_allclose(felt[:steps], felt_jax[i, :steps], atol=1e-6)
         assert np.all(np.isfinite(q))
+    if perceived:  # the memory matters: the same network blind to it moves the driver otherwise
+        blind = dataclasses.replace(policy, layers=[(policy.layers[0][0] * (np.arange(54) < 42)[:, None], policy.layers[0][1])] + policy.layers[1:])
+        felt_blind = np.asarray(rollout_drives(env, lambda obs: blind.action(obs, jnp), jnp.asarray(drives))[0])
+        assert np.abs(felt_blind - felt_jax).max() > 0.05
+
+
+def test_the_perceived_entries_mirror_with_their_channels():
+    """``cueing.mirror_signs(..., perceived=True)``'s last 12 signs are those of the perceived error's channels,
+    state by state: the vestibular model (linear, per channel) of a mirrored error is the mirrored memory."""
+    from jaxmca import cueing, vestibular
+
+    error = np.random.default_rng(3).normal(0.0, 0.5, (200, 6))
+    obs_signs, action_signs = cueing.mirror_signs(np.ones(6), perceived=True)
+    assert obs_signs.shape == (54,) and np.array_equal(obs_signs[:42], cueing.mirror_signs(np.ones(6))[0])
+
+    def memory(e):
+        state = vestibular.filter_start(e[0])
+        for x in e:
+            state = vestibular.perceived_step(state, x)[1]
+        return cueing.perceived_observation(state)
+
+    mirrored = memory(error * action_signs)  # the action's signs are the cues' (f, then omega)
+    np.testing.assert_allclose(mirrored, obs_signs[42:] * memory(error), atol=1e-12)
+    assert np.abs(memory(error)).max() > 1e-3
 
 
 def test_a_shaped_policy_file_reads_back_and_is_refused_where_it_cannot_run(robot, config, rng, tmp_path):
@@ -107,6 +137,12 @@ def test_a_shaped_policy_file_reads_back_and_is_refused_where_it_cannot_run(robo
         NumpyMCA(back, backend="numpy")  # its network shapes cues, not jerks
     with pytest.raises(PolicyFileError, match="no compiled step"):
         export.with_compiled_step(back)
+    with pytest.raises(PolicyFileError, match="42 -> 6 does not fit 54 -> 6"):  # it would observe what its network has no inputs for
+        dataclasses.replace(policy, shaping=sw.Shaping(observe_perceived=1).to_dict())
+    with pytest.raises(ValueError, match="observe_perceived"):
+        sw.Shaping(observe_perceived=2)
+    with pytest.raises(ValueError, match="observe_perceived.*shaped_washout"):
+        ppo.PPOConfig(observe_perceived=True)
     entries = {k: v for k, v in to_arrays(policy).items() if not k.startswith("shaping/")}
     np.savez(tmp_path / "half.npz", **entries)
     with pytest.raises(PolicyFileError, match="half.npz.*shaping/"):
@@ -114,9 +150,9 @@ def test_a_shaped_policy_file_reads_back_and_is_refused_where_it_cannot_run(robo
 
 
 def test_a_shaped_apg_run_starts_at_its_washout_and_exports_a_shaped_policy(tmp_path):
-    """``shaped_washout`` on the smoke preset: the run's step-0 checkpoint, exported, is the perception-tuned
-    washout exactly (the deployed shaped MCA scores the test drive as the classical washout MCA does, and as the
-    run's own selection did)."""
+    """``shaped_washout`` on the smoke preset, its network observing the perceived error (54 entries, mirrored):
+    the run's step-0 checkpoint, exported, is the perception-tuned washout exactly (the deployed shaped MCA scores
+    the test drive as the classical washout MCA does, and as the run's own selection did)."""
     import json
     import subprocess
 
@@ -130,12 +166,14 @@ def test_a_shaped_apg_run_starts_at_its_washout_and_exports_a_shaped_policy(tmp_
     out = tmp_path / "shaped"
     done = subprocess.run(train_cmd(out, "--set", 'algo="apg"', "--set", "apg_horizon_steps=16", "--set", "bank_every=45",
                                     "--set", 'shaped_washout="washout_felt"', "--set", "float64_platform=true", "--set", "adaptive_kl=null",
-                                    "--set", "num_evals=2"), cwd=ROOT, timeout=900, capture_output=True, text=True)
+                                    "--set", "num_evals=2", "--set", "observe_perceived=true",
+                                    "--set", "mirror_symmetric=true"), cwd=ROOT, timeout=900, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-3000:]
     assert json.loads((out / "shaped_washout.json").read_text())["washout"] == tune_washout.load_tuned(tune_washout.TUNED_FELT).to_dict()
     first = json.loads((out / "metrics.jsonl").read_text().splitlines()[0])
     export.export_run(str(out), step=0, out=str(tmp_path / "start.npz"))
     mca = load_mca(str(tmp_path / "start.npz"))
+    assert mca.shaping.observe_perceived == 1 and mca.policy.layers[0][0].shape[0] == 54 and mca.policy.mirror[0].shape == (54,)
     _, test = datasets.split_arrays(None, 0)
     _, felt = mca.run_drive(test[0, :, :3], test[0, :, 3:])
     washout_mca = WashoutMCA(mca.params, mca.robot, mca.config, backend="numpy")

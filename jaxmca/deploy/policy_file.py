@@ -48,8 +48,8 @@ class Policy:
     layers: list  # [(kernel (n_in, n_out), bias (n_out,)), ...] float64
     activation: str
     output: str
-    obs_mean: np.ndarray  # (42,)
-    obs_std: np.ndarray  # (42,)
+    obs_mean: np.ndarray  # (n_in,): 42, or 54 for a shaped policy that observes the perceived error
+    obs_std: np.ndarray  # (n_in,)
     robot: Robot
     platform: PlatformConfig
     preprocessing: ReferencePreprocessing = ReferencePreprocessing()
@@ -80,8 +80,9 @@ class Policy:
         if self.activation not in mlp.ACTIVATIONS:
             raise PolicyFileError(f"policy activation {self.activation!r}: choose one of {', '.join(mlp.ACTIVATIONS)}")
         n_in, n_out = self.layers[0][0].shape[0], self.layers[-1][0].shape[1]
-        if n_in != cueing.OBSERVATION_SIZE or n_out != OUTPUTS[self.output]:
-            raise PolicyFileError(f"network shape {n_in} -> {n_out} does not fit {cueing.OBSERVATION_SIZE} -> {OUTPUTS[self.output]}")
+        observed = cueing.OBSERVATION_SIZE + (cueing.PERCEIVED_SIZE if (self.shaping or {}).get("observe_perceived") else 0)
+        if n_in != observed or n_out != OUTPUTS[self.output]:
+            raise PolicyFileError(f"network shape {n_in} -> {n_out} does not fit {observed} -> {OUTPUTS[self.output]}")
         if (self.washout is None) != (self.shaping is None) or (self.washout is not None and self.base is not None):
             raise PolicyFileError("a shaped-washout policy needs its washout and its shaping, and no residual base")
         if self.mirror is not None and (np.shape(self.mirror[0]) != (n_in,) or np.shape(self.mirror[1]) != (ACTION_SIZE,)
