@@ -112,7 +112,12 @@ def train(env, config: ppo.PPOConfig, num_timesteps: int, seed: int, progress_fn
     key = jax.random.PRNGKey(seed)
     key, k_init, k_env = jax.random.split(key, 3)
     normalizer, policy_params, value_params = initial_params(env, config, k_init) if restore_params is None else restore_params
-    optimizer = optax.adam(config.learning_rate)
+    steps_per_update = config.num_envs * config.apg_horizon_steps
+    updates = max(1, -(-num_timesteps // steps_per_update))
+    rate = config.learning_rate
+    if config.apg_final_learning_rate is not None:
+        rate = optax.cosine_decay_schedule(rate, updates, alpha=config.apg_final_learning_rate / rate)
+    optimizer = optax.adam(rate)
     opt_state = optimizer.init(policy_params)
     states = jax.vmap(env._fresh)(jax.random.split(k_env, config.num_envs))
 
@@ -124,8 +129,6 @@ def train(env, config: ppo.PPOConfig, num_timesteps: int, seed: int, progress_fn
         figures = figures | {"cost": cost}
         return policy_params, opt_state, jax.lax.stop_gradient(final), figures
 
-    steps_per_update = config.num_envs * config.apg_horizon_steps
-    updates = max(1, -(-num_timesteps // steps_per_update))
     evaluate_every = max(1, updates // max(config.num_evals - 1, 1))
     params = (normalizer, policy_params, value_params)
     policy_params_fn(0, make_policy, params)

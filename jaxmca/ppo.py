@@ -166,6 +166,9 @@ class PPOConfig:
     apg_action_weight: float = 0.0
     """With ``algo="apg"``: weight per step of the network's mean squared action (per unit of the action scales):
     for a ``residual`` policy a pull back towards its base, a bound on what it adds (0: none)."""
+    apg_final_learning_rate: float | None = None
+    """With ``algo="apg"``: Adam's rate after the run's last update, reached by cosine decay from ``learning_rate``
+    over the run's updates (a resumed run: over those that remain; None: constant)."""
     shaped_washout: str | None = None
     """A shaped-washout policy, a separate variant of the MCA (``jaxmca.shaped_washout``): the network's action
     shapes the input of this classical washout ('washout_felt': the perception-tuned one, ``SHAPED_WASHOUTS``),
@@ -289,6 +292,7 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "apg_barrier_margin": ("in (0, 1]", lambda v: 0 < v <= 1),
     "apg_tracking": (">= 0", lambda v: v >= 0),
     "apg_action_weight": (">= 0", lambda v: v >= 0),
+    "apg_final_learning_rate": ("> 0 or null", lambda v: v > 0),
     "shaping_f_scale_m_s2": ("> 0", lambda v: v > 0),
     "shaping_omega_scale_rad_s": ("> 0", lambda v: v > 0),
 }

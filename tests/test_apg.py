@@ -143,6 +143,23 @@ def test_both_distributions_go_from_params_to_file_and_back(rng, robot, config, 
     np.testing.assert_allclose(filed.action(np.asarray(obs, np.float64)), np.asarray(ppo_action(networks, back[0], back[1], obs)), atol=1e-5)
 
 
+def test_the_learning_rate_decays_to_its_final_value(env):
+    """``apg_final_learning_rate``: Adam's steps shrink with the cosine decay over the run's updates (4 here:
+    the last at 15 % of the first's rate): each step is the constant rate's, times the schedule."""
+
+    def update_sizes(**settings):
+        config = ppo.PPOConfig(algo="apg", num_envs=2, apg_horizon_steps=10, policy_hidden=(16, 16), num_evals=5, **settings)
+        kept = []
+        apg.train(env, config, 80, 0, lambda *_: None, lambda step, make, params: kept.append(params[1]))
+        moves = [optax.global_norm(jax.tree_util.tree_map(jnp.subtract, b, a)) for a, b in zip(kept[:-1], kept[1:])]
+        return [float(m) for m in moves]
+
+    constant, decayed = update_sizes(learning_rate=1e-3), update_sizes(learning_rate=1e-3, apg_final_learning_rate=1e-9)
+    assert len(decayed) == 4 and decayed[0] == pytest.approx(constant[0], rel=1e-6)  # the same first step
+    cosine = 0.5 * (1.0 + np.cos(np.pi * np.arange(4) / 4))  # 1, 0.85, 0.5, 0.15
+    np.testing.assert_allclose(np.array(decayed) / np.array(constant), cosine, rtol=0.1)
+
+
 def test_bad_apg_settings_fail_by_name():
     with pytest.raises(ValueError, match="'algo'"):
         ppo.preset("smoke", algo="sgd")
@@ -150,6 +167,8 @@ def test_bad_apg_settings_fail_by_name():
         ppo.preset("smoke", algo="apg", apg_barrier_margin=0.0)
     with pytest.raises(ValueError, match="'start_policy'"):
         ppo.preset("smoke", start_policy="shipped", warm_start="feedback_washout")
+    with pytest.raises(ValueError, match="'apg_final_learning_rate'"):
+        ppo.preset("smoke", algo="apg", apg_final_learning_rate=0.0)
     assert ppo.preset("apg").algo == "apg" and ppo.PRESET_REWARD_WEIGHTS["apg"]["perceived"] > 0
 
 
