@@ -418,11 +418,12 @@ PRESETS["apg"] = PRESETS["robust"] | dict(
 PRESETS["apg_residual"] = PRESETS["apg"] | dict(start_policy=None, warm_start="feedback_washout_felt", residual=True, warm_start_dagger_rounds=0)
 # A network that shapes the perception-tuned classical washout's input (``shaped_washout``), trained by APG
 # through the washout and the platform from a zero output layer (the washout exactly), 3 s horizons (shorter ones
-# learn what the washout's return undoes seconds later), selection on the perception score. Measured over five
-# seeds (BENCHMARKS.md): validation 0.693 -> 0.63-0.66, bank 0.655 -> 0.61-0.63, foreign 0.820 -> 0.63-0.77; no
-# envelope exit on four seeds (seed 4: three drives of 70), J worse on four seeds of five.
+# learn what the washout's return undoes seconds later), selection on the perception score; the network observes
+# the perceived error's memory (``observe_perceived``). Measured over five seeds (BENCHMARKS.md): validation
+# 0.693 -> 0.63-0.65, bank 0.655 -> 0.60-0.63, foreign 0.820 -> 0.68-0.76 (without the memory: 0.63-0.66,
+# 0.61-0.63, 0.63-0.77); one bank drive of 70 x 5 leaves the envelope (seed 2).
 PRESETS["apg_shaped"] = PRESETS["apg"] | dict(start_policy=None, shaped_washout="washout_felt", learning_rate=3e-4, num_timesteps=3_000_000,
-                                              num_evals=13)
+                                              num_evals=13, observe_perceived=True)
 # PPO from the shipped policy (no warm start: its network is the start, the value network fresh), paid on
 # what the driver perceives (``PRESET_REWARD_WEIGHTS``), selection on the perception score: issue 29's lever 1.
 PRESETS["felt_from_shipped"] = PRESETS["warm_start"] | dict(
