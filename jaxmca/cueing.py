@@ -44,6 +44,11 @@ PERCEIVED_SCALE = 10.0
 """``perceived_observation``'s unit: this many perception thresholds (``vestibular.perceived_thresholds``)."""
 
 
+def observation_size(perceived: bool = False) -> int:
+    """A policy's observation size: ``observation``'s 42, and ``perceived_observation``'s 12 after them if ``perceived``."""
+    return OBSERVATION_SIZE + (PERCEIVED_SIZE if perceived else 0)
+
+
 def mirror_signs(joint_signs, perceived: bool = False) -> tuple[np.ndarray, np.ndarray]:
     """(observation signs (42,), action signs (6,)): the mirror image of a state, its observation times
     the first, and of an action, times the second, for a robot whose mirror flips the joints by

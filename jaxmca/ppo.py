@@ -486,7 +486,7 @@ def observation_size(config: PPOConfig) -> int:
     """The policy's observation size: the MCA's 42, and 12 more with ``observe_perceived``."""
     from jaxmca import cueing
 
-    return cueing.OBSERVATION_SIZE + (cueing.PERCEIVED_SIZE if config.observe_perceived else 0)
+    return cueing.observation_size(config.observe_perceived)
 
 
 def networks(config: PPOConfig, robot):

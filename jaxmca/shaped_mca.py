@@ -3,7 +3,8 @@
 Outside ``jaxmca.deploy``, which the classical washout builds on (``deploy.online``, ``deploy.mca.Command``): this
 MCA builds on both. ``load_mca`` loads any policy file.
 
-Every 12 ms the network's action ``a`` (6,) for the DRL observation (``cueing.observation``), clipped to [-1, 1],
+Every 12 ms the network's action ``a`` (6,) for the DRL observation (``cueing.observation``, and with
+``Shaping.observe_perceived`` the perceived error's memory, ``cueing.perceived_observation``), clipped to [-1, 1],
 shapes the references (``shaped_cues``) and the classical washout (``baselines.washout.online_step``: its filters,
 ``platform.step_pose``, the supervisor) moves the platform on them. Trained by ``jaxmca.shaped_washout``;
 the policy file names the washout's parameters and the shaping (``policy_file``: ``washout/``, ``shaping/``).
@@ -44,7 +45,7 @@ class Shaping(NumberRecord):
     @property
     def observation_size(self) -> int:
         """The network's observation size: 42, or 54 with ``observe_perceived``."""
-        return cueing.OBSERVATION_SIZE + (cueing.PERCEIVED_SIZE if self.observe_perceived else 0)
+        return cueing.observation_size(bool(self.observe_perceived))
 
 
 def shaped_cues(shaping: Shaping, f_ref, omega_ref, action, xp=np):

@@ -80,7 +80,7 @@ class Policy:
         if self.activation not in mlp.ACTIVATIONS:
             raise PolicyFileError(f"policy activation {self.activation!r}: choose one of {', '.join(mlp.ACTIVATIONS)}")
         n_in, n_out = self.layers[0][0].shape[0], self.layers[-1][0].shape[1]
-        observed = cueing.OBSERVATION_SIZE + (cueing.PERCEIVED_SIZE if (self.shaping or {}).get("observe_perceived") else 0)
+        observed = cueing.observation_size(bool((self.shaping or {}).get("observe_perceived")))
         if n_in != observed or n_out != OUTPUTS[self.output]:
             raise PolicyFileError(f"network shape {n_in} -> {n_out} does not fit {observed} -> {OUTPUTS[self.output]}")
         if (self.washout is None) != (self.shaping is None) or (self.washout is not None and self.base is not None):
