@@ -52,6 +52,12 @@ class CockpitEnvelope(NumberRecord):
 def margins(envelope: CockpitEnvelope, head_origin_m, head_rot0, head_pos_m, head_rot, f_m_s2, xp=np):
     """How far inside each bound the cockpit is, (..., 7) in the order of ``MARGIN_NAMES``: rad for
     roll, pitch, yaw; m for the head box; m/s^2 for f_z (felt, ``f_m_s2[..., 2]``)."""
+    force = f_m_s2[..., 2:3] - envelope.f_z_min_m_s2
+    return xp.concatenate([_pose_margins(envelope, head_origin_m, head_rot0, head_pos_m, head_rot, xp), force], axis=-1)
+
+
+def _pose_margins(envelope: CockpitEnvelope, head_origin_m, head_rot0, head_pos_m, head_rot, xp):
+    """The first six of ``margins``: the cockpit's orientation (rad) and the head's position (m)."""
     rot0_t = xp.swapaxes(xp.asarray(head_rot0), -1, -2)
     if xp is not np:  # one neutral rotation against a batch: broadcast (``matmul`` would read a (3, 3) against (2, 3, 3) as vectors)
         rot0_t = xp.broadcast_to(rot0_t, head_rot.shape)
@@ -59,8 +65,7 @@ def margins(envelope: CockpitEnvelope, head_origin_m, head_rot0, head_pos_m, hea
     angle_bounds = np.array([envelope.tilt_max_rad, envelope.tilt_max_rad, envelope.yaw_max_rad])
     angles = angle_bounds - xp.abs(euler)
     box = np.asarray(envelope.head_box_m) - xp.abs(head_pos_m - head_origin_m)
-    force = f_m_s2[..., 2:3] - envelope.f_z_min_m_s2
-    return xp.concatenate([angles, box, force], axis=-1)
+    return xp.concatenate([angles, box], axis=-1)
 
 
 def scales(envelope: CockpitEnvelope) -> np.ndarray:
@@ -72,6 +77,12 @@ def scales(envelope: CockpitEnvelope) -> np.ndarray:
 def margin(envelope: CockpitEnvelope, head_origin_m, head_rot0, head_pos_m, head_rot, f_m_s2, xp=np):
     """The smallest relative margin (...,): 1 at neutral and at rest, 0 on the edge, negative outside."""
     return xp.min(margins(envelope, head_origin_m, head_rot0, head_pos_m, head_rot, f_m_s2, xp) / scales(envelope), axis=-1)
+
+
+def pose_margin(envelope: CockpitEnvelope, head_origin_m, head_rot0, head_pos_m, head_rot, xp=np):
+    """``margin`` of the pose alone (...,), without the felt f_z bound: what an MCA knows of a pose before it
+    knows the force the step to it will make felt."""
+    return xp.min(_pose_margins(envelope, head_origin_m, head_rot0, head_pos_m, head_rot, xp) / scales(envelope)[:6], axis=-1)
 
 
 def run_check(robot, q_rad, felt, cockpit: CockpitEnvelope = CockpitEnvelope()) -> dict:

@@ -178,6 +178,11 @@ class PPOConfig:
     """With ``shaped_washout``: the specific force (m/s^2, per axis) the action adds at |a| = 1."""
     shaping_omega_scale_rad_s: float = 0.3
     """With ``shaped_washout``: the angular velocity (rad/s, per axis) the action adds at |a| = 1."""
+    shaping_gate_full_margin: float = 0.0
+    """With ``shaped_washout``: the relative envelope margin of the pose above which the network has its full
+    authority, fading to none at ``shaping_gate_zero_margin`` (``shaped_mca.authority``; 0: no gate)."""
+    shaping_gate_zero_margin: float = 0.0
+    """With ``shaped_washout`` and a gate: the relative pose margin at which the network has no authority left."""
     observe_perceived: bool = False
     """With ``shaped_washout``: the policy also observes the vestibular model's state of the perceived error
     (``cueing.perceived_observation``, 12 entries after the 42): the memory the perception score is made of."""
@@ -224,6 +229,9 @@ class PPOConfig:
                              "with 'algo' 'apg' and no 'warm_start', 'residual' or 'start_policy'")
         if self.observe_perceived is True and self.shaped_washout is None:
             raise ValueError("PPO config 'observe_perceived': true needs 'shaped_washout' (its MCA alone tracks the perceived error)")
+        if self.shaping_gate_full_margin and self.shaping_gate_zero_margin >= self.shaping_gate_full_margin:
+            raise ValueError("PPO config 'shaping_gate_zero_margin': must be below 'shaping_gate_full_margin' "
+                             f"({self.shaping_gate_zero_margin!r} >= {self.shaping_gate_full_margin!r})")
         if self.activation not in mlp.ACTIVATIONS:
             raise ValueError(f"PPO config 'activation': {self.activation!r} is not one of {sorted(mlp.ACTIVATIONS)}")
 
@@ -295,6 +303,8 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "apg_final_learning_rate": ("> 0 or null", lambda v: v > 0),
     "shaping_f_scale_m_s2": ("> 0", lambda v: v > 0),
     "shaping_omega_scale_rad_s": ("> 0", lambda v: v > 0),
+    "shaping_gate_full_margin": ("in [0, 1]", lambda v: 0 <= v <= 1),
+    "shaping_gate_zero_margin": ("in [0, 1)", lambda v: 0 <= v < 1),
 }
 
 # The paper (Stable-Baselines3 names in brackets): n_steps 2^17 transitions per update

@@ -4,8 +4,9 @@ Outside ``jaxmca.deploy``, which the classical washout builds on (``deploy.onlin
 MCA builds on both. ``load_mca`` loads any policy file.
 
 Every 12 ms the network's action ``a`` (6,) for the DRL observation (``cueing.observation``, and with
-``Shaping.observe_perceived`` the perceived error's memory, ``cueing.perceived_observation``), clipped to [-1, 1],
-shapes the references (``shaped_cues``) and the classical washout (``baselines.washout.online_step``: its filters,
+``Shaping.observe_perceived`` the perceived error's memory, ``cueing.perceived_observation``), clipped to [-1, 1]
+and, with ``Shaping.gate_full_margin``, faded out near the envelope's edge (``authority``), shapes the references
+(``shaped_cues``) and the classical washout (``baselines.washout.online_step``: its filters,
 ``platform.step_pose``, the supervisor) moves the platform on them. Trained by ``jaxmca.shaped_washout``;
 the policy file names the washout's parameters and the shaping (``policy_file``: ``washout/``, ``shaping/``).
 """
@@ -16,7 +17,8 @@ import dataclasses
 
 import numpy as np
 
-from jaxmca import cueing, platform, vestibular
+from jaxmca import cueing, envelope, platform, vestibular
+from jaxmca.arrays import matmul
 from jaxmca.baselines import washout
 from jaxmca.deploy import policy_file
 from jaxmca.deploy.loop import run_loop
@@ -37,10 +39,20 @@ class Shaping(NumberRecord):
     observe_perceived: int = 0
     """1: the network also observes the perceived error's vestibular state (``cueing.perceived_observation``,
     after the 42 entries of ``cueing.observation``); 0: it does not."""
+    gate_full_margin: float = 0.0
+    """The authority gate (``authority``): at a pose whose relative envelope margin (``envelope.pose_margin`` of the
+    default ``CockpitEnvelope``: 1 at neutral, 0 on the edge) is at least this the network has its full
+    authority; below, it fades linearly to none at ``gate_zero_margin``, where the washout alone moves the
+    platform. 0: no gate."""
+    gate_zero_margin: float = 0.0
+    """The relative pose margin at and below which the network has no authority (with ``gate_full_margin`` > 0)."""
 
     def __post_init__(self):
         if self.observe_perceived not in (0, 1):
             raise ValueError(f"shaping 'observe_perceived': expected 0 or 1, got {self.observe_perceived!r}")
+        if self.gate_full_margin != 0.0 and not 0.0 <= self.gate_zero_margin < self.gate_full_margin <= 1.0:
+            raise ValueError("shaping 'gate_full_margin', 'gate_zero_margin': expected 0 <= gate_zero_margin < gate_full_margin <= 1 "
+                             f"(or gate_full_margin 0: no gate), got {self.gate_full_margin!r}, {self.gate_zero_margin!r}")
 
     @property
     def observation_size(self) -> int:
@@ -48,9 +60,24 @@ class Shaping(NumberRecord):
         return cueing.observation_size(bool(self.observe_perceived))
 
 
-def shaped_cues(shaping: Shaping, f_ref, omega_ref, action, xp=np):
-    """(f, omega) fed to the washout for the network's ``action`` (..., 6), clipped to [-1, 1] (NaN: 0)."""
-    a = xp.clip(xp.where(xp.isnan(action), 0.0, action), -1.0, 1.0)
+def authority(shaping: Shaping, head_origin_m, head_rot0, head_pos_m, head_rot, filters: washout.WashoutState, xp=np):
+    """The share (..., 1), in [0, 1], of the network's action that reaches the washout before a step:
+    ``Shaping.gate_full_margin``'s gate on the smaller pose margin of the platform (head position m in W,
+    rotation) and of the pose the washout's ``filters`` last suggested, which the platform follows with a lag
+    and can overshoot; 1 without a gate. Near the envelope's edge the washout alone moves the cockpit."""
+    if not shaping.gate_full_margin:
+        return xp.ones(xp.shape(head_pos_m)[:-1] + (1,))
+    cockpit = envelope.CockpitEnvelope()
+    offset, attitude = washout.suggested_pose(filters, xp)
+    m = xp.minimum(envelope.pose_margin(cockpit, head_origin_m, head_rot0, head_pos_m, head_rot, xp),
+                   envelope.pose_margin(cockpit, head_origin_m, head_rot0, head_origin_m + offset, matmul(attitude, head_rot0, xp), xp))[..., None]
+    return xp.clip((m - shaping.gate_zero_margin) / (shaping.gate_full_margin - shaping.gate_zero_margin), 0.0, 1.0)
+
+
+def shaped_cues(shaping: Shaping, f_ref, omega_ref, action, share=1.0, xp=np):
+    """(f, omega) fed to the washout for the network's ``action`` (..., 6), clipped to [-1, 1] (NaN: 0), times
+    ``share`` (``authority``)."""
+    a = share * xp.clip(xp.where(xp.isnan(action), 0.0, action), -1.0, 1.0)
     return f_ref + shaping.f_scale_m_s2 * a[..., :3], omega_ref + shaping.omega_scale_rad_s * a[..., 3:]
 
 
@@ -94,7 +121,8 @@ class ShapedWashoutMCA:
         obs = cueing.observation(self.robot, self.head_origin_m, self.state, self.felt, f_ref, omega_ref)
         if self.shaping.observe_perceived:
             obs = np.concatenate([obs, cueing.perceived_observation(self._perceived_state(f_ref, omega_ref))])
-        f, omega = shaped_cues(self.shaping, f_ref, omega_ref, self.policy.action(obs))
+        share = authority(self.shaping, self.head_origin_m, self.head_rot0, self.state.head_pos_m, self.state.head_rot, self.filters)
+        f, omega = shaped_cues(self.shaping, f_ref, omega_ref, self.policy.action(obs), share)
         supervisor = self.supervisor
         active = supervisor is not None and supervisor.active
         self.filters, self.state, self.felt, supervised = washout.online_step(

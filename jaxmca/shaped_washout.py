@@ -4,7 +4,7 @@ The perception-tuned classical washout (``baselines/washout_felt.json``) holds t
 filters that remember the drive, which no memoryless network of the platform's state can reproduce
 (``feedback_washout``'s note). Here the network does not replace it but shapes what it is given
 (``jaxmca.shaped_mca``: ``f_ref + f_scale_m_s2 * a[:3]``, ``omega_ref + omega_scale_rad_s * a[3:]``, ``a`` the
-action clipped to [-1, 1]); the washout's filters run on the shaped cues and the platform follows their pose
+action clipped to [-1, 1], faded out near the envelope's edge with ``Shaping.gate_full_margin``); the washout's filters run on the shaped cues and the platform follows their pose
 (``platform.step_pose``) as the washout MCA's does. An action of zero is the washout exactly; its filters,
 tilt-rate limit and return to neutral stay in the loop whatever the network says, and the platform model's
 limits after them. ``ShapedWashoutEnv`` has ``MotionCueingEnv``'s windows, reward, envelope and whole-drive
@@ -24,7 +24,7 @@ from jaxmca import cueing
 from jaxmca import jax_backend as jb
 from jaxmca.baselines import washout
 from jaxmca.env import EnvState, MotionCueingEnv, Transition
-from jaxmca.shaped_mca import Shaping, shaped_cues
+from jaxmca.shaped_mca import Shaping, authority, shaped_cues
 
 
 @jax.tree_util.register_dataclass
@@ -64,7 +64,8 @@ class ShapedWashoutEnv(MotionCueingEnv):
 
     def drive_step(self, filters, platform_state, ref, obs, action):
         """One step of the shaped washout and the platform: (filters, platform state, felt)."""
-        f, omega = shaped_cues(self.shaping, ref[:3], ref[3:], action.astype(ref.dtype), jnp)
+        share = authority(self.shaping, self.head_origin_m, self.head_rot0, platform_state.head_pos_m, platform_state.head_rot, filters, jnp)
+        f, omega = shaped_cues(self.shaping, ref[:3], ref[3:], action.astype(ref.dtype), share.astype(ref.dtype), jnp)
         filters, (offset, vel, attitude, omega_w) = washout.washout_step(self.params, self.coeffs, self.platform_config.dt_s, filters, f, omega, jnp)
         platform_state, felt = jb.step_pose(self.robot, self.platform_config, platform_state, self.head_origin_m + offset,
                                             attitude @ self.head_rot0, vel, omega_w)
@@ -118,8 +119,8 @@ def run_parts(run_dir: str, config=None) -> tuple[washout.WashoutParams, Shaping
         if config is None:
             raise ValueError(f"{path}: missing (the run was not trained as a shaped washout)")
         recorded = {"washout": washout_params(config.shaped_washout).to_dict(),
-                    "shaping": Shaping(config.shaping_f_scale_m_s2, config.shaping_omega_scale_rad_s,
-                                       int(config.observe_perceived)).to_dict()}
+                    "shaping": Shaping(config.shaping_f_scale_m_s2, config.shaping_omega_scale_rad_s, int(config.observe_perceived),
+                                       config.shaping_gate_full_margin, config.shaping_gate_zero_margin).to_dict()}
         write_json(path, recorded)
     try:
         return washout.WashoutParams.from_dict(recorded["washout"]), Shaping.from_dict(recorded["shaping"])

@@ -60,13 +60,14 @@ def test_the_env_steps_as_the_rollout_and_restarts_the_filters_with_the_window(e
     assert int(state.env.window_step) == 0 and all(np.all(np.asarray(x) == 0) for x in jax.tree_util.tree_leaves(state.filters))
 
 
-def small_shaped_policy(robot, config, rng, references_only=False, perceived=False):
+def small_shaped_policy(robot, config, rng, references_only=False, perceived=False, gate=(0.0, 0.0)):
     """A shaped-washout policy with a small random network whose actions are of order 0.3; ``references_only``:
     blind to the platform's entries of the observation (no feedback through it, so no rounding grows);
-    ``perceived``: it also observes the perceived error (``Shaping.observe_perceived``)."""
+    ``perceived``: it also observes the perceived error (``Shaping.observe_perceived``); ``gate``: the
+    authority gate's (full, zero) margins."""
     from jaxmca.deploy.policy_file import Policy
 
-    shaping = sw.Shaping(observe_perceived=int(perceived))
+    shaping = sw.Shaping(observe_perceived=int(perceived), gate_full_margin=gate[0], gate_zero_margin=gate[1])
     n_in = shaping.observation_size
     sizes = [n_in, 16, 6]
     layers = [(rng.normal(0.0, 0.6 / np.sqrt(n), (n, m)), rng.normal(0.0, 0.05, m)) for n, m in zip(sizes[:-1], sizes[1:])]
@@ -76,15 +77,16 @@ def small_shaped_policy(robot, config, rng, references_only=False, perceived=Fal
                   washout=tune_washout.load_tuned(tune_washout.TUNED_FELT).to_dict(), shaping=shaping.to_dict())
 
 
-@pytest.mark.parametrize("perceived", [False, True], ids=["platform", "perceived"])
-def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, config, drives, rng, tmp_path, perceived):
+@pytest.mark.parametrize("perceived, gate", [(False, (0.0, 0.0)), (True, (0.0, 0.0)), (False, (0.95, 0.7))], ids=["platform", "perceived", "gated"])
+def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, config, drives, rng, tmp_path, perceived, gate):
     """The deployed NumPy MCA (no JAX) and the JAX env's whole-drive rollout, one policy: the same felt cues (a
     policy blind to the platform's entries, whose action the platform's rounding cannot change; ``perceived``: it
-    sees the perceived error's memory besides, which the MCA and the env each track)."""
+    sees the perceived error's memory besides, which the MCA and the env each track; ``gated``: an authority gate
+    that acts on most steps of these drives, each computing it from its own platform and filters)."""
     from jaxmca.deploy.policy_file import write
     from jaxmca.shaped_mca import load_mca
 
-    policy = small_shaped_policy(robot, config, rng, references_only=True, perceived=perceived)
+    policy = small_shaped_policy(robot, config, rng, references_only=True, perceived=perceived, gate=gate)
     env = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400),
                               washout.WashoutParams.from_dict(policy.washout), sw.Shaping.from_dict(policy.shaping))
     felt_jax = np.asarray(rollout_drives(env, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
@@ -99,10 +101,59 @@ def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, confi
         q, felt = mca.run_drive(drive[:, :3], drive[:, 3:])
         np.testing.assert_allclose(felt[:steps], felt_jax[i, :steps], atol=1e-6)
         assert np.all(np.isfinite(q))
+    if gate[0]:  # the gate acts: without it the same network moves the driver otherwise
+        ungated = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400), env.params, sw.Shaping())
+        felt_ungated = np.asarray(rollout_drives(ungated, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
+        assert np.abs(felt_ungated - felt_jax).max() > 0.05
     if perceived:  # the memory matters: the same network blind to it moves the driver otherwise
         blind = dataclasses.replace(policy, layers=[(policy.layers[0][0] * (np.arange(54) < 42)[:, None], policy.layers[0][1])] + policy.layers[1:])
         felt_blind = np.asarray(rollout_drives(env, lambda obs: blind.action(obs, jnp), jnp.asarray(drives))[0])
         assert np.abs(felt_blind - felt_jax).max() > 0.05
+
+
+def test_the_authority_gate_fades_the_network_out_between_its_margins_on_the_platform_and_the_suggested_pose(robot, config):
+    """``authority`` against pose margins set by hand: the envelope's roll bound is 30 deg, so a roll of 30 (1 - m)
+    deg has the relative margin m; the gate (0.4, 0.2) gives 1 above 0.4, 0 below 0.2 and the line between, on the
+    smaller margin of the platform's pose and the washout's suggested one."""
+    from jaxmca import platform
+    from jaxmca.shaped_mca import authority
+    from jaxmca.so3 import rot_zyx
+
+    gate = sw.Shaping(gate_full_margin=0.4, gate_zero_margin=0.2)
+    start = platform.initial_state(robot, config)
+    origin, rot0 = start.head_pos_m, start.head_rot
+    roll = lambda m: np.radians(30.0) * (1.0 - m)  # noqa: E731
+    filters = lambda m: dataclasses.replace(washout.initial_state(), tilt_rad=np.array([roll(m), 0.0]))  # noqa: E731
+    platform_rolled = lambda m: rot_zyx(np.array([roll(m), 0.0, 0.0]), np) @ rot0  # noqa: E731
+    assert authority(gate, origin, rot0, origin, rot0, washout.initial_state()) == pytest.approx(1.0)
+    for m, share in [(0.5, 1.0), (0.3, 0.5), (0.25, 0.25), (0.1, 0.0)]:
+        assert authority(gate, origin, rot0, origin, rot0, filters(m)) == pytest.approx(share, abs=1e-9)
+        assert authority(gate, origin, rot0, origin, platform_rolled(m), washout.initial_state()) == pytest.approx(share, abs=1e-9)
+        assert authority(gate, origin, rot0, origin, platform_rolled(0.35), filters(m)) == pytest.approx(min(share, 0.75), abs=1e-9)
+    shifted = origin + np.array([0.0, 0.7, 0.0])  # the head box's 1 m laterally: margin 0.3
+    assert authority(gate, origin, rot0, shifted, rot0, washout.initial_state()) == pytest.approx(0.5, abs=1e-9)
+    assert authority(sw.Shaping(), origin, rot0, shifted, platform_rolled(0.0), filters(0.0)) == 1.0  # no gate
+    with pytest.raises(ValueError, match="gate_zero_margin < gate_full_margin"):
+        sw.Shaping(gate_full_margin=0.2, gate_zero_margin=0.3)
+    with pytest.raises(ValueError, match="shaping_gate_zero_margin"):
+        ppo.PPOConfig(shaping_gate_full_margin=0.2, shaping_gate_zero_margin=0.2)
+
+
+def test_the_gate_keeps_a_network_that_tilts_the_cockpit_out_of_its_envelope_inside(env, drives):
+    """A network at full authority (6 m/s^2, 0.6 rad/s) that always adds lateral force and roll rate takes the
+    cockpit out of its envelope on the harsh braking and the slalom; with the gate (0.4, 0.2) the same network
+    leaves it nowhere, while it still moves the driver (the gate does not simply switch it off)."""
+    action = jnp.array([0.0, 1.0, 0.0, 1.0, 0.0, 0.0])
+    push = lambda obs: jnp.broadcast_to(action, obs.shape[:-1] + (6,))  # noqa: E731
+    zero = lambda obs: jnp.zeros(obs.shape[:-1] + (6,))  # noqa: E731
+    results = {}
+    for gate in [(0.0, 0.0), (0.4, 0.2)]:
+        shaped = sw.ShapedWashoutEnv(MotionCueingEnv(drives, window_steps=400), env.params, sw.Shaping(6.0, 0.6, 0, *gate))
+        results[gate] = [np.asarray(x) for x in jax.jit(lambda r: rollout_drives(shaped, push, r))(jnp.asarray(drives))]
+    washout_alone = np.asarray(jax.jit(lambda r: rollout_drives(env, zero, r)[0])(jnp.asarray(drives)))
+    assert np.all(results[(0.0, 0.0)][3].sum(axis=1) > 100)
+    assert not results[(0.4, 0.2)][3].any()
+    assert np.abs(results[(0.4, 0.2)][0][..., 1] - washout_alone[..., 1]).mean() > 0.3  # m/s^2 of lateral force it adds
 
 
 def test_the_perceived_entries_mirror_with_their_channels():

@@ -134,8 +134,7 @@ def washout_step(params: WashoutParams, coeffs: dict, dt_s: float, state: Washou
     # Rotational channel: high-pass, integrate, add the tilt.
     omega_high, rot_state = filter_step(*coeffs["hp_omega"], state.hp_omega, omega_scaled, xp)
     angles = state.angles_rad + omega_high * dt_s
-    attitude_angles = angles + xp.concatenate([tilt, xp.zeros_like(tilt[..., :1])], axis=-1)
-    attitude = rot_zyx(attitude_angles, xp)
+    attitude = _attitude(angles, tilt, xp)
     omega_w = matvec(attitude, omega_high + xp.concatenate([tilt_rate, xp.zeros_like(tilt_rate[..., :1])], axis=-1), xp)
 
     # Translational channel: in W through the attitude, high-pass, integrate twice.
@@ -145,6 +144,17 @@ def washout_step(params: WashoutParams, coeffs: dict, dt_s: float, state: Washou
     offset = state.head_offset_m + vel * dt_s
     new_state = WashoutState(hp_state, vel, offset, lp_state, tilt, rot_state, angles)
     return new_state, (offset, vel, attitude, omega_w)
+
+
+def _attitude(angles_rad, tilt_rad, xp):
+    """The suggested attitude (..., 3, 3): the rotational channel's angles plus the tilt's roll and pitch."""
+    return rot_zyx(angles_rad + xp.concatenate([tilt_rad, xp.zeros_like(tilt_rad[..., :1])], axis=-1), xp)
+
+
+def suggested_pose(state: WashoutState, xp=np):
+    """The head pose relative to neutral of the filters' last step, as ``washout_step`` returned it: offset
+    (..., 3) m in W and attitude (..., 3, 3) (of C relative to its neutral orientation, in W)."""
+    return state.head_offset_m, _attitude(state.angles_rad, state.tilt_rad, xp)
 
 
 WASHOUT_SHAPES = {"hp_f": (3, 3), "head_offset_vel_m_s": (3,), "head_offset_m": (3,), "lp_tilt": (2, 2), "tilt_rad": (2,),
