@@ -116,7 +116,9 @@ def train(env, config: ppo.PPOConfig, num_timesteps: int, seed: int, progress_fn
     updates = max(1, -(-num_timesteps // steps_per_update))
     rate = config.learning_rate
     if config.apg_final_learning_rate is not None:
-        rate = optax.cosine_decay_schedule(rate, updates, alpha=config.apg_final_learning_rate / rate)
+        held = int(config.apg_decay_start_fraction * updates)
+        cosine = optax.cosine_decay_schedule(rate, updates - held, alpha=config.apg_final_learning_rate / rate)
+        rate = optax.join_schedules([optax.constant_schedule(rate), cosine], [held]) if held else cosine
     optimizer = optax.adam(rate)
     opt_state = optimizer.init(policy_params)
     states = jax.vmap(env._fresh)(jax.random.split(k_env, config.num_envs))

@@ -169,6 +169,9 @@ class PPOConfig:
     apg_final_learning_rate: float | None = None
     """With ``algo="apg"``: Adam's rate after the run's last update, reached by cosine decay from ``learning_rate``
     over the run's updates (a resumed run: over those that remain; None: constant)."""
+    apg_decay_start_fraction: float = 0.0
+    """With ``apg_final_learning_rate``: the share of the run's updates at ``learning_rate`` before the cosine starts
+    (0: it decays from the first update)."""
     shaped_washout: str | None = None
     """A shaped-washout policy, a separate variant of the MCA (``jaxmca.shaped_washout``): the network's action
     shapes the input of this classical washout ('washout_felt': the perception-tuned one, ``SHAPED_WASHOUTS``),
@@ -301,6 +304,7 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "apg_tracking": (">= 0", lambda v: v >= 0),
     "apg_action_weight": (">= 0", lambda v: v >= 0),
     "apg_final_learning_rate": ("> 0 or null", lambda v: v > 0),
+    "apg_decay_start_fraction": ("in [0, 1)", lambda v: 0 <= v < 1),
     "shaping_f_scale_m_s2": ("> 0", lambda v: v > 0),
     "shaping_omega_scale_rad_s": ("> 0", lambda v: v > 0),
     "shaping_gate_full_margin": ("in [0, 1]", lambda v: 0 <= v <= 1),

@@ -158,6 +158,9 @@ def test_the_learning_rate_decays_to_its_final_value(env):
     assert len(decayed) == 4 and decayed[0] == pytest.approx(constant[0], rel=1e-6)  # the same first step
     cosine = 0.5 * (1.0 + np.cos(np.pi * np.arange(4) / 4))  # 1, 0.85, 0.5, 0.15
     np.testing.assert_allclose(np.array(decayed) / np.array(constant), cosine, rtol=0.1)
+    late = update_sizes(learning_rate=1e-3, apg_final_learning_rate=1e-9, apg_decay_start_fraction=0.5)  # 2 updates held, then 2 of cosine
+    np.testing.assert_allclose(np.array(late[:2]) / np.array(constant[:2]), 1.0, rtol=1e-6)
+    np.testing.assert_allclose(np.array(late[2:]) / np.array(constant[2:]), [1.0, 0.5], rtol=0.1)
 
 
 def test_bad_apg_settings_fail_by_name():
@@ -169,6 +172,8 @@ def test_bad_apg_settings_fail_by_name():
         ppo.preset("smoke", start_policy="shipped", warm_start="feedback_washout")
     with pytest.raises(ValueError, match="'apg_final_learning_rate'"):
         ppo.preset("smoke", algo="apg", apg_final_learning_rate=0.0)
+    with pytest.raises(ValueError, match="'apg_decay_start_fraction'"):
+        ppo.preset("smoke", algo="apg", apg_decay_start_fraction=1.0)
     assert ppo.preset("apg").algo == "apg" and ppo.PRESET_REWARD_WEIGHTS["apg"]["perceived"] > 0
 
 
