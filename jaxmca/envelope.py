@@ -58,14 +58,23 @@ def margins(envelope: CockpitEnvelope, head_origin_m, head_rot0, head_pos_m, hea
 
 def _pose_margins(envelope: CockpitEnvelope, head_origin_m, head_rot0, head_pos_m, head_rot, xp):
     """The first six of ``margins``: the cockpit's orientation (rad) and the head's position (m)."""
+    return np.asarray(scales(envelope)[:6]) - xp.abs(_pose_coordinates(head_origin_m, head_rot0, head_pos_m, head_rot, xp))
+
+
+def _pose_coordinates(head_origin_m, head_rot0, head_pos_m, head_rot, xp):
+    """(..., 6): roll, pitch, yaw (rad, ``euler_zyx`` of ``T_0^T T``) and the head's displacement (m, W) from neutral."""
     rot0_t = xp.swapaxes(xp.asarray(head_rot0), -1, -2)
     if xp is not np:  # one neutral rotation against a batch: broadcast (``matmul`` would read a (3, 3) against (2, 3, 3) as vectors)
         rot0_t = xp.broadcast_to(rot0_t, head_rot.shape)
-    euler = euler_zyx(matmul(rot0_t, head_rot, xp), xp)
-    angle_bounds = np.array([envelope.tilt_max_rad, envelope.tilt_max_rad, envelope.yaw_max_rad])
-    angles = angle_bounds - xp.abs(euler)
-    box = np.asarray(envelope.head_box_m) - xp.abs(head_pos_m - head_origin_m)
-    return xp.concatenate([angles, box], axis=-1)
+    return xp.concatenate([euler_zyx(matmul(rot0_t, head_rot, xp), xp), head_pos_m - head_origin_m], axis=-1)
+
+
+def pose_distance(envelope: CockpitEnvelope, head_origin_m, head_rot0, head_pos_a_m, head_rot_a, head_pos_b_m, head_rot_b, xp=np):
+    """The largest difference (...,) between two head poses' roll, pitch, yaw and displacement from neutral,
+    each in units of its bound (``scales``): 0.5 is half the envelope's tilt, yaw or box apart on some axis."""
+    a = _pose_coordinates(head_origin_m, head_rot0, head_pos_a_m, head_rot_a, xp)
+    b = _pose_coordinates(head_origin_m, head_rot0, head_pos_b_m, head_rot_b, xp)
+    return xp.max(xp.abs(a - b) / scales(envelope)[:6], axis=-1)
 
 
 def scales(envelope: CockpitEnvelope) -> np.ndarray:
