@@ -186,12 +186,6 @@ class PPOConfig:
     authority, fading to none at ``shaping_gate_zero_margin`` (``shaped_mca.authority``; 0: no gate)."""
     shaping_gate_zero_margin: float = 0.0
     """With ``shaped_washout`` and a gate: the relative pose margin at which the network has no authority left."""
-    shaping_gate_lag_full: float = 0.0
-    """With ``shaped_washout``: the platform's distance from the washout's suggested pose (in units of the envelope's
-    bounds) up to which the network has its full authority, fading to none at ``shaping_gate_lag_zero``
-    (``shaped_mca.authority``; 0: no lag gate)."""
-    shaping_gate_lag_zero: float = 0.0
-    """With ``shaped_washout`` and a lag gate: the distance at which the network has no authority left."""
     observe_perceived: bool = False
     """With ``shaped_washout``: the policy also observes the vestibular model's state of the perceived error
     (``cueing.perceived_observation``, 12 entries after the 42): the memory the perception score is made of."""
@@ -241,9 +235,6 @@ class PPOConfig:
         if self.shaping_gate_full_margin and self.shaping_gate_zero_margin >= self.shaping_gate_full_margin:
             raise ValueError("PPO config 'shaping_gate_zero_margin': must be below 'shaping_gate_full_margin' "
                              f"({self.shaping_gate_zero_margin!r} >= {self.shaping_gate_full_margin!r})")
-        if self.shaping_gate_lag_full and self.shaping_gate_lag_zero <= self.shaping_gate_lag_full:
-            raise ValueError("PPO config 'shaping_gate_lag_zero': must be above 'shaping_gate_lag_full' "
-                             f"({self.shaping_gate_lag_zero!r} <= {self.shaping_gate_lag_full!r})")
         if self.activation not in mlp.ACTIVATIONS:
             raise ValueError(f"PPO config 'activation': {self.activation!r} is not one of {sorted(mlp.ACTIVATIONS)}")
 
@@ -318,8 +309,6 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "shaping_omega_scale_rad_s": ("> 0", lambda v: v > 0),
     "shaping_gate_full_margin": ("in [0, 1]", lambda v: 0 <= v <= 1),
     "shaping_gate_zero_margin": ("in [0, 1)", lambda v: 0 <= v < 1),
-    "shaping_gate_lag_full": (">= 0", lambda v: v >= 0),
-    "shaping_gate_lag_zero": (">= 0", lambda v: v >= 0),
 }
 
 # The paper (Stable-Baselines3 names in brackets): n_steps 2^17 transitions per update

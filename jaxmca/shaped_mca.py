@@ -46,21 +46,10 @@ class Shaping(NumberRecord):
     platform. 0: no gate."""
     gate_zero_margin: float = 0.0
     """The relative pose margin at and below which the network has no authority (with ``gate_full_margin`` > 0)."""
-    gate_lag_full: float = 0.0
-    """The lag gate (``authority``): while the platform's pose is at most this far from the pose the washout last
-    suggested (``envelope.pose_distance``, in units of the envelope's bounds) the network has its full authority;
-    beyond, it fades linearly to none at ``gate_lag_zero``: a platform that cannot keep up with the suggestion swings
-    past it (a lag of 0.35 m became an overshoot of 0.6 m on a slalom). 0: no lag gate."""
-    gate_lag_zero: float = 0.0
-    """The platform's distance from the suggested pose at and beyond which the network has no authority (with
-    ``gate_lag_full`` > 0)."""
 
     def __post_init__(self):
         if self.observe_perceived not in (0, 1):
             raise ValueError(f"shaping 'observe_perceived': expected 0 or 1, got {self.observe_perceived!r}")
-        if self.gate_lag_full != 0.0 and not 0.0 < self.gate_lag_full < self.gate_lag_zero:
-            raise ValueError("shaping 'gate_lag_full', 'gate_lag_zero': expected 0 < gate_lag_full < gate_lag_zero "
-                             f"(or gate_lag_full 0: no lag gate), got {self.gate_lag_full!r}, {self.gate_lag_zero!r}")
         if self.gate_full_margin != 0.0 and not 0.0 <= self.gate_zero_margin < self.gate_full_margin <= 1.0:
             raise ValueError("shaping 'gate_full_margin', 'gate_zero_margin': expected 0 <= gate_zero_margin < gate_full_margin <= 1 "
                              f"(or gate_full_margin 0: no gate), got {self.gate_full_margin!r}, {self.gate_zero_margin!r}")
@@ -72,25 +61,17 @@ class Shaping(NumberRecord):
 
 
 def authority(shaping: Shaping, head_origin_m, head_rot0, head_pos_m, head_rot, filters: washout.WashoutState, xp=np):
-    """The share (..., 1), in [0, 1], of the network's action that reaches the washout before a step: the
-    product of ``Shaping.gate_full_margin``'s gate on the smaller pose margin of the platform (head position m
-    in W, rotation) and of the pose the washout's ``filters`` last suggested, which the platform follows with a
-    lag and can overshoot, and ``Shaping.gate_lag_full``'s gate on the distance between the two; 1 without
-    gates. Near the envelope's edge, or while the platform lags far behind, the washout alone moves the cockpit."""
-    share = xp.ones(xp.shape(head_pos_m)[:-1] + (1,))
-    if not (shaping.gate_full_margin or shaping.gate_lag_full):
-        return share
+    """The share (..., 1), in [0, 1], of the network's action that reaches the washout before a step:
+    ``Shaping.gate_full_margin``'s gate on the smaller pose margin of the platform (head position m in W,
+    rotation) and of the pose the washout's ``filters`` last suggested, which the platform follows with a lag
+    and can overshoot; 1 without a gate. Near the envelope's edge the washout alone moves the cockpit."""
+    if not shaping.gate_full_margin:
+        return xp.ones(xp.shape(head_pos_m)[:-1] + (1,))
     cockpit = envelope.CockpitEnvelope()
     offset, attitude = washout.suggested_pose(filters, xp)
-    suggested_pos, suggested_rot = head_origin_m + offset, matmul(attitude, head_rot0, xp)
-    if shaping.gate_full_margin:
-        m = xp.minimum(envelope.pose_margin(cockpit, head_origin_m, head_rot0, head_pos_m, head_rot, xp),
-                       envelope.pose_margin(cockpit, head_origin_m, head_rot0, suggested_pos, suggested_rot, xp))[..., None]
-        share = share * xp.clip((m - shaping.gate_zero_margin) / (shaping.gate_full_margin - shaping.gate_zero_margin), 0.0, 1.0)
-    if shaping.gate_lag_full:
-        lag = envelope.pose_distance(cockpit, head_origin_m, head_rot0, head_pos_m, head_rot, suggested_pos, suggested_rot, xp)[..., None]
-        share = share * xp.clip((shaping.gate_lag_zero - lag) / (shaping.gate_lag_zero - shaping.gate_lag_full), 0.0, 1.0)
-    return share
+    m = xp.minimum(envelope.pose_margin(cockpit, head_origin_m, head_rot0, head_pos_m, head_rot, xp),
+                   envelope.pose_margin(cockpit, head_origin_m, head_rot0, head_origin_m + offset, matmul(attitude, head_rot0, xp), xp))[..., None]
+    return xp.clip((m - shaping.gate_zero_margin) / (shaping.gate_full_margin - shaping.gate_zero_margin), 0.0, 1.0)
 
 
 def shaped_cues(shaping: Shaping, f_ref, omega_ref, action, share=1.0, xp=np):

@@ -120,8 +120,7 @@ def run_parts(run_dir: str, config=None) -> tuple[washout.WashoutParams, Shaping
             raise ValueError(f"{path}: missing (the run was not trained as a shaped washout)")
         recorded = {"washout": washout_params(config.shaped_washout).to_dict(),
                     "shaping": Shaping(config.shaping_f_scale_m_s2, config.shaping_omega_scale_rad_s, int(config.observe_perceived),
-                                       config.shaping_gate_full_margin, config.shaping_gate_zero_margin,
-                                       config.shaping_gate_lag_full, config.shaping_gate_lag_zero).to_dict()}
+                                       config.shaping_gate_full_margin, config.shaping_gate_zero_margin).to_dict()}
         write_json(path, recorded)
     try:
         return washout.WashoutParams.from_dict(recorded["washout"]), Shaping.from_dict(recorded["shaping"])

@@ -38,3 +38,13 @@ def test_margins_name_each_bound_and_batch():
     np.testing.assert_allclose(m[:, E.MARGIN_NAMES.index("roll")], np.radians([30.0, 20.0, -20.0]), atol=1e-12)
     np.testing.assert_allclose(m[:, E.MARGIN_NAMES.index("f_z")], 9.81 - 4.0)
     assert E.CockpitEnvelope.from_dict(ENV.to_dict()) == ENV
+
+
+def test_pose_margin_leaves_out_the_force_and_pose_distance_is_in_units_of_the_bounds():
+    rolled, turned = (rot_zyx(np.radians(a), np) for a in ([12.0, 0.0, 0.0], [0.0, 0.0, -9.0]))
+    assert float(E.pose_margin(ENV, ORIGIN, ROT0, ORIGIN, rolled)) == pytest.approx(18 / 30, abs=1e-9)
+    assert float(margin_of(roll_deg=12.0, f=(0.0, 0.0, 5.0))) < 0.2  # the force bound, which pose_margin leaves out
+    assert float(E.pose_distance(ENV, ORIGIN, ROT0, ORIGIN, rolled, ORIGIN, ROT0)) == pytest.approx(12 / 30, abs=1e-9)
+    # the larger of 9/45 (yaw) and 0.3/0.6 (the head 0.3 m lower): 0.5
+    d = E.pose_distance(ENV, ORIGIN, ROT0, ORIGIN, turned, ORIGIN + np.array([0.0, 0.0, -0.3]), ROT0, jnp)
+    assert float(d) == pytest.approx(0.5, abs=1e-6)

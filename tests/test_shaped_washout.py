@@ -60,15 +60,14 @@ def test_the_env_steps_as_the_rollout_and_restarts_the_filters_with_the_window(e
     assert int(state.env.window_step) == 0 and all(np.all(np.asarray(x) == 0) for x in jax.tree_util.tree_leaves(state.filters))
 
 
-def small_shaped_policy(robot, config, rng, references_only=False, perceived=False, gate=(0.0, 0.0, 0.0, 0.0)):
+def small_shaped_policy(robot, config, rng, references_only=False, perceived=False, gate=(0.0, 0.0)):
     """A shaped-washout policy with a small random network whose actions are of order 0.3; ``references_only``:
     blind to the platform's entries of the observation (no feedback through it, so no rounding grows);
     ``perceived``: it also observes the perceived error (``Shaping.observe_perceived``); ``gate``: the
-    authority gates' (full, zero) margins and (full, zero) lags."""
+    authority gate's (full, zero) margins."""
     from jaxmca.deploy.policy_file import Policy
 
-    shaping = sw.Shaping(observe_perceived=int(perceived), gate_full_margin=gate[0], gate_zero_margin=gate[1], gate_lag_full=gate[2],
-                         gate_lag_zero=gate[3])
+    shaping = sw.Shaping(observe_perceived=int(perceived), gate_full_margin=gate[0], gate_zero_margin=gate[1])
     n_in = shaping.observation_size
     sizes = [n_in, 16, 6]
     layers = [(rng.normal(0.0, 0.6 / np.sqrt(n), (n, m)), rng.normal(0.0, 0.05, m)) for n, m in zip(sizes[:-1], sizes[1:])]
@@ -78,14 +77,12 @@ def small_shaped_policy(robot, config, rng, references_only=False, perceived=Fal
                   washout=tune_washout.load_tuned(tune_washout.TUNED_FELT).to_dict(), shaping=shaping.to_dict())
 
 
-@pytest.mark.parametrize("perceived, gate", [(False, (0.0, 0.0, 0.0, 0.0)), (True, (0.0, 0.0, 0.0, 0.0)), (False, (0.95, 0.7, 0.02, 0.2))],
-                         ids=["platform", "perceived", "gated"])
+@pytest.mark.parametrize("perceived, gate", [(False, (0.0, 0.0)), (True, (0.0, 0.0)), (False, (0.95, 0.7))], ids=["platform", "perceived", "gated"])
 def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, config, drives, rng, tmp_path, perceived, gate):
     """The deployed NumPy MCA (no JAX) and the JAX env's whole-drive rollout, one policy: the same felt cues (a
     policy blind to the platform's entries, whose action the platform's rounding cannot change; ``perceived``: it
-    sees the perceived error's memory besides, which the MCA and the env each track; ``gated``: authority gates on
-    the margin and the lag that act on most steps of these drives, each computing them from its own platform and
-    filters)."""
+    sees the perceived error's memory besides, which the MCA and the env each track; ``gated``: an authority gate
+    that acts on most steps of these drives, each computing it from its own platform and filters)."""
     from jaxmca.deploy.policy_file import write
     from jaxmca.shaped_mca import load_mca
 
@@ -136,19 +133,6 @@ def test_the_authority_gate_fades_the_network_out_between_its_margins_on_the_pla
     shifted = origin + np.array([0.0, 0.7, 0.0])  # the head box's 1 m laterally: margin 0.3
     assert authority(gate, origin, rot0, shifted, rot0, washout.initial_state()) == pytest.approx(0.5, abs=1e-9)
     assert authority(sw.Shaping(), origin, rot0, shifted, platform_rolled(0.0), filters(0.0)) == 1.0  # no gate
-    # The lag gate (0.2, 0.4): the platform 0.3 m (0.3 of the head box) beside the suggested pose, or 9 deg of roll
-    # (0.3 of the tilt bound) from it: half the authority, on top of the margin gate's share.
-    lagging = sw.Shaping(gate_lag_full=0.2, gate_lag_zero=0.4)
-    assert authority(lagging, origin, rot0, shifted - np.array([0.0, 0.4, 0.0]), rot0, washout.initial_state()) == pytest.approx(0.5, abs=1e-9)
-    assert authority(lagging, origin, rot0, origin, rot0, filters(0.7)) == pytest.approx(0.5, abs=1e-9)
-    assert authority(lagging, origin, rot0, origin, platform_rolled(0.7), filters(0.7)) == pytest.approx(1.0, abs=1e-9)  # no lag
-    both = dataclasses.replace(lagging, gate_full_margin=0.4, gate_zero_margin=0.2)
-    assert authority(both, origin, rot0, origin, rot0, filters(0.3)) == pytest.approx(0.5 * 0.0, abs=1e-9)  # lag 0.7: none
-    assert authority(both, origin, rot0, origin, platform_rolled(0.6), filters(0.3)) == pytest.approx(0.5 * 0.5, abs=1e-9)  # lag 0.3, margin 0.3
-    with pytest.raises(ValueError, match="gate_lag_full < gate_lag_zero"):
-        sw.Shaping(gate_lag_full=0.4, gate_lag_zero=0.2)
-    with pytest.raises(ValueError, match="shaping_gate_lag_zero"):
-        ppo.PPOConfig(shaping_gate_lag_full=0.3)
     with pytest.raises(ValueError, match="gate_zero_margin < gate_full_margin"):
         sw.Shaping(gate_full_margin=0.2, gate_zero_margin=0.3)
     with pytest.raises(ValueError, match="shaping_gate_zero_margin"):

@@ -1,0 +1,75 @@
+"""How far the platform is from the pose a shaped-washout MCA's washout suggests, drive by drive.
+
+The washout suggests a head pose every step; ``platform.step_pose`` follows it within the joint limits and can
+lag far behind and then swing past it. For each validation drive (or those named), the deployed NumPy MCA
+(``shaped_mca.ShapedWashoutMCA``, supervisor off) runs the drive from rest and this prints the distance between the
+platform's pose and the suggested one before each step (``envelope.pose_distance``: in units of the envelope's
+bounds, so 0.5 is half its tilt, yaw or head box on some axis), as its median, 90th and 99th percentile and
+largest, with the drive's smallest pose margin (``envelope.pose_margin``; below 0: out of the envelope).
+
+    python benchmarks/follower_lag.py runs/shaped_g42_s2/policy.npz --drives normal_0 slalom_1 slalom_3 [--washout-alone]
+"""
+
+from __future__ import annotations
+
+import argparse
+import dataclasses
+
+import numpy as np
+
+
+def drive_lags(mca, log) -> tuple[np.ndarray, np.ndarray]:
+    """(lag (T,), pose margin (T,)) of the platform before each step of ``log`` under ``mca``, from rest."""
+    from jaxmca import envelope
+    from jaxmca.baselines import washout
+
+    cockpit = envelope.CockpitEnvelope()
+    mca.reset()
+    lags, margins = np.empty(len(log)), np.empty(len(log))
+    for t in range(len(log)):
+        s = mca.state
+        offset, attitude = washout.suggested_pose(mca.filters)
+        lags[t] = envelope.pose_distance(cockpit, mca.head_origin_m, mca.head_rot0, s.head_pos_m, s.head_rot, mca.head_origin_m + offset,
+                                         attitude @ mca.head_rot0)
+        margins[t] = envelope.pose_margin(cockpit, mca.head_origin_m, mca.head_rot0, s.head_pos_m, s.head_rot)
+        mca.step(log.f_m_s2[t], log.omega_rad_s[t])
+    return lags, margins
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.add_argument("policy", help="a shaped-washout policy file")
+    parser.add_argument("--drives", nargs="*", default=None, help="validation drive names (default: all 15)")
+    parser.add_argument("--washout-alone", action="store_true", help="the file's washout with the network's output zero (its start)")
+    args = parser.parse_args(argv)
+
+    from tqdm import tqdm
+
+    from jaxmca.deploy import policy_file
+    from jaxmca.shaped_mca import ShapedWashoutMCA
+    from jaxmca.validation.validate import load_drives
+
+    policy = policy_file.read(args.policy)
+    if policy.variant != "shaped":
+        parser.error(f"{args.policy}: a {policy.variant} policy, not a shaped-washout one")
+    if args.washout_alone:
+        *hidden, (weights, bias) = policy.layers
+        policy = dataclasses.replace(policy, layers=[*hidden, (np.zeros_like(weights), np.zeros_like(bias))])
+    logs = load_drives(["validation"], policy.preprocessing)[:-1]
+    if args.drives:
+        names = {name.removesuffix(".csv") for name in args.drives}
+        unknown = names - {log.name.removesuffix(".csv") for log in logs}
+        if unknown:
+            parser.error(f"no validation drive named {', '.join(sorted(unknown))}")
+        logs = [log for log in logs if log.name.removesuffix(".csv") in names]
+    mca = ShapedWashoutMCA(policy)
+    print("drive: platform's distance from the suggested pose, median / p90 / p99 / max; smallest pose margin")
+    for log in tqdm(logs, desc="drives", leave=False):
+        lags, margins = drive_lags(mca, log)
+        p50, p90, p99 = np.percentile(lags, [50, 90, 99])
+        tqdm.write(f"{log.name}: {p50:.3f} / {p90:.3f} / {p99:.3f} / {lags.max():.3f}; {margins.min():.3f}")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
