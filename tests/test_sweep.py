@@ -1,8 +1,8 @@
-"""The reward-weight sweep: smoke sweeps with two workers on SQLite and on a real PostgreSQL server,
-a killed worker, a journal file, and bad input failing at once."""
+"""The reward-weight sweep: a smoke sweep with two workers on SQLite, the perception score as the objective, a
+diverging trial, and bad input failing at once (worker processes: ``test_sweep_processes.py``; PostgreSQL:
+``test_sweep_postgres.py``, files of their own so that CI's workers, one file each, run the slow sweeps side by side)."""
 
 import dataclasses
-import importlib.util
 import json
 import os
 import re
@@ -102,118 +102,6 @@ def test_a_sweep_on_the_perception_score_scores_trials_by_it(tmp_path, monkeypat
     study = optuna.create_study()
     study.optimize(lambda t: sweep.objective(t, dataclasses.replace(config, training_seeds=[0, 1]), str(tmp_path)), n_trials=1)
     assert study.best_value == 1.0  # mean of 0.5 and 1.5
-
-
-def test_killed_worker_leaves_completed_trials_and_a_rerun_finishes(tmp_path):
-    import signal
-    import subprocess
-    import sys
-    import time
-
-    import optuna
-
-    config = tmp_path / "ft.toml"
-    config.write_text('study_name = "ft"\ntrials = 3\nworkers = 1\npreset = "smoke"\nheartbeat_s = 2\n[pruner]\nkind = "none"\n')
-    out = tmp_path / "ft"
-    cmd = [sys.executable, "-m", "jaxmca.sweep", "--config", str(config), "--out", str(out)]
-    log = open(tmp_path / "worker.log", "w")
-    proc = subprocess.Popen(cmd, cwd=ROOT, stdout=log, stderr=subprocess.STDOUT)
-    second_trial = out / "trials" / "0001"  # made when trial 1 starts, after trial 0 finished (one worker)
-    deadline = time.time() + 1200  # a smoke trial compiles in a subprocess: minutes on a loaded 2-core machine
-    while time.time() < deadline and not second_trial.exists() and proc.poll() is None:
-        time.sleep(0.2)
-    time.sleep(1.0)
-    assert proc.poll() is None and second_trial.exists(), (tmp_path / "worker.log").read_text()[-2000:]
-    proc.send_signal(signal.SIGKILL)
-    proc.wait()
-    log.close()
-    url = f"sqlite:///{out / 'study.db'}"
-    time.sleep(5)  # past the grace period of the dead worker's heartbeat
-    subprocess.run(cmd, cwd=ROOT, check=True, timeout=1800, capture_output=True)
-    trials = optuna.load_study(study_name="ft", storage=url).trials
-    complete = [t for t in trials if t.state == optuna.trial.TrialState.COMPLETE]
-    assert len(complete) == 3  # the requested count, the killed trial not counted twice
-    assert any(t.state == optuna.trial.TrialState.FAIL for t in trials)  # the killed trial, marked failed
-
-
-def test_sweep_on_a_journal_file(tmp_path):
-    """In a subprocess: training runs in float32 (this test session runs JAX in float64)."""
-    import subprocess
-    import sys
-
-    journal = tmp_path / "study.log"
-    args = ["--storage", f"journal:{journal}", "--preset", "smoke", "--trials", "1", "--out", str(tmp_path / "j")]
-    subprocess.run([sys.executable, "-m", "jaxmca.sweep", *args], cwd=ROOT, check=True, timeout=600, capture_output=True)
-    assert journal.stat().st_size > 0
-    assert "| COMPLETE |" in (tmp_path / "j" / "trials.md").read_text()
-
-
-def _postgres_bindir() -> str | None:
-    """Debian keeps PostgreSQL's server programs in /usr/lib/postgresql/<version>/bin, off PATH."""
-    import glob
-    import shutil
-
-    for bindir in sorted(glob.glob("/usr/lib/postgresql/*/bin"), reverse=True):
-        if os.path.exists(os.path.join(bindir, "initdb")):
-            return bindir
-    initdb = shutil.which("initdb")
-    return os.path.dirname(initdb) if initdb else None
-
-
-@pytest.fixture
-def postgres_url():
-    """A throwaway PostgreSQL cluster on a free loopback port (initdb in a temp dir, pg_ctl), stopped after.
-
-    Skipped where PostgreSQL is not installed, unless JAXMCA_REQUIRE_POSTGRES is set (.ci/run sets it)."""
-    import pwd
-    import shutil
-    import socket
-    import subprocess
-    import tempfile
-
-    bindir = _postgres_bindir()
-    if bindir is None or importlib.util.find_spec("psycopg2") is None:
-        missing = "PostgreSQL's initdb" if bindir is None else "psycopg2 (pip install psycopg2-binary)"
-        if os.environ.get("JAXMCA_REQUIRE_POSTGRES"):
-            pytest.fail(f"{missing} not found; .ci/run installs Debian's postgresql and the dev extra")
-        pytest.skip(f"{missing} not installed")
-    root = tempfile.mkdtemp(prefix="jaxmca-pg-")
-    os.chmod(root, 0o755)
-    as_server_user = []
-    if os.geteuid() == 0:  # initdb refuses to run as root: the cluster belongs to Debian's postgres user
-        user = pwd.getpwnam("postgres")
-        os.chown(root, user.pw_uid, user.pw_gid)
-        as_server_user = ["runuser", "-u", "postgres", "--"]
-    with socket.socket() as s:
-        s.bind(("127.0.0.1", 0))
-        port = s.getsockname()[1]
-    data = os.path.join(root, "data")
-    pg_ctl = [*as_server_user, os.path.join(bindir, "pg_ctl"), "-D", data]
-    subprocess.run([*as_server_user, os.path.join(bindir, "initdb"), "-D", data, "-U", "jaxmca", "--auth=trust", "-E", "UTF8"],
-                   check=True, capture_output=True)
-    subprocess.run([*pg_ctl, "-l", os.path.join(root, "server.log"), "-w", "-o", f"-p {port} -k {root} -c listen_addresses=127.0.0.1", "start"],
-                   check=True, capture_output=True)
-    try:
-        yield f"postgresql+psycopg2://jaxmca@127.0.0.1:{port}/postgres"
-    finally:
-        subprocess.run([*pg_ctl, "-m", "immediate", "-w", "stop"], capture_output=True)
-        shutil.rmtree(root, ignore_errors=True)
-
-
-def test_smoke_sweep_with_two_workers_on_postgresql(tmp_path, postgres_url):
-    """Two worker processes share a study on a real PostgreSQL server (in a subprocess: float32 training)."""
-    import subprocess
-    import sys
-
-    import optuna
-
-    args = ["--config", SMOKE, "--storage", postgres_url, "--study", "pg", "--out", str(tmp_path / "pg")]
-    subprocess.run([sys.executable, "-m", "jaxmca.train", "--sweep", *args], cwd=ROOT, check=True, timeout=900, capture_output=True)
-    trials = optuna.load_study(study_name="pg", storage=postgres_url).trials
-    assert [t.state for t in trials] == [optuna.trial.TrialState.COMPLETE] * 4
-    assert len({tuple(sorted(t.params.items())) for t in trials}) == 4
-    best = json.loads((tmp_path / "pg" / "best_reward_weights.json").read_text())
-    assert best["selection"] == "J" and best["selection_value"] == min(t.value for t in trials)
 
 
 def test_a_diverging_trial_is_recorded_as_failed_and_the_study_goes_on(tmp_path, monkeypatch):
