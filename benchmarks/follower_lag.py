@@ -8,6 +8,11 @@ bounds, so 0.5 is half its tilt, yaw or head box on some axis), as its median, 9
 largest, with the drive's smallest pose margin (``envelope.pose_margin``; below 0: out of the envelope).
 
     python benchmarks/follower_lag.py runs/shaped_g42_s2/policy.npz --drives normal_0 slalom_1 slalom_3 [--washout-alone]
+
+``--trace START END`` prints, for the one drive named, every 10th step between: the suggested and the platform's
+roll (deg) and lateral head offset (m), the joint velocities the follower emitted (rad/s) and those that would
+reach the suggestion in one step (``platform._pose_ik_velocity``, before the follower's braking and acceleration
+limits): where the platform swings past the suggestion, and which joint holds the others back.
 """
 
 from __future__ import annotations
@@ -36,12 +41,36 @@ def drive_lags(mca, log) -> tuple[np.ndarray, np.ndarray]:
     return lags, margins
 
 
+def trace(mca, log, start: int, end: int) -> None:
+    """Print the suggestion, the platform and the follower's joint velocities every 10th step in [start, end)."""
+    from jaxmca import platform
+    from jaxmca.baselines import washout
+    from jaxmca.so3 import euler_zyx
+
+    np.set_printoptions(precision=2, suppress=True, floatmode="fixed")
+    print("step: roll suggested / platform (deg); lateral offset suggested / platform (m); joint velocities emitted | to reach "
+          "the suggestion in one step (rad/s)")
+    mca.reset()
+    for t in range(min(end, len(log))):
+        mca.step(log.f_m_s2[t], log.omega_rad_s[t])
+        if t < start or t % 10:
+            continue
+        s = mca.state
+        offset, attitude = washout.suggested_pose(mca.filters)
+        roll = np.degrees([euler_zyx(attitude, np)[0], euler_zyx(mca.head_rot0.T @ s.head_rot, np)[0]])
+        one_step, _ = platform._pose_ik_velocity(mca.robot, mca.config, s, mca.head_origin_m + offset, attitude @ mca.head_rot0, np)
+        print(f"{t}: {roll[0]:6.1f} / {roll[1]:6.1f}; {offset[1]:5.2f} / {s.head_pos_m[1] - mca.head_origin_m[1]:5.2f}; {s.qd_rad_s} | {one_step}")
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("policy", help="a shaped-washout policy file")
     parser.add_argument("--drives", nargs="*", default=None, help="validation drive names (default: all 15)")
     parser.add_argument("--washout-alone", action="store_true", help="the file's washout with the network's output zero (its start)")
+    parser.add_argument("--trace", nargs=2, type=int, metavar=("START", "END"), help="step by step between these steps of one drive")
     args = parser.parse_args(argv)
+    if args.trace and (not args.drives or len(args.drives) != 1):
+        parser.error("--trace: name one drive with --drives")
 
     from tqdm import tqdm
 
@@ -63,6 +92,9 @@ def main(argv=None) -> int:
             parser.error(f"no validation drive named {', '.join(sorted(unknown))}")
         logs = [log for log in logs if log.name.removesuffix(".csv") in names]
     mca = ShapedWashoutMCA(policy)
+    if args.trace:
+        trace(mca, logs[0], *args.trace)
+        return 0
     print("drive: platform's distance from the suggested pose, median / p90 / p99 / max; smallest pose margin")
     for log in tqdm(logs, desc="drives", leave=False):
         lags, margins = drive_lags(mca, log)

@@ -1,0 +1,78 @@
+"""The pose follower's acceleration rule, as it is and per joint: the perception-tuned washout alone on the validation drives.
+
+``platform.approach_velocity`` scales the change of joint velocity as one vector to the acceleration limits, so the
+joint that can change its speed least (A4, 0.56 rad/s^2) sets the pace of every joint: on a slalom A1 coasts on at
+0.5 rad/s while the wrist turns round (``benchmarks/follower_lag.py --trace``). This runs the washout alone
+(``baselines/washout_felt.json`` through ``env.rollout_drives``, JAX, float64) on the 15 validation drives with that
+rule and with each joint's change clamped to its own limit instead (this script's ``per_joint``, patched in for the
+comparison only), and prints the mean perception score, the drives leaving the envelope and each rule's smallest
+relative margin and its bound.
+
+    python benchmarks/follower_rules.py
+"""
+
+from __future__ import annotations
+
+import argparse
+
+import numpy as np
+
+
+def per_joint(robot, dt_s, qd_prev, qd_one_step, qd_target, xp=np):
+    """``platform.approach_velocity`` with each joint's change clamped to its own acceleration limit."""
+    from jaxmca import platform
+
+    _, qd_bound, qdd_bound = platform._limit_constants(robot, xp)
+    qd_max, acc_step = qd_bound[..., :6], qdd_bound[..., :6] * dt_s
+    closing = qd_one_step - qd_target
+    magnitude = xp.abs(closing)
+    cap = xp.sqrt(acc_step * acc_step + 2.0 * qdd_bound[..., :6] * magnitude * dt_s) - acc_step
+    room = xp.minimum(cap, qd_max - xp.where(closing < 0.0, -qd_target, qd_target))
+    scale = xp.min(xp.where(magnitude > 1e-12, room / xp.maximum(magnitude, 1e-12), 1.0), axis=-1, keepdims=True)
+    return qd_prev + xp.clip(qd_target + xp.clip(scale, 0.0, 1.0) * closing - qd_prev, -acc_step, acc_step)
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    parser.parse_args(argv)
+
+    import jax
+    import jax.numpy as jnp
+
+    jax.config.update("jax_enable_x64", True)
+    from jaxmca import envelope, kinematics, metrics, platform
+    from jaxmca import shaped_washout as sw
+    from jaxmca.baselines import tune_washout
+    from jaxmca.env import MotionCueingEnv, rollout_drives
+    from jaxmca.reference.preprocessing import ReferencePreprocessing
+    from jaxmca.robot import kr500
+    from jaxmca.validation.validate import load_drives
+
+    logs = load_drives(["validation"], ReferencePreprocessing())[:-1]
+    longest = max(len(log) for log in logs)
+    drives = np.stack([np.concatenate([log.cues, np.repeat(log.cues[-1:], longest - len(log), axis=0)]) for log in logs])
+    robot, cockpit = kr500(), envelope.CockpitEnvelope()
+    pos0, rot0 = kinematics.head_pose(robot, robot.q_neutral_rad)
+    zero = lambda obs: jnp.zeros(obs.shape[:-1] + (6,))  # noqa: E731
+    as_it_is = platform.approach_velocity
+    print("rule: mean perception score; drives leaving the envelope; smallest relative margin (its bound, drive)")
+    for name, rule in {"one vector (as it is)": as_it_is, "per joint": per_joint}.items():
+        platform.approach_velocity = rule  # step_pose looks it up at trace time
+        try:
+            env = sw.ShapedWashoutEnv(MotionCueingEnv(drives, window_steps=1), tune_washout.load_tuned(tune_washout.TUNED_FELT))
+            felt, q, _, outside = (np.asarray(x) for x in jax.jit(lambda r, e=env: rollout_drives(e, zero, r))(jnp.asarray(drives)))
+        finally:
+            platform.approach_velocity = as_it_is
+        pos, rot = kinematics.head_pose(robot, q)
+        relative = envelope.margins(cockpit, pos0, rot0, pos, rot, felt[..., :3]) / envelope.scales(cockpit)
+        lows = [relative[i, : len(log)].min(axis=0) for i, log in enumerate(logs)]
+        worst = int(np.argmin([low.min() for low in lows]))
+        perception = np.mean([metrics.perceived_error(log.cues, felt[i, : len(log)]) for i, log in enumerate(logs)])
+        exits = [log.name for i, log in enumerate(logs) if outside[i, : len(log)].any()]
+        bound = envelope.MARGIN_NAMES[int(np.argmin(lows[worst]))]
+        print(f"{name}: {perception:.4f}; {len(exits)} ({', '.join(exits) or 'none'}); {lows[worst].min():.3f} ({bound}, {logs[worst].name})", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
