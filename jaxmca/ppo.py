@@ -186,11 +186,6 @@ class PPOConfig:
     authority, fading to none at ``shaping_gate_zero_margin`` (``shaped_mca.authority``; 0: no gate)."""
     shaping_gate_zero_margin: float = 0.0
     """With ``shaped_washout`` and a gate: the relative pose margin at which the network has no authority left."""
-    shaping_follow_cost: float = 0.0
-    """With ``shaped_washout``: a training cost per step of ``shaping_follow_cost * d^2``, d the platform's distance
-    from the pose the washout suggested (``envelope.pose_distance``, in units of the envelope's bounds), paid as the
-    reward term ``follow`` (``ShapedWashoutEnv``): the joints cannot follow every suggestion (the slowest joint's
-    acceleration sets the pace of all), and a platform far behind its suggestion swings past it. 0: none."""
     observe_perceived: bool = False
     """With ``shaped_washout``: the policy also observes the vestibular model's state of the perceived error
     (``cueing.perceived_observation``, 12 entries after the 42): the memory the perception score is made of."""
@@ -240,8 +235,6 @@ class PPOConfig:
         if self.shaping_gate_full_margin and self.shaping_gate_zero_margin >= self.shaping_gate_full_margin:
             raise ValueError("PPO config 'shaping_gate_zero_margin': must be below 'shaping_gate_full_margin' "
                              f"({self.shaping_gate_zero_margin!r} >= {self.shaping_gate_full_margin!r})")
-        if self.shaping_follow_cost and self.shaped_washout is None:
-            raise ValueError("PPO config 'shaping_follow_cost': > 0 needs 'shaped_washout' (the washout whose suggestion the platform follows)")
         if self.activation not in mlp.ACTIVATIONS:
             raise ValueError(f"PPO config 'activation': {self.activation!r} is not one of {sorted(mlp.ACTIVATIONS)}")
 
@@ -316,7 +309,6 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "shaping_omega_scale_rad_s": ("> 0", lambda v: v > 0),
     "shaping_gate_full_margin": ("in [0, 1]", lambda v: 0 <= v <= 1),
     "shaping_gate_zero_margin": ("in [0, 1)", lambda v: 0 <= v < 1),
-    "shaping_follow_cost": (">= 0", lambda v: v >= 0),
 }
 
 # The paper (Stable-Baselines3 names in brackets): n_steps 2^17 transitions per update

@@ -20,7 +20,7 @@ import os
 import jax
 import jax.numpy as jnp
 
-from jaxmca import cueing, envelope
+from jaxmca import cueing
 from jaxmca import jax_backend as jb
 from jaxmca.baselines import washout
 from jaxmca.env import EnvState, MotionCueingEnv, Transition
@@ -44,14 +44,14 @@ class ShapedWashoutEnv(MotionCueingEnv):
     """``base``'s drives, windows, reward and envelope with the platform driven by the washout ``params`` on
     cues the action shapes (module note). Each window starts the washout's filters at zero, as the washout
     MCA starts a drive. For APG (``transition``) and whole drives (``env.rollout_drives``); not Brax PPO's
-    ``reset`` / ``step``. ``follow_cost``: the weight of the training term ``follow`` (``PPOConfig.shaping_follow_cost``)."""
+    ``reset`` / ``step``."""
 
-    def __init__(self, base: MotionCueingEnv, params: washout.WashoutParams, shaping: Shaping = Shaping(), follow_cost: float = 0.0):
+    def __init__(self, base: MotionCueingEnv, params: washout.WashoutParams, shaping: Shaping = Shaping()):
         if base.base_policy is not None:
             raise ValueError("ShapedWashoutEnv: expects an env without a base policy")
         washout.register_jax_pytrees()
         self.__dict__.update(copy.copy(base).__dict__)
-        self.params, self.shaping, self.follow_cost = params, shaping, follow_cost
+        self.params, self.shaping = params, shaping
         self.coeffs = washout.coefficients(params, self.platform_config.dt_s, jnp)
 
     def reset(self, rng):
@@ -95,18 +95,8 @@ class ShapedWashoutEnv(MotionCueingEnv):
         ref = self.references[s.env.drive, s.env.t].astype(s.env.platform.q_rad.dtype)  # the washout in the platform's precision
         filters, platform_state, felt = self.drive_step(s.filters, s.env.platform, ref, None, action)
         stepped, terms, margin, exited, truncated, done = self.settle(s.env, platform_state, felt, end_on_exit)
-        if self.follow_cost:
-            terms = terms | {"follow": -self.follow_cost * jnp.square(self.follow_distance(filters, platform_state))}
         nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), self._fresh(s.env.rng), ShapedState(stepped, filters))
         return Transition(nxt, platform_state, felt, terms, margin, exited, truncated)
-
-
-    def follow_distance(self, filters, platform_state):
-        """The platform's distance (...,) from the pose the washout's ``filters`` last suggested, in units of the
-        envelope's bounds (``envelope.pose_distance``)."""
-        offset, attitude = washout.suggested_pose(filters, jnp)
-        return envelope.pose_distance(envelope.CockpitEnvelope(), self.head_origin_m, self.head_rot0, platform_state.head_pos_m,
-                                      platform_state.head_rot, self.head_origin_m + offset, attitude @ self.head_rot0, jnp)
 
 
 def washout_params(name: str) -> washout.WashoutParams:

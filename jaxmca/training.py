@@ -135,7 +135,7 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
     if config.shaped_washout is not None:
         from jaxmca import shaped_washout
 
-        policy_env = shaped_washout.ShapedWashoutEnv(env, *shaped_washout.run_parts(run_dir, config), follow_cost=config.shaping_follow_cost)
+        policy_env = shaped_washout.ShapedWashoutEnv(env, *shaped_washout.run_parts(run_dir, config))
     remaining = max(config.num_timesteps - done_steps, 1)
     bar = tqdm(total=config.num_timesteps, initial=done_steps, unit="step", disable=not progress, dynamic_ncols=True)
     # A resumed run's clock goes on from its last checkpoint's evaluation (the killed run's time after it is not counted).

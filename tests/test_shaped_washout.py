@@ -156,26 +156,6 @@ def test_the_gate_keeps_a_network_that_tilts_the_cockpit_out_of_its_envelope_ins
     assert np.abs(results[(0.4, 0.2)][0][..., 1] - washout_alone[..., 1]).mean() > 0.3  # m/s^2 of lateral force it adds
 
 
-def test_the_follow_cost_pays_the_platforms_distance_from_the_suggested_pose(env):
-    """The training term ``follow``: ``-follow_cost * d^2``, d the largest gap between the platform's pose and the
-    washout's suggestion in units of the envelope's bounds; a suggestion 10 deg of roll and 0.2 m forward of a
-    platform at rest at neutral is d = max(10 / 30, 0.2 / 1.0) = 1/3 apart. Without the cost there is no term."""
-    start = env._fresh(jax.random.PRNGKey(0))
-    ahead = dataclasses.replace(start.filters, tilt_rad=jnp.array([np.radians(10.0), 0.0]), head_offset_m=jnp.array([0.2, 0.0, 0.0]))
-    costly = sw.ShapedWashoutEnv(MotionCueingEnv(np.asarray(env.references[:, :500], np.float64), window_steps=400), env.params,
-                                 follow_cost=3.0)
-    assert float(costly.follow_distance(ahead, start.platform)) == pytest.approx(1.0 / 3.0, abs=1e-9)
-    assert float(costly.follow_distance(start.filters, start.platform)) == pytest.approx(0.0, abs=1e-12)
-    state = sw.ShapedState(start.env, start.filters)
-    out = costly.transition(state, jnp.zeros(6))
-    assert float(out.terms["follow"]) == pytest.approx(-3.0 * float(costly.follow_distance(out.next.filters, out.platform)) ** 2, abs=1e-12)
-    assert "follow" not in env.transition(state, jnp.zeros(6)).terms
-    with pytest.raises(ValueError, match="shaping_follow_cost"):
-        ppo.PPOConfig(shaping_follow_cost=-1.0)
-    with pytest.raises(ValueError, match="shaping_follow_cost"):
-        ppo.PPOConfig(shaping_follow_cost=1.0)  # no shaped washout to pay it
-
-
 def test_the_perceived_entries_mirror_with_their_channels():
     """``cueing.mirror_signs(..., perceived=True)``'s last 12 signs are those of the perceived error's channels,
     state by state: the vestibular model (linear, per channel) of a mirrored error is the mirrored memory."""
