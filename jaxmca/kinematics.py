@@ -119,13 +119,17 @@ def pose_error(target_pos, target_rot, pos, rot, xp=np):
     return xp.concatenate([target_pos - pos, rot_err], axis=-1)
 
 
-def dls_pseudo_inverse(jac, damping, xp=np):
+def dls_pseudo_inverse(jac, damping, xp=np, joint_weights=None):
     """The damped pseudo-inverse ``J^T (J J^T + damping^2 I)^-1`` (..., 6, 6).
 
-    ``damping`` mixes m and rad (the pose error is not weighted).
+    ``damping`` mixes m and rad (the pose error is not weighted). ``joint_weights`` (6,), optional: the
+    weighted one ``W J^T (J W J^T + damping^2 I)^-1``, W = diag(joint_weights), the least-squares step that
+    pays ``sum(dq_j^2 / w_j)``: where the damping acts (far targets, near-singular directions) a joint with a
+    small weight moves less and the others take its share.
     """
-    gram = matmul(jac, jac.mT, xp) + (damping * damping) * _EYE6
-    return solve_spd(gram, jac, xp).mT
+    weighted = jac if joint_weights is None else jac * xp.asarray(joint_weights)
+    gram = matmul(weighted, jac.mT, xp) + (damping * damping) * _EYE6
+    return solve_spd(gram, weighted, xp).mT
 
 
 def inverse_kinematics(

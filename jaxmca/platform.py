@@ -241,7 +241,7 @@ def step_jerk(robot: Robot, config: PlatformConfig, state: PlatformState, action
 
 
 def step_pose(robot: Robot, config: PlatformConfig, state: PlatformState, head_pos_m, head_rot, head_vel_m_s=None,
-              head_omega_rad_s=None, xp=np):
+              head_omega_rad_s=None, xp=np, joint_weights=None):
     """One step towards a suggested head pose in W: position (..., 3) m, rotation (..., 3, 3), and
     optionally the pose's own velocity (..., 3) m/s and angular velocity (..., 3) rad/s in W (default:
     a target at rest).
@@ -251,11 +251,13 @@ def step_pose(robot: Robot, config: PlatformConfig, state: PlatformState, head_p
     its speed, and each joint closes the remaining distance no faster than it can still stop from at
     its own deceleration (``approach_velocity``). A target the joints cannot follow is approached
     without overshoot; an unreachable one ends at rest in the pose the IK converges to.
+
+    ``joint_weights`` (6,), optional: the IK's joint weighting (``dls_pseudo_inverse``; ``follower_joint_weights``).
     """
     input_ok = xp.logical_and(_all_finite(head_pos_m, xp, -1), _all_finite(head_rot, xp, (-2, -1)))
     target_pos = xp.where(input_ok[..., None], head_pos_m, state.head_pos_m)
     target_rot = xp.where(input_ok[..., None, None], head_rot, state.head_rot)
-    qd_one_step, free_pinv = _pose_ik_velocity(robot, config, state, target_pos, target_rot, xp)
+    qd_one_step, free_pinv = _pose_ik_velocity(robot, config, state, target_pos, target_rot, xp, joint_weights)
     qd_target = xp.zeros_like(qd_one_step)
     if head_vel_m_s is not None or head_omega_rad_s is not None:
         zeros = xp.zeros_like(target_pos)
@@ -267,7 +269,7 @@ def step_pose(robot: Robot, config: PlatformConfig, state: PlatformState, head_p
     return _advance(robot, config, state, qd_wanted, input_ok, None, xp)
 
 
-def _pose_ik_velocity(robot: Robot, config: PlatformConfig, state: PlatformState, target_pos, target_rot, xp):
+def _pose_ik_velocity(robot: Robot, config: PlatformConfig, state: PlatformState, target_pos, target_rot, xp, joint_weights=None):
     """The joint velocity that would reach a (possibly far or unreachable) head pose in one step.
 
     ``ik_iterations`` Levenberg-Marquardt steps from q_{t-1}, damped by ``lambda^2 = ik_damping^2 + |e|^2``
@@ -285,14 +287,24 @@ def _pose_ik_velocity(robot: Robot, config: PlatformConfig, state: PlatformState
         pos, rot, jac = head_pose_and_jacobian(robot, q, xp)
         err = pose_error(target_pos, target_rot, pos, rot, xp)
         damping = xp.sqrt(config.ik_damping * config.ik_damping + sum_squares(err, xp))[..., None]  # (..., 1, 1)
-        step = matvec(dls_pseudo_inverse(jac, damping, xp), err, xp)
+        step = matvec(dls_pseudo_inverse(jac, damping, xp, joint_weights), err, xp)
         reached = q + step
         blocked = xp.logical_or(reached > lim.q_max_rad, reached < lim.q_min_rad)
         to_limit = xp.where(blocked, xp.minimum(xp.maximum(reached, lim.q_min_rad), lim.q_max_rad) - q, 0.0)
         free_jac = xp.where(blocked[..., None, :], 0.0, jac)  # the blocked joints' columns removed
-        free_pinv = dls_pseudo_inverse(free_jac, damping, xp)
+        free_pinv = dls_pseudo_inverse(free_jac, damping, xp, joint_weights)
         q = q + to_limit + matvec(free_pinv, err - matvec(jac, to_limit, xp), xp)
     return (q - state.q_rad) / config.dt_s, free_pinv
+
+
+def follower_joint_weights(robot: Robot, power: float) -> np.ndarray | None:
+    """The pose follower's IK weights (6,) ``(qdd_max / max(qdd_max)) ** power``: the joints slowest to change their
+    speed (the KR 500's A4, 0.56 rad/s^2) move least where the damped IK has a choice, so the follower does not
+    wait on them while the others coast (``benchmarks/follower_lag.py --trace``). None for ``power`` 0: unweighted."""
+    if not power:
+        return None
+    a = np.asarray(robot.limits.qdd_max_rad_s2, dtype=float)
+    return (a / a.max()) ** power
 
 
 def approach_velocity(robot: Robot, dt_s, qd_prev, qd_one_step, qd_target, xp=np):

@@ -186,6 +186,8 @@ class PPOConfig:
     authority, fading to none at ``shaping_gate_zero_margin`` (``shaped_mca.authority``; 0: no gate)."""
     shaping_gate_zero_margin: float = 0.0
     """With ``shaped_washout`` and a gate: the relative pose margin at which the network has no authority left."""
+    shaping_follower_weight_power: float = 0.0
+    """With ``shaped_washout``: the pose follower's IK weighting (``Shaping.follower_weight_power``; 0: unweighted)."""
     observe_perceived: bool = False
     """With ``shaped_washout``: the policy also observes the vestibular model's state of the perceived error
     (``cueing.perceived_observation``, 12 entries after the 42): the memory the perception score is made of."""
@@ -309,6 +311,7 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "shaping_omega_scale_rad_s": ("> 0", lambda v: v > 0),
     "shaping_gate_full_margin": ("in [0, 1]", lambda v: 0 <= v <= 1),
     "shaping_gate_zero_margin": ("in [0, 1)", lambda v: 0 <= v < 1),
+    "shaping_follower_weight_power": (">= 0", lambda v: v >= 0),
 }
 
 # The paper (Stable-Baselines3 names in brackets): n_steps 2^17 transitions per update

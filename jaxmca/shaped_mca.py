@@ -46,10 +46,16 @@ class Shaping(NumberRecord):
     platform. 0: no gate."""
     gate_zero_margin: float = 0.0
     """The relative pose margin at and below which the network has no authority (with ``gate_full_margin`` > 0)."""
+    follower_weight_power: float = 0.0
+    """The pose follower's IK weighting (``platform.follower_joint_weights``: joint j weighted by its acceleration
+    limit over the largest, to this power), so that the joint slowest to change speed moves least; 0: unweighted,
+    as the classical washout MCA's follower."""
 
     def __post_init__(self):
         if self.observe_perceived not in (0, 1):
             raise ValueError(f"shaping 'observe_perceived': expected 0 or 1, got {self.observe_perceived!r}")
+        if not self.follower_weight_power >= 0.0:
+            raise ValueError(f"shaping 'follower_weight_power': expected a number >= 0, got {self.follower_weight_power!r}")
         if self.gate_full_margin != 0.0 and not 0.0 <= self.gate_zero_margin < self.gate_full_margin <= 1.0:
             raise ValueError("shaping 'gate_full_margin', 'gate_zero_margin': expected 0 <= gate_zero_margin < gate_full_margin <= 1 "
                              f"(or gate_full_margin 0: no gate), got {self.gate_full_margin!r}, {self.gate_zero_margin!r}")
@@ -98,6 +104,7 @@ class ShapedWashoutMCA:
         self.params, self.shaping = washout.WashoutParams.from_dict(policy.washout), Shaping.from_dict(policy.shaping)
         """The classical washout and the shaping (``WashoutParams``, ``Shaping``) of the policy file's entries."""
         self.coeffs = washout.coefficients(self.params, self.config.dt_s)
+        self.joint_weights = platform.follower_joint_weights(self.robot, self.shaping.follower_weight_power)
         self.supervisor = None
         self.reset()
 
@@ -127,7 +134,7 @@ class ShapedWashoutMCA:
         active = supervisor is not None and supervisor.active
         self.filters, self.state, self.felt, supervised = washout.online_step(
             self.params, self.coeffs, self.robot, self.config, supervisor, self.head_origin_m, self.head_rot0, self.filters, self.state,
-            active, f, omega)
+            active, f, omega, joint_weights=self.joint_weights)
         supervised = bool(supervised)
         if supervisor is not None:
             supervisor.active = supervised

@@ -20,7 +20,7 @@ import os
 import jax
 import jax.numpy as jnp
 
-from jaxmca import cueing
+from jaxmca import cueing, platform
 from jaxmca import jax_backend as jb
 from jaxmca.baselines import washout
 from jaxmca.env import EnvState, MotionCueingEnv, Transition
@@ -53,6 +53,7 @@ class ShapedWashoutEnv(MotionCueingEnv):
         self.__dict__.update(copy.copy(base).__dict__)
         self.params, self.shaping = params, shaping
         self.coeffs = washout.coefficients(params, self.platform_config.dt_s, jnp)
+        self.joint_weights = platform.follower_joint_weights(self.robot, shaping.follower_weight_power)
 
     def reset(self, rng):
         raise NotImplementedError("ShapedWashoutEnv trains with APG (jaxmca.apg), not Brax PPO")
@@ -68,7 +69,7 @@ class ShapedWashoutEnv(MotionCueingEnv):
         f, omega = shaped_cues(self.shaping, ref[:3], ref[3:], action.astype(ref.dtype), share.astype(ref.dtype), jnp)
         filters, (offset, vel, attitude, omega_w) = washout.washout_step(self.params, self.coeffs, self.platform_config.dt_s, filters, f, omega, jnp)
         platform_state, felt = jb.step_pose(self.robot, self.platform_config, platform_state, self.head_origin_m + offset,
-                                            attitude @ self.head_rot0, vel, omega_w)
+                                            attitude @ self.head_rot0, vel, omega_w, joint_weights=self.joint_weights)
         return filters, platform_state, felt
 
     def _fresh(self, rng) -> ShapedState:
@@ -120,7 +121,8 @@ def run_parts(run_dir: str, config=None) -> tuple[washout.WashoutParams, Shaping
             raise ValueError(f"{path}: missing (the run was not trained as a shaped washout)")
         recorded = {"washout": washout_params(config.shaped_washout).to_dict(),
                     "shaping": Shaping(config.shaping_f_scale_m_s2, config.shaping_omega_scale_rad_s, int(config.observe_perceived),
-                                       config.shaping_gate_full_margin, config.shaping_gate_zero_margin).to_dict()}
+                                       config.shaping_gate_full_margin, config.shaping_gate_zero_margin,
+                                       config.shaping_follower_weight_power).to_dict()}
         write_json(path, recorded)
     try:
         return washout.WashoutParams.from_dict(recorded["washout"]), Shaping.from_dict(recorded["shaping"])

@@ -118,6 +118,24 @@ def test_dls_step_reduces_pose_error(robot, rng):
         assert after < 0.5 * before
 
 
+def test_the_weighted_dls_step_is_the_weighted_damped_least_squares_solution(robot, rng):
+    """``dls_pseudo_inverse(J, d, joint_weights=w) @ e`` minimises ``|J x - e|^2 + d^2 sum(x_j^2 / w_j)``: against
+    NumPy's least squares of the stacked system [J; d diag(w)^-1/2] x = [e; 0]. All weights 1 is the unweighted
+    step; with the damping small it solves J x = e whatever the weights (a 6-joint arm has no joint to spare)."""
+    weights = np.array([1.0, 0.5, 1.0, 0.1, 0.9, 0.6])
+    for q in random_joints(robot, rng, 5):
+        _, _, jac = K.head_pose_and_jacobian(robot, q)
+        e = rng.normal(0.0, 0.3, 6)
+        for damping in (0.05, 0.5, 2.0):
+            stacked = np.vstack([jac, damping * np.diag(1.0 / np.sqrt(weights))])
+            expected = np.linalg.lstsq(stacked, np.concatenate([e, np.zeros(6)]), rcond=None)[0]
+            np.testing.assert_allclose(K.dls_pseudo_inverse(jac, damping, np, weights) @ e, expected, rtol=1e-9, atol=1e-12)
+            np.testing.assert_allclose(K.dls_pseudo_inverse(jac, damping, np, np.ones(6)), K.dls_pseudo_inverse(jac, damping), atol=1e-12)
+            weighted = np.asarray(K.dls_pseudo_inverse(jnp.asarray(jac), damping, jnp, weights))
+            np.testing.assert_allclose(weighted, K.dls_pseudo_inverse(jac, damping, np, weights), rtol=1e-9, atol=1e-12)
+        np.testing.assert_allclose(jac @ (K.dls_pseudo_inverse(jac, 1e-7, np, weights) @ e), e, atol=1e-6)
+
+
 def operating_joints(robot, rng, n, spread_rad=0.3):
     """Joint vectors around the neutral pose (the platform's operating region), inside the limits."""
     lim = robot.limits

@@ -96,3 +96,24 @@ def test_a_non_finite_target_or_twist_brakes(robot, config, bad):
     {"pos": pos, "rot": rot, "vel": vel}[bad][..., 0] = np.nan
     _, out = P.step_pose(robot, config, state, pos, rot, vel, np.zeros(3))
     assert bool(out.input_rejected)
+
+
+def test_the_follower_weights_are_the_acceleration_limits_to_a_power_and_a_weighted_step_target_still_settles(robot, config):
+    """``follower_joint_weights``: (qdd_max / max)^power, None for power 0; the weighted follower still brings the
+    head to a reachable target and to rest, inside every joint limit (the weights change the path, not the goal)."""
+    assert P.follower_joint_weights(robot, 0.0) is None
+    a = robot.limits.qdd_max_rad_s2
+    weights = P.follower_joint_weights(robot, 2.0)
+    np.testing.assert_allclose(weights, (a / a.max()) ** 2)
+    assert weights.max() == 1.0 and int(np.argmin(weights)) == 3  # A4 changes its speed slowest
+    state = P.initial_state(robot, config)
+    p0, r0 = state.head_pos_m.copy(), state.head_rot
+    target_rot = r0 @ np.array([[1.0, 0.0, 0.0], [0.0, np.cos(0.2), -np.sin(0.2)], [0.0, np.sin(0.2), np.cos(0.2)]])
+    qs = [state.q_rad]
+    for _ in range(SECONDS(4.0, config.dt_s)):
+        state, out = P.step_pose(robot, config, state, p0 + [0.0, 0.3, 0.0], target_rot, joint_weights=weights)
+        qs.append(state.q_rad)
+    assert np.linalg.norm(state.head_pos_m - p0 - [0.0, 0.3, 0.0]) < 1e-6
+    assert np.abs(K.pose_error(p0 + [0.0, 0.3, 0.0], target_rot, state.head_pos_m, state.head_rot)).max() < 1e-6
+    assert np.abs(qs[-1] - qs[-2]).max() < 1e-9
+    assert limit_violations(robot, config.dt_s, np.array(qs)) == 0

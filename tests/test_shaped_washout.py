@@ -60,14 +60,15 @@ def test_the_env_steps_as_the_rollout_and_restarts_the_filters_with_the_window(e
     assert int(state.env.window_step) == 0 and all(np.all(np.asarray(x) == 0) for x in jax.tree_util.tree_leaves(state.filters))
 
 
-def small_shaped_policy(robot, config, rng, references_only=False, perceived=False, gate=(0.0, 0.0)):
+def small_shaped_policy(robot, config, rng, references_only=False, perceived=False, gate=(0.0, 0.0), follower_weight_power=0.0):
     """A shaped-washout policy with a small random network whose actions are of order 0.3; ``references_only``:
     blind to the platform's entries of the observation (no feedback through it, so no rounding grows);
     ``perceived``: it also observes the perceived error (``Shaping.observe_perceived``); ``gate``: the
-    authority gate's (full, zero) margins."""
+    authority gate's (full, zero) margins; ``follower_weight_power``: the follower's IK weighting."""
     from jaxmca.deploy.policy_file import Policy
 
-    shaping = sw.Shaping(observe_perceived=int(perceived), gate_full_margin=gate[0], gate_zero_margin=gate[1])
+    shaping = sw.Shaping(observe_perceived=int(perceived), gate_full_margin=gate[0], gate_zero_margin=gate[1],
+                         follower_weight_power=follower_weight_power)
     n_in = shaping.observation_size
     sizes = [n_in, 16, 6]
     layers = [(rng.normal(0.0, 0.6 / np.sqrt(n), (n, m)), rng.normal(0.0, 0.05, m)) for n, m in zip(sizes[:-1], sizes[1:])]
@@ -77,16 +78,18 @@ def small_shaped_policy(robot, config, rng, references_only=False, perceived=Fal
                   washout=tune_washout.load_tuned(tune_washout.TUNED_FELT).to_dict(), shaping=shaping.to_dict())
 
 
-@pytest.mark.parametrize("perceived, gate", [(False, (0.0, 0.0)), (True, (0.0, 0.0)), (False, (0.95, 0.7))], ids=["platform", "perceived", "gated"])
-def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, config, drives, rng, tmp_path, perceived, gate):
+@pytest.mark.parametrize("perceived, gate, power", [(False, (0.0, 0.0), 0.0), (True, (0.0, 0.0), 0.0), (False, (0.95, 0.7), 0.0), (False, (0.0, 0.0), 2.0)],
+                         ids=["platform", "perceived", "gated", "weighted_follower"])
+def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, config, drives, rng, tmp_path, perceived, gate, power):
     """The deployed NumPy MCA (no JAX) and the JAX env's whole-drive rollout, one policy: the same felt cues (a
     policy blind to the platform's entries, whose action the platform's rounding cannot change; ``perceived``: it
     sees the perceived error's memory besides, which the MCA and the env each track; ``gated``: an authority gate
-    that acts on most steps of these drives, each computing it from its own platform and filters)."""
+    that acts on most steps of these drives, each computing it from its own platform and filters;
+    ``weighted_follower``: the follower's IK weighted, which moves the platform otherwise than the unweighted one)."""
     from jaxmca.deploy.policy_file import write
     from jaxmca.shaped_mca import load_mca
 
-    policy = small_shaped_policy(robot, config, rng, references_only=True, perceived=perceived, gate=gate)
+    policy = small_shaped_policy(robot, config, rng, references_only=True, perceived=perceived, gate=gate, follower_weight_power=power)
     env = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400),
                               washout.WashoutParams.from_dict(policy.washout), sw.Shaping.from_dict(policy.shaping))
     felt_jax = np.asarray(rollout_drives(env, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
@@ -105,6 +108,11 @@ def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, confi
         ungated = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400), env.params, sw.Shaping())
         felt_ungated = np.asarray(rollout_drives(ungated, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
         assert np.abs(felt_ungated - felt_jax).max() > 0.05
+    if power:  # the weighting acts: the unweighted follower moves the same platform otherwise
+        unweighted = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400), env.params,
+                                         dataclasses.replace(env.shaping, follower_weight_power=0.0))
+        felt_unweighted = np.asarray(rollout_drives(unweighted, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
+        assert np.abs(felt_unweighted - felt_jax).max() > 1e-3
     if perceived:  # the memory matters: the same network blind to it moves the driver otherwise
         blind = dataclasses.replace(policy, layers=[(policy.layers[0][0] * (np.arange(54) < 42)[:, None], policy.layers[0][1])] + policy.layers[1:])
         felt_blind = np.asarray(rollout_drives(env, lambda obs: blind.action(obs, jnp), jnp.asarray(drives))[0])
