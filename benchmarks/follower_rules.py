@@ -4,8 +4,9 @@
 joint that can change its speed least (A4, 0.56 rad/s^2) sets the pace of every joint: on a slalom A1 coasts on at
 0.5 rad/s while the wrist turns round (``benchmarks/follower_lag.py --trace``). This runs the washout alone
 (``baselines/washout_felt.json`` through ``env.rollout_drives``, JAX, float64) on the 15 validation drives with that
-rule and with each joint's change clamped to its own limit instead (this script's ``per_joint``, patched in for the
-comparison only), and prints the mean perception score, the drives leaving the envelope and each rule's smallest
+rule, with each joint's change clamped to its own limit instead (this script's ``per_joint``, patched in for the
+comparison only), and with the rule as it is but the follower's IK weighted by the joints' acceleration limits
+(``platform.follower_joint_weights``, squared: what ``Shaping.follower_weight_power`` gives a shaped MCA), and prints the mean perception score, the drives leaving the envelope and each rule's smallest
 relative margin and its bound.
 
     python benchmarks/follower_rules.py
@@ -56,10 +57,13 @@ def main(argv=None) -> int:
     zero = lambda obs: jnp.zeros(obs.shape[:-1] + (6,))  # noqa: E731
     as_it_is = platform.approach_velocity
     print("rule: mean perception score; drives leaving the envelope; smallest relative margin (its bound, drive)")
-    for name, rule in {"one vector (as it is)": as_it_is, "per joint": per_joint}.items():
+    rules = {"one vector (as it is)": (as_it_is, 0.0), "per joint": (per_joint, 0.0),
+             "one vector, the IK weighted (Shaping.follower_weight_power 2)": (as_it_is, 2.0)}
+    for name, (rule, power) in rules.items():
         platform.approach_velocity = rule  # step_pose looks it up at trace time
         try:
-            env = sw.ShapedWashoutEnv(MotionCueingEnv(drives, window_steps=1), tune_washout.load_tuned(tune_washout.TUNED_FELT))
+            env = sw.ShapedWashoutEnv(MotionCueingEnv(drives, window_steps=1), tune_washout.load_tuned(tune_washout.TUNED_FELT),
+                                      sw.Shaping(follower_weight_power=power))
             felt, q, _, outside = (np.asarray(x) for x in jax.jit(lambda r, e=env: rollout_drives(e, zero, r))(jnp.asarray(drives)))
         finally:
             platform.approach_velocity = as_it_is
