@@ -23,14 +23,10 @@ def per_joint(robot, dt_s, qd_prev, qd_one_step, qd_target, xp=np):
     """``platform.approach_velocity`` with each joint's change clamped to its own acceleration limit."""
     from jaxmca import platform
 
-    _, qd_bound, qdd_bound = platform._limit_constants(robot, xp)
-    qd_max, acc_step = qd_bound[..., :6], qdd_bound[..., :6] * dt_s
-    closing = qd_one_step - qd_target
-    magnitude = xp.abs(closing)
-    cap = xp.sqrt(acc_step * acc_step + 2.0 * qdd_bound[..., :6] * magnitude * dt_s) - acc_step
-    room = xp.minimum(cap, qd_max - xp.where(closing < 0.0, -qd_target, qd_target))
-    scale = xp.min(xp.where(magnitude > 1e-12, room / xp.maximum(magnitude, 1e-12), 1.0), axis=-1, keepdims=True)
-    return qd_prev + xp.clip(qd_target + xp.clip(scale, 0.0, 1.0) * closing - qd_prev, -acc_step, acc_step)
+    lim = robot.limits
+    wanted = platform.closing_velocity(np.asarray(lim.qd_max_rad_s), np.asarray(lim.qdd_max_rad_s2), dt_s, qd_one_step, qd_target, xp)
+    acc_step = np.asarray(lim.qdd_max_rad_s2) * dt_s
+    return qd_prev + xp.clip(wanted - qd_prev, -acc_step, acc_step)
 
 
 def main(argv=None) -> int:

@@ -307,6 +307,19 @@ def follower_joint_weights(robot: Robot, power: float) -> np.ndarray | None:
     return (a / a.max()) ** power
 
 
+def closing_velocity(qd_max_rad_s, qdd_max_rad_s2, dt_s, qd_one_step, qd_target, xp=np):
+    """``approach_velocity``'s wanted velocity (..., 6), before its acceleration limit: ``qd_target + s * closing``
+    with the one scale ``s`` at which every joint keeps its top speed (``qd_max_rad_s``) and its braking rule
+    towards the target at its deceleration (``qdd_max_rad_s2``)."""
+    acc_step = qdd_max_rad_s2 * dt_s
+    closing = qd_one_step - qd_target
+    magnitude = xp.abs(closing)
+    cap = xp.sqrt(acc_step * acc_step + 2.0 * qdd_max_rad_s2 * magnitude * dt_s) - acc_step
+    room = xp.minimum(cap, qd_max_rad_s - xp.where(closing < 0.0, -qd_target, qd_target))
+    scale = xp.min(xp.where(magnitude > 1e-12, room / xp.maximum(magnitude, 1e-12), 1.0), axis=-1, keepdims=True)
+    return qd_target + xp.clip(scale, 0.0, 1.0) * closing
+
+
 def approach_velocity(robot: Robot, dt_s, qd_prev, qd_one_step, qd_target, xp=np):
     """The joint velocity (..., 6) towards a target that is ``qd_one_step * dt_s`` away at the end of
     this step and moves at ``qd_target`` (rad/s), from joints moving at ``qd_prev``.
@@ -320,13 +333,8 @@ def approach_velocity(robot: Robot, dt_s, qd_prev, qd_one_step, qd_target, xp=np
     limits. Following a target it keeps up with, this is ``qd_one_step``: the target in one step.
     """
     _, qd_bound, qdd_bound = _limit_constants(robot, xp)
-    qd_max, acc_step = qd_bound[..., :6], qdd_bound[..., :6] * dt_s
-    closing = qd_one_step - qd_target
-    magnitude = xp.abs(closing)
-    cap = xp.sqrt(acc_step * acc_step + 2.0 * qdd_bound[..., :6] * magnitude * dt_s) - acc_step
-    room = xp.minimum(cap, qd_max - xp.where(closing < 0.0, -qd_target, qd_target))
-    scale = xp.min(xp.where(magnitude > 1e-12, room / xp.maximum(magnitude, 1e-12), 1.0), axis=-1, keepdims=True)
-    change = qd_target + xp.clip(scale, 0.0, 1.0) * closing - qd_prev
+    acc_step = qdd_bound[..., :6] * dt_s
+    change = closing_velocity(qd_bound[..., :6], qdd_bound[..., :6], dt_s, qd_one_step, qd_target, xp) - qd_prev
     size = xp.abs(change)
     acc_scale = xp.min(xp.where(size > acc_step, acc_step / xp.maximum(size, 1e-12), 1.0), axis=-1, keepdims=True)
     return qd_prev + acc_scale * change
