@@ -46,3 +46,16 @@ def test_the_wheel_validates_the_shipped_mca_outside_the_checkout(tmp_path):
     (row,) = report["rows"]
     assert row["mca"]["drl"]["envelope_exits"] == 0
     assert row["mca"]["drl"]["J"] < row["mca"]["zero"]["J"]  # the shipped policy, not an empty one
+
+
+def test_the_cuda_extra_pins_the_same_jax_as_the_cpu_install():
+    """``pip install -e ".[cuda]"`` must give the jax the CPU install pins (brax 0.14.2 breaks on jax 0.10), with
+    the CUDA plugin of that version."""
+    import re
+    import tomllib
+
+    project = tomllib.loads((ROOT / "pyproject.toml").read_text())["project"]
+    pins = {re.match(r"jax\[(\w+)\]==(\S+)$", spec).groups() for spec in project["dependencies"] + project["optional-dependencies"]["cuda"]
+            if spec.startswith("jax[")}
+    assert {kind for kind, _ in pins} == {"cpu", "cuda12"}, pins
+    assert len({version for _, version in pins}) == 1, pins
