@@ -436,11 +436,15 @@ PRESETS["apg_residual"] = PRESETS["apg"] | dict(start_policy=None, warm_start="f
 # A network that shapes the perception-tuned classical washout's input (``shaped_washout``), trained by APG
 # through the washout and the platform from a zero output layer (the washout exactly), 3 s horizons (shorter ones
 # learn what the washout's return undoes seconds later), selection on the perception score; the network observes
-# the perceived error's memory (``observe_perceived``). Measured over five seeds (BENCHMARKS.md): validation
-# 0.693 -> 0.63-0.65, bank 0.655 -> 0.60-0.63, foreign 0.820 -> 0.68-0.76 (without the memory: 0.63-0.66,
-# 0.61-0.63, 0.63-0.77); one bank drive of 70 x 5 leaves the envelope (seed 2).
+# the perceived error's memory (``observe_perceived``); twice the first authority (6 m/s^2, 0.6 rad/s), faded out
+# by the gate between 0.4 and 0.2 of the envelope's margin, a barrier of 30, and the pose follower's IK weighted by
+# the joints' acceleration limits squared. Measured over five seeds (BENCHMARKS.md, the JAX rollout): validation
+# 0.690 -> 0.60-0.65, bank 0.651 -> 0.58-0.60, foreign 0.810 -> 0.64-0.73; no drive of 70 x 5 leaves the envelope.
 PRESETS["apg_shaped"] = PRESETS["apg"] | dict(start_policy=None, shaped_washout="washout_felt", learning_rate=3e-4, num_timesteps=3_000_000,
-                                              num_evals=13, observe_perceived=True)
+                                              num_evals=13, observe_perceived=True, shaping_f_scale_m_s2=6.0,
+                                              shaping_omega_scale_rad_s=0.6, shaping_gate_full_margin=0.4,
+                                              shaping_gate_zero_margin=0.2, apg_barrier=30.0,
+                                              shaping_follower_weight_power=2.0)
 # PPO from the shipped policy (no warm start: its network is the start, the value network fresh), paid on
 # what the driver perceives (``PRESET_REWARD_WEIGHTS``), selection on the perception score: issue 29's lever 1.
 PRESETS["felt_from_shipped"] = PRESETS["warm_start"] | dict(
