@@ -58,7 +58,7 @@ def env_cost(policy_params, normalizer, es, env, networks, config: ppo.PPOConfig
         # What the platform did, as an action (``platform.action_for_rates``), against what was asked: zero
         # unless the action left [-1, 1] or the limiter or the IK could not follow it.
         done = platform.action_for_rates(env.platform_config, es.platform, step.platform.head_acc_m_s2, step.platform.head_omega_rad_s, jnp)
-        tracking = jnp.mean(jnp.square(done - action[..., :6]))  # a shaped washout's tilt-rate entries (8) are no jerks
+        tracking = jnp.mean(jnp.square(done - action))
         size = jnp.mean(jnp.square(action))  # the network's own action (a residual's: what it adds to the base)
         cost = -sum(step.terms.values()) + config.apg_barrier * barrier + config.apg_tracking * tracking + config.apg_action_weight * size
         logged = {f"reward/{k}": v for k, v in step.terms.items()} | {"barrier": barrier, "tracking": tracking, "action_size": size,

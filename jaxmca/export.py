@@ -82,8 +82,7 @@ def network_policy(params, config: ppo.PPOConfig, robot, platform_config, **fiel
         obs_std=np.asarray(normalizer.std, dtype=np.float64),
         robot=robot,
         platform=platform_config,
-        mirror=ppo.mirror_signs(robot, perceived=config.observe_perceived, tilt_rate_entries=ppo.action_size(config) > 6)
-        if config.mirror_symmetric else None,
+        mirror=ppo.mirror_signs(robot, perceived=config.observe_perceived) if config.mirror_symmetric else None,
         **fields,
     )
 

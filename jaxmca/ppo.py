@@ -188,9 +188,6 @@ class PPOConfig:
     """With ``shaped_washout`` and a gate: the relative pose margin at which the network has no authority left."""
     shaping_follower_weight_power: float = 0.0
     """With ``shaped_washout``: the pose follower's IK weighting (``Shaping.follower_weight_power``; 0: unweighted)."""
-    shaping_tilt_rate_boost: float = 0.0
-    """With ``shaped_washout``: two more action entries that scale the washout's tilt-rate limit of roll and pitch by
-    up to ``1 + shaping_tilt_rate_boost`` either way (``Shaping.tilt_rate_boost``; 0: none)."""
     observe_perceived: bool = False
     """With ``shaped_washout``: the policy also observes the vestibular model's state of the perceived error
     (``cueing.perceived_observation``, 12 entries after the 42): the memory the perception score is made of."""
@@ -315,7 +312,6 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "shaping_gate_full_margin": ("in [0, 1]", lambda v: 0 <= v <= 1),
     "shaping_gate_zero_margin": ("in [0, 1)", lambda v: 0 <= v < 1),
     "shaping_follower_weight_power": (">= 0", lambda v: v >= 0),
-    "shaping_tilt_rate_boost": (">= 0", lambda v: v >= 0),
 }
 
 # The paper (Stable-Baselines3 names in brackets): n_steps 2^17 transitions per update
@@ -503,7 +499,7 @@ def network_factory(config: PPOConfig, robot=None):
     )
     if not config.mirror_symmetric:
         return functools.partial(ppo_networks.make_ppo_networks, **settings)
-    obs_signs, action_signs = mirror_signs(robot, perceived=config.observe_perceived, tilt_rate_entries=action_size(config) > 6)
+    obs_signs, action_signs = mirror_signs(robot, perceived=config.observe_perceived)
     return functools.partial(symmetric_ppo_networks, observation_signs=tuple(obs_signs.tolist()), action_signs=tuple(action_signs.tolist()), **settings)
 
 
@@ -514,24 +510,17 @@ def observation_size(config: PPOConfig) -> int:
     return cueing.observation_size(config.observe_perceived)
 
 
-def action_size(config: PPOConfig) -> int:
-    """The policy's action size: 6, and with ``shaping_tilt_rate_boost`` (a shaped washout) the 2 tilt-rate entries."""
-    from jaxmca.shaped_mca import TILT_RATE_ENTRIES
-
-    return 6 + TILT_RATE_ENTRIES * bool(config.shaped_washout and config.shaping_tilt_rate_boost)
-
-
 def networks(config: PPOConfig, robot):
     """Brax PPO's networks exactly as Brax PPO builds them for this config and ``robot``: the policy's observation
-    (``observation_size``), normalised, to its action (``action_size``)."""
+    (``observation_size``), normalised, to its action (6)."""
     from brax.training.acme import running_statistics
 
-    return network_factory(config, robot)(observation_size(config), action_size(config), preprocess_observations_fn=running_statistics.normalize)
+    return network_factory(config, robot)(observation_size(config), 6, preprocess_observations_fn=running_statistics.normalize)
 
 
 def fresh_params(config: PPOConfig, robot, key):
     """(normaliser, policy, value) as Brax PPO initialises them for the policy's observation (``observation_size``)
-    and action (``action_size``)."""
+    and action (6)."""
     import jax
     import jax.numpy as jnp
     from brax.training.acme import running_statistics, specs
@@ -542,22 +531,16 @@ def fresh_params(config: PPOConfig, robot, key):
     return normalizer, built.policy_network.init(k_policy), built.value_network.init(k_value)
 
 
-def mirror_signs(robot, field: str = "mirror_symmetric", perceived: bool = False, tilt_rate_entries: bool = False):
+def mirror_signs(robot, field: str = "mirror_symmetric", perceived: bool = False):
     """(observation signs (42,), action signs (6,)) of ``robot``'s left-right mirror image (``cueing.
-    mirror_signs``; ``perceived``: with ``observe_perceived``'s entries, 54; ``tilt_rate_entries``: with the shaped
-    washout's tilt-rate entries, 8, which a mirror leaves as they are); ``ValueError`` naming the PPO config ``field``
-    that needs it if the robot has none (or is None)."""
-    import numpy as np
-
-    from jaxmca.shaped_mca import TILT_RATE_ENTRIES
-
+    mirror_signs``; ``perceived``: with ``observe_perceived``'s entries, 54); ``ValueError`` naming the PPO
+    config ``field`` that needs it if the robot has none (or is None)."""
     from jaxmca import cueing, kinematics
 
     joint_signs = None if robot is None else kinematics.mirror_joint_signs(robot)
     if joint_signs is None:
         raise ValueError(f"PPO config {field!r}: the robot is not its own mirror image about its neutral pose")
-    obs_signs, action_signs = cueing.mirror_signs(joint_signs, perceived)
-    return obs_signs, np.concatenate([action_signs, np.ones(TILT_RATE_ENTRIES * tilt_rate_entries)])
+    return cueing.mirror_signs(joint_signs, perceived)
 
 
 def symmetric_ppo_networks(observation_size, action_size, preprocess_observations_fn=None, *, observation_signs, action_signs, **settings):

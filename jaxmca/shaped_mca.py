@@ -50,19 +50,12 @@ class Shaping(NumberRecord):
     """The pose follower's IK weighting (``platform.follower_joint_weights``: joint j weighted by its acceleration
     limit over the largest, to this power), so that the joint slowest to change speed moves least; 0: unweighted,
     as the classical washout MCA's follower."""
-    tilt_rate_boost: float = 0.0
-    """With > 0 the network has two more action entries after the six cue entries, for roll and pitch: this step's
-    tilt-rate limit of the washout on that axis is ``tilt_rate_max_rad_s`` times ``(1 + tilt_rate_boost)^a``
-    (``tilt_rate_scale``), so that it can tilt faster where the cue pays for the rotation the driver feels, and
-    slower where it does not; 0: no such entries, the washout's own limit."""
 
     def __post_init__(self):
         if self.observe_perceived not in (0, 1):
             raise ValueError(f"shaping 'observe_perceived': expected 0 or 1, got {self.observe_perceived!r}")
         if not self.follower_weight_power >= 0.0:
             raise ValueError(f"shaping 'follower_weight_power': expected a number >= 0, got {self.follower_weight_power!r}")
-        if not self.tilt_rate_boost >= 0.0:
-            raise ValueError(f"shaping 'tilt_rate_boost': expected a number >= 0, got {self.tilt_rate_boost!r}")
         if self.gate_full_margin != 0.0 and not 0.0 <= self.gate_zero_margin < self.gate_full_margin <= 1.0:
             raise ValueError("shaping 'gate_full_margin', 'gate_zero_margin': expected 0 <= gate_zero_margin < gate_full_margin <= 1 "
                              f"(or gate_full_margin 0: no gate), got {self.gate_full_margin!r}, {self.gate_zero_margin!r}")
@@ -71,16 +64,6 @@ class Shaping(NumberRecord):
     def observation_size(self) -> int:
         """The network's observation size: 42, or 54 with ``observe_perceived``."""
         return cueing.observation_size(bool(self.observe_perceived))
-
-    @property
-    def action_size(self) -> int:
-        """The network's action size: the six cue entries, and with ``tilt_rate_boost`` the two tilt-rate entries."""
-        return 6 + TILT_RATE_ENTRIES * bool(self.tilt_rate_boost)
-
-
-TILT_RATE_ENTRIES = policy_file.TILT_RATE_ENTRIES
-"""The action entries of ``Shaping.tilt_rate_boost`` (roll, pitch), after the six cue entries; a left-right mirror
-leaves them as they are (a roll as fast to the left as to the right)."""
 
 
 def authority(shaping: Shaping, head_origin_m, head_rot0, head_pos_m, head_rot, filters: washout.WashoutState, xp=np):
@@ -98,24 +81,10 @@ def authority(shaping: Shaping, head_origin_m, head_rot0, head_pos_m, head_rot, 
 
 
 def shaped_cues(shaping: Shaping, f_ref, omega_ref, action, share=1.0, xp=np):
-    """(f, omega) fed to the washout for the network's ``action`` (..., 6 or 8: its cue entries), clipped to [-1, 1] (NaN: 0), times
+    """(f, omega) fed to the washout for the network's ``action`` (..., 6), clipped to [-1, 1] (NaN: 0), times
     ``share`` (``authority``)."""
-    a = share * _clipped(action[..., :6], xp)
+    a = share * xp.clip(xp.where(xp.isnan(action), 0.0, action), -1.0, 1.0)
     return f_ref + shaping.f_scale_m_s2 * a[..., :3], omega_ref + shaping.omega_scale_rad_s * a[..., 3:]
-
-
-def tilt_rate_scale(shaping: Shaping, action, share=1.0, xp=np):
-    """The washout's tilt-rate limit of roll and pitch this step (..., 2), as multiples of its own, for the network's
-    ``action`` (..., 8) (``Shaping.tilt_rate_boost``; its entries clipped to [-1, 1], NaN: 0, times ``share``); None
-    without the boost."""
-    if not shaping.tilt_rate_boost:
-        return None
-    return xp.exp(share * _clipped(action[..., 6:8], xp) * float(np.log1p(shaping.tilt_rate_boost)))
-
-
-def _clipped(action, xp):
-    """Action entries clipped to [-1, 1], NaN: 0."""
-    return xp.clip(xp.where(xp.isnan(action), 0.0, action), -1.0, 1.0)
 
 
 class ShapedWashoutMCA:
@@ -160,13 +129,12 @@ class ShapedWashoutMCA:
         if self.shaping.observe_perceived:
             obs = np.concatenate([obs, cueing.perceived_observation(self._perceived_state(f_ref, omega_ref))])
         share = authority(self.shaping, self.head_origin_m, self.head_rot0, self.state.head_pos_m, self.state.head_rot, self.filters)
-        action = self.policy.action(obs)
-        f, omega = shaped_cues(self.shaping, f_ref, omega_ref, action, share)
+        f, omega = shaped_cues(self.shaping, f_ref, omega_ref, self.policy.action(obs), share)
         supervisor = self.supervisor
         active = supervisor is not None and supervisor.active
         self.filters, self.state, self.felt, supervised = washout.online_step(
             self.params, self.coeffs, self.robot, self.config, supervisor, self.head_origin_m, self.head_rot0, self.filters, self.state,
-            active, f, omega, joint_weights=self.joint_weights, tilt_rate_scale=tilt_rate_scale(self.shaping, action, share))
+            active, f, omega, joint_weights=self.joint_weights)
         supervised = bool(supervised)
         if supervisor is not None:
             supervisor.active = supervised

@@ -24,7 +24,7 @@ from jaxmca import cueing, platform
 from jaxmca import jax_backend as jb
 from jaxmca.baselines import washout
 from jaxmca.env import EnvState, MotionCueingEnv, Transition
-from jaxmca.shaped_mca import Shaping, authority, shaped_cues, tilt_rate_scale
+from jaxmca.shaped_mca import Shaping, authority, shaped_cues
 
 
 @jax.tree_util.register_dataclass
@@ -66,10 +66,8 @@ class ShapedWashoutEnv(MotionCueingEnv):
     def drive_step(self, filters, platform_state, ref, obs, action):
         """One step of the shaped washout and the platform: (filters, platform state, felt)."""
         share = authority(self.shaping, self.head_origin_m, self.head_rot0, platform_state.head_pos_m, platform_state.head_rot, filters, jnp)
-        action, share = action.astype(ref.dtype), share.astype(ref.dtype)
-        f, omega = shaped_cues(self.shaping, ref[:3], ref[3:], action, share, jnp)
-        filters, (offset, vel, attitude, omega_w) = washout.washout_step(self.params, self.coeffs, self.platform_config.dt_s, filters, f, omega, jnp,
-                                                                         tilt_rate_scale(self.shaping, action, share, jnp))
+        f, omega = shaped_cues(self.shaping, ref[:3], ref[3:], action.astype(ref.dtype), share.astype(ref.dtype), jnp)
+        filters, (offset, vel, attitude, omega_w) = washout.washout_step(self.params, self.coeffs, self.platform_config.dt_s, filters, f, omega, jnp)
         platform_state, felt = jb.step_pose(self.robot, self.platform_config, platform_state, self.head_origin_m + offset,
                                             attitude @ self.head_rot0, vel, omega_w, joint_weights=self.joint_weights)
         return filters, platform_state, felt
@@ -85,10 +83,6 @@ class ShapedWashoutEnv(MotionCueingEnv):
     def observation_size(self) -> int:
         return self.shaping.observation_size
 
-    @property
-    def action_size(self) -> int:
-        return self.shaping.action_size
-
     def drive_observation(self, platform, felt, ref, vestibular_state):
         """``MotionCueingEnv``'s observation, and with ``Shaping.observe_perceived`` the perceived error's
         vestibular state after it (``cueing.perceived_observation``), as ``ShapedWashoutMCA`` observes."""
@@ -98,7 +92,7 @@ class ShapedWashoutEnv(MotionCueingEnv):
         return jnp.concatenate([obs, cueing.perceived_observation(vestibular_state.astype(obs.dtype), jnp)], axis=-1)
 
     def transition(self, s: ShapedState, action, end_on_exit: bool = True) -> Transition:
-        """One step under ``action`` (``Shaping.action_size``,), as ``MotionCueingEnv.transition``; ``next`` is a ``ShapedState``."""
+        """One step under ``action`` (6,), as ``MotionCueingEnv.transition``; ``next`` is a ``ShapedState``."""
         ref = self.references[s.env.drive, s.env.t].astype(s.env.platform.q_rad.dtype)  # the washout in the platform's precision
         filters, platform_state, felt = self.drive_step(s.filters, s.env.platform, ref, None, action)
         stepped, terms, margin, exited, truncated, done = self.settle(s.env, platform_state, felt, end_on_exit)
@@ -111,14 +105,6 @@ def washout_params(name: str) -> washout.WashoutParams:
     from jaxmca.baselines import tune_washout
 
     return {"washout_felt": lambda: tune_washout.load_tuned(tune_washout.TUNED_FELT)}[name]()
-
-
-def shaping(config) -> Shaping:
-    """The ``Shaping`` of a ``PPOConfig``'s ``shaping_*`` fields and ``observe_perceived``."""
-    return Shaping(f_scale_m_s2=config.shaping_f_scale_m_s2, omega_scale_rad_s=config.shaping_omega_scale_rad_s,
-                   observe_perceived=int(config.observe_perceived), gate_full_margin=config.shaping_gate_full_margin,
-                   gate_zero_margin=config.shaping_gate_zero_margin, follower_weight_power=config.shaping_follower_weight_power,
-                   tilt_rate_boost=config.shaping_tilt_rate_boost)
 
 
 def run_parts(run_dir: str, config=None) -> tuple[washout.WashoutParams, Shaping]:
@@ -134,7 +120,9 @@ def run_parts(run_dir: str, config=None) -> tuple[washout.WashoutParams, Shaping
         if config is None:
             raise ValueError(f"{path}: missing (the run was not trained as a shaped washout)")
         recorded = {"washout": washout_params(config.shaped_washout).to_dict(),
-                    "shaping": shaping(config).to_dict()}
+                    "shaping": Shaping(config.shaping_f_scale_m_s2, config.shaping_omega_scale_rad_s, int(config.observe_perceived),
+                                       config.shaping_gate_full_margin, config.shaping_gate_zero_margin,
+                                       config.shaping_follower_weight_power).to_dict()}
         write_json(path, recorded)
     try:
         return washout.WashoutParams.from_dict(recorded["washout"]), Shaping.from_dict(recorded["shaping"])

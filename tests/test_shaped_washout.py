@@ -60,18 +60,17 @@ def test_the_env_steps_as_the_rollout_and_restarts_the_filters_with_the_window(e
     assert int(state.env.window_step) == 0 and all(np.all(np.asarray(x) == 0) for x in jax.tree_util.tree_leaves(state.filters))
 
 
-def small_shaped_policy(robot, config, rng, references_only=False, perceived=False, gate=(0.0, 0.0), follower_weight_power=0.0, tilt_rate_boost=0.0):
+def small_shaped_policy(robot, config, rng, references_only=False, perceived=False, gate=(0.0, 0.0), follower_weight_power=0.0):
     """A shaped-washout policy with a small random network whose actions are of order 0.3; ``references_only``:
     blind to the platform's entries of the observation (no feedback through it, so no rounding grows);
     ``perceived``: it also observes the perceived error (``Shaping.observe_perceived``); ``gate``: the
-    authority gate's (full, zero) margins; ``follower_weight_power``: the follower's IK weighting;
-    ``tilt_rate_boost``: the tilt-rate entries' range (``Shaping.tilt_rate_boost``)."""
+    authority gate's (full, zero) margins; ``follower_weight_power``: the follower's IK weighting."""
     from jaxmca.deploy.policy_file import Policy
 
     shaping = sw.Shaping(observe_perceived=int(perceived), gate_full_margin=gate[0], gate_zero_margin=gate[1],
-                         follower_weight_power=follower_weight_power, tilt_rate_boost=tilt_rate_boost)
+                         follower_weight_power=follower_weight_power)
     n_in = shaping.observation_size
-    sizes = [n_in, 16, shaping.action_size]
+    sizes = [n_in, 16, 6]
     layers = [(rng.normal(0.0, 0.6 / np.sqrt(n), (n, m)), rng.normal(0.0, 0.05, m)) for n, m in zip(sizes[:-1], sizes[1:])]
     if references_only:
         layers[0][0][6:42] = 0.0
@@ -79,25 +78,22 @@ def small_shaped_policy(robot, config, rng, references_only=False, perceived=Fal
                   washout=tune_washout.load_tuned(tune_washout.TUNED_FELT).to_dict(), shaping=shaping.to_dict())
 
 
-@pytest.mark.parametrize("perceived, gate, power, boost", [(False, (0.0, 0.0), 0.0, 0.0), (True, (0.0, 0.0), 0.0, 0.0), (False, (0.95, 0.7), 0.0, 0.0),
-                                                            (False, (0.0, 0.0), 2.0, 0.0), (False, (0.0, 0.0), 0.0, 2.0)],
-                         ids=["platform", "perceived", "gated", "weighted_follower", "tilt_rate_boost"])
-def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, config, drives, rng, tmp_path, perceived, gate, power, boost):
+@pytest.mark.parametrize("perceived, gate, power", [(False, (0.0, 0.0), 0.0), (True, (0.0, 0.0), 0.0), (False, (0.95, 0.7), 0.0), (False, (0.0, 0.0), 2.0)],
+                         ids=["platform", "perceived", "gated", "weighted_follower"])
+def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, config, drives, rng, tmp_path, perceived, gate, power):
     """The deployed NumPy MCA (no JAX) and the JAX env's whole-drive rollout, one policy: the same felt cues (a
     policy blind to the platform's entries, whose action the platform's rounding cannot change; ``perceived``: it
     sees the perceived error's memory besides, which the MCA and the env each track; ``gated``: an authority gate
     that acts on most steps of these drives, each computing it from its own platform and filters;
-    ``weighted_follower``: the follower's IK weighted, which moves the platform otherwise than the unweighted one;
-    ``tilt_rate_boost``: two more action entries that scale the washout's tilt-rate limit)."""
+    ``weighted_follower``: the follower's IK weighted, which moves the platform otherwise than the unweighted one)."""
     from jaxmca.deploy.policy_file import write
     from jaxmca.shaped_mca import load_mca
 
-    policy = small_shaped_policy(robot, config, rng, references_only=True, perceived=perceived, gate=gate, follower_weight_power=power,
-                                 tilt_rate_boost=boost)
+    policy = small_shaped_policy(robot, config, rng, references_only=True, perceived=perceived, gate=gate, follower_weight_power=power)
     env = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400),
                               washout.WashoutParams.from_dict(policy.washout), sw.Shaping.from_dict(policy.shaping))
     felt_jax = np.asarray(rollout_drives(env, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
-    zero = np.asarray(rollout_drives(env, lambda obs: jnp.zeros(obs.shape[:-1] + (policy.action_size,)), jnp.asarray(drives))[0])
+    zero = np.asarray(rollout_drives(env, lambda obs: jnp.zeros(obs.shape[:-1] + (6,)), jnp.asarray(drives))[0])
     assert np.abs(felt_jax - zero).max() > 0.1  # the network changes what the driver feels
     path = str(tmp_path / "shaped.npz")
     write(path, policy)
@@ -117,11 +113,6 @@ def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, confi
                                          dataclasses.replace(env.shaping, follower_weight_power=0.0))
         felt_unweighted = np.asarray(rollout_drives(unweighted, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
         assert np.abs(felt_unweighted - felt_jax).max() > 1e-3
-    if boost:  # the tilt-rate entries act: the same network without them moves the driver otherwise
-        unboosted = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400), env.params,
-                                        dataclasses.replace(env.shaping, tilt_rate_boost=0.0))
-        felt_unboosted = np.asarray(rollout_drives(unboosted, lambda obs: policy.action(obs, jnp)[..., :6], jnp.asarray(drives))[0])
-        assert np.abs(felt_unboosted - felt_jax).max() > 0.05
     if perceived:  # the memory matters: the same network blind to it moves the driver otherwise
         blind = dataclasses.replace(policy, layers=[(policy.layers[0][0] * (np.arange(54) < 42)[:, None], policy.layers[0][1])] + policy.layers[1:])
         felt_blind = np.asarray(rollout_drives(env, lambda obs: blind.action(obs, jnp), jnp.asarray(drives))[0])
@@ -276,29 +267,3 @@ def test_the_shipped_shaped_policy_is_felt_safe_and_beats_its_washout_on_a_slalo
     assert limit_violations(mca.robot, mca.config.dt_s, np.vstack([mca.robot.q_neutral_rad, q])) == 0
     assert metrics.perceived_error(log.cues, felt) < metrics.perceived_error(log.cues, own) - 0.1
     assert metrics.amplitude_ratio(log.cues, felt)[1] > 0.1
-
-
-@pytest.mark.parametrize("entry", [1.0, -1.0, 0.5, 3.0])
-def test_the_tilt_rate_entries_scale_the_washouts_tilt_rate_limit(entry):
-    """A sustained lateral force asks for a roll far beyond what one step allows, so the washout's tilt rises by its
-    rate limit each step: ``tilt_rate_max_rad_s`` dt times ``(1 + boost)^a`` (``a`` clipped to [-1, 1]), in roll only;
-    the six cue entries of the same action do what they do without the boost."""
-    from jaxmca.shaped_mca import shaped_cues, tilt_rate_scale
-
-    params = tune_washout.load_tuned(tune_washout.TUNED_FELT)
-    params = dataclasses.replace(params, lp_tilt_omega_rad_s=200.0)  # the low-pass passes most of the step at once
-    coeffs, dt = washout.coefficients(params, 0.012), 0.012
-    shaping = sw.Shaping(tilt_rate_boost=2.0)
-    action = np.array([0.0, 0.3, 0.0, 0.0, 0.0, 0.0, entry, entry])
-    f, omega = shaped_cues(shaping, np.array([0.0, 4.0, 9.81]), np.zeros(3), action)
-    np.testing.assert_allclose(f, [0.0, 4.0 + 0.3 * shaping.f_scale_m_s2, 9.81])
-    scale = tilt_rate_scale(shaping, action)
-    np.testing.assert_allclose(scale, 3.0 ** np.clip(entry, -1, 1) * np.ones(2))
-    state = washout.initial_state()
-    for n in range(1, 6):
-        state, _ = washout.washout_step(params, coeffs, dt, state, f, omega, tilt_rate_scale=scale)
-        np.testing.assert_allclose(state.tilt_rad, [n * params.tilt_rate_max_rad_s * dt * scale[0], 0.0], rtol=1e-12, atol=1e-15)
-    assert tilt_rate_scale(sw.Shaping(), action) is None  # no boost: the washout's own limit
-    assert sw.Shaping(tilt_rate_boost=2.0).action_size == 8 and sw.Shaping().action_size == 6
-    with pytest.raises(ValueError, match="tilt_rate_boost"):
-        sw.Shaping(tilt_rate_boost=-1.0)

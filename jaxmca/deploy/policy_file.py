@@ -31,13 +31,9 @@ from jaxmca.reference.preprocessing import ReferencePreprocessing
 from jaxmca.robot import LIMIT_FIELDS, ROBOT_ARRAY_FIELDS, JointLimits, Robot
 
 FORMAT = "jaxmca-policy"
-OUTPUTS = {"mean": 1, "tanh": 2}
-"""The network's outputs per action entry: the mean, or the mean and the scale of a tanh-normal."""
+OUTPUTS = {"mean": 6, "tanh": 12}
 """Policy output kinds and the network's output size for each (tanh: location and scale)."""
 ACTION_SIZE = 6
-TILT_RATE_ENTRIES = 2
-"""A shaped-washout policy's action entries after the six cue entries with ``shaping/tilt_rate_boost``
-(``shaped_mca.Shaping``): the washout's tilt-rate limit of roll and pitch."""
 
 
 class PolicyFileError(ValueError):
@@ -85,19 +81,13 @@ class Policy:
             raise PolicyFileError(f"policy activation {self.activation!r}: choose one of {', '.join(mlp.ACTIVATIONS)}")
         n_in, n_out = self.layers[0][0].shape[0], self.layers[-1][0].shape[1]
         observed = cueing.observation_size(bool((self.shaping or {}).get("observe_perceived")))
-        if n_in != observed or n_out != OUTPUTS[self.output] * self.action_size:
-            raise PolicyFileError(f"network shape {n_in} -> {n_out} does not fit {observed} -> {OUTPUTS[self.output] * self.action_size}")
+        if n_in != observed or n_out != OUTPUTS[self.output]:
+            raise PolicyFileError(f"network shape {n_in} -> {n_out} does not fit {observed} -> {OUTPUTS[self.output]}")
         if (self.washout is None) != (self.shaping is None) or (self.washout is not None and self.base is not None):
             raise PolicyFileError("a shaped-washout policy needs its washout and its shaping, and no residual base")
-        if self.mirror is not None and (np.shape(self.mirror[0]) != (n_in,) or np.shape(self.mirror[1]) != (self.action_size,)
+        if self.mirror is not None and (np.shape(self.mirror[0]) != (n_in,) or np.shape(self.mirror[1]) != (ACTION_SIZE,)
                                         or not all(np.all(np.abs(s) == 1) for s in self.mirror)):
-            raise PolicyFileError(f"mirror signs: expected +-1 entries of shapes ({n_in},) and ({self.action_size},)")
-
-    @property
-    def action_size(self) -> int:
-        """The network's action entries: ``ACTION_SIZE``, and for a shaped-washout policy with a tilt-rate boost
-        (``shaping/tilt_rate_boost``, ``shaped_mca.Shaping``) 2 more."""
-        return ACTION_SIZE + TILT_RATE_ENTRIES * bool((self.shaping or {}).get("tilt_rate_boost"))
+            raise PolicyFileError(f"mirror signs: expected +-1 entries of shapes ({n_in},) and ({ACTION_SIZE},)")
 
     @property
     def variant(self) -> str:
@@ -106,7 +96,7 @@ class Policy:
         return "shaped" if self.washout is not None else "pure" if self.base is None else "residual"
 
     def action(self, obs, xp=np):
-        """The deterministic action (..., 42) -> (..., ``action_size``) (a residual policy's: the base's plus the network's)."""
+        """The deterministic action (..., 42) -> (..., 6) (a residual policy's: the base's plus the network's)."""
         if self.mirror is None:
             x = self._mean(obs, xp)
         else:  # the network at both observations in one pass (one read of each weight matrix)
@@ -117,8 +107,8 @@ class Policy:
         return x if self.base is None else x + action_from_observation(self.base, self.robot, self.platform, obs, xp)
 
     def _mean(self, obs, xp):
-        """The network's action mean (..., ``action_size``), before a 'tanh' output's squashing."""
-        return mlp.forward(self.layers, self.activation, (obs - self.obs_mean) / self.obs_std, xp)[..., :self.action_size]
+        """The network's action mean (..., 6), before a 'tanh' output's squashing."""
+        return mlp.forward(self.layers, self.activation, (obs - self.obs_mean) / self.obs_std, xp)[..., :ACTION_SIZE]
 
 
 def to_arrays(policy: Policy) -> dict:
