@@ -4,7 +4,8 @@
     python benchmarks/learning_curve.py runs/apg2 --replot     # the PNG again from learning_curve.json
 
 Each checkpoint of the run (step 0 is the warm start's clone where there is one) is exported and run by the
-NumPy MCA, supervisor off, on the 15 validation drives and the 45 robustness-bank drives (``--no-bank``:
+NumPy MCA, supervisor off, on the 15 validation drives and the 45 robustness-bank drives (those of ``validate`` and
+``evaluate``, whatever the run's seed; ``--no-bank``:
 validation only): mean perception score (``metrics.perception``; zero motion 1), mean J, drives leaving the
 envelope. Writes ``RUN/learning_curve.json`` and ``RUN/learning_curve.png`` (the scores against training
 steps, the selected checkpoint marked), and prints a table.
@@ -22,6 +23,7 @@ import numpy as np
 
 from jaxmca import export, run_folder
 from jaxmca.files import write_json
+from jaxmca.reference.datasets import VALIDATION_NAMES
 from jaxmca.shaped_mca import load_mca
 from jaxmca.validation.evaluate import drives, evaluate
 
@@ -29,8 +31,8 @@ from jaxmca.validation.evaluate import drives, evaluate
 def checkpoint_scores(run_dir: str, bank: bool = True) -> list[dict]:
     """Per checkpoint (ascending steps): its step and, per set, the mean perception score, mean J and exits."""
     config = run_folder.read_config(run_dir)
-    logs = drives(config.data_dir, config.seed, config.preprocessing, bank=bank)
-    sets = {"validation": [log for log in logs if not log.name.startswith("bank/") and "comma" not in log.name]}
+    logs = drives(config.data_dir, 0, config.preprocessing, bank=bank)  # the drives of ``validate`` and ``evaluate``, whatever the run's seed
+    sets = {"validation": [log for log in logs if log.name.removesuffix(".csv") in VALIDATION_NAMES]}
     if bank:
         sets["bank"] = [log for log in logs if log.name.startswith("bank/")]
     rows = []

@@ -7,7 +7,9 @@
 Sources: ``reports/validation/report.json`` (``python -m jaxmca.validate --out reports/validation``),
 ``reports/shaped/`` (the same for the shipped shaped-washout policy: ``validation`` and ``foreign`` from
 ``python -m jaxmca.validate --mca drl,cw_felt,zero --policy policies/kr500_shaped.npz [--data ../shared/data/foreign]``,
-``evaluation/supervisor_off.json`` from ``python -m jaxmca.evaluate policies/kr500_shaped.npz --bank``),
+``evaluation/supervisor_off.json`` from ``python -m jaxmca.evaluate policies/kr500_shaped.npz --bank``,
+``washout_alone/validation`` and ``washout_alone/foreign`` from ``python -m jaxmca.validate --mca drl --policy P`` of
+``python scripts/washout_alone.py policies/kr500_shaped.npz P``: the network's start, the washout on the policy's follower),
 ``reports/foreign/report.json`` (the nine foreign drives), ``reports/evaluation/supervisor_off.json``
 (``python -m jaxmca.evaluate policies/kr500.npz --bank``) and ``reports/timing/timing.json``
 (``python benchmarks/mca_timing.py --out reports/timing``). The tables sit between
@@ -45,18 +47,23 @@ def _validation_rows(report: dict) -> list[dict]:
 
 
 def headline_table() -> str:
-    """J, perception score, amplitude, envelope exits and step time of every MCA of the validation report."""
+    """J, perception score, amplitude, envelope exits and step time of every MCA of the validation report, and of
+    the shipped shaped-washout policy (``reports/shaped``) after the shipped policy."""
     validation, foreign = _read("reports/validation/report.json"), _read("reports/foreign/report.json")
+    shaped_validation, shaped_foreign = _read("reports/shaped/validation/report.json"), _read("reports/shaped/foreign/report.json")
     rows = _validation_rows(validation)
-    prov = validation["provenance"]
+    prov, shaped_prov = validation["provenance"], shaped_validation["provenance"]
     lines = [f"On the {len(rows)} validation drives (means; exits over these, comma2k19 and the 9 foreign drives), "
-             f"`python -m jaxmca.validate`, {prov['date']}, {prov['machine']}:", "",
+             f"`python -m jaxmca.validate`, {prov['date']} (the shaped policy's row: {shaped_prov['date']}), {prov['machine']}:", "",
              "| MCA | J (lower is better) | perception score (0 perfect, 1 holding still) | perception score, 9 foreign drives "
              "| f_x / f_y amplitude | drives leaving the envelope | step time mean / p99 (ms) |",
              "|---|---|---|---|---|---|---|"]
-    for mca, label in HEADLINE_MCAS.items():
+    entries = [(mca, label, validation, foreign) for mca, label in HEADLINE_MCAS.items()]
+    entries.insert(1, ("drl", SHAPED_MCAS["drl"], shaped_validation, shaped_foreign))
+    for mca, label, validation, foreign in entries:
         if mca not in validation["mcas"]:
             continue
+        rows = _validation_rows(validation)
         scores = [row["mca"][mca] for row in rows]
         J = np.mean([s["J"] for s in scores])
         perceived = np.mean([s["perceived_error"] for s in scores])
@@ -134,14 +141,16 @@ def shaped_table() -> str:
 
     lines = ["| set | MCA | J | perception score (worst) | f_x / f_y amplitude | largest false cue | drives leaving the envelope "
              "| the DRL better than it on the perception score (Wilcoxon p) |", "|---|---|---|---|---|---|---|---|"]
-    for name, shaped_path, main_path in (("validation", "reports/shaped/validation/report.json", "reports/validation/report.json"),
-                                         ("9 foreign drives", "reports/shaped/foreign/report.json", "reports/foreign/report.json")):
-        shaped, main = _read(shaped_path), _read(main_path)
+    for name, folder, main_path in (("validation", "validation", "reports/validation/report.json"),
+                                    ("9 foreign drives", "foreign", "reports/foreign/report.json")):
+        shaped_path, alone_path = f"reports/shaped/{folder}/report.json", f"reports/shaped/washout_alone/{folder}/report.json"
+        shaped, alone, main = _read(shaped_path), _read(alone_path), _read(main_path)
         pick = _validation_rows if name == "validation" else (lambda report: report["rows"])
-        rows = {"drl": [row["mca"]["drl"] for row in pick(shaped)], "cw_felt": [row["mca"]["cw_felt"] for row in pick(shaped)],
-                "nmpc": [row["mca"]["nmpc"] for row in pick(main)]}
-        if [row["drive"] for row in pick(shaped)] != [row["drive"] for row in pick(main)]:
-            raise ValueError(f"{shaped_path} and {main_path}: not the same drives")
+        rows = {"drl": [row["mca"]["drl"] for row in pick(shaped)], "alone": [row["mca"]["drl"] for row in pick(alone)],
+                "cw_felt": [row["mca"]["cw_felt"] for row in pick(shaped)], "nmpc": [row["mca"]["nmpc"] for row in pick(main)]}
+        for other_path, other in ((alone_path, alone), (main_path, main)):
+            if [row["drive"] for row in pick(shaped)] != [row["drive"] for row in pick(other)]:
+                raise ValueError(f"{shaped_path} and {other_path}: not the same drives")
         drl = [s["perceived_error"] for s in rows["drl"]]
         for mca, scores in rows.items():
             perceived = [s["perceived_error"] for s in scores]
@@ -153,7 +162,9 @@ def shaped_table() -> str:
     return "\n".join(lines)
 
 
-SHAPED_MCAS = {"drl": "DRL shaping the perception-tuned washout (`policies/kr500_shaped.npz`)", "cw_felt": "the perception-tuned washout alone",
+SHAPED_MCAS = {"drl": "DRL shaping the perception-tuned washout (`policies/kr500_shaped.npz`)",
+               "alone": "its start: the perception-tuned washout alone on the policy's weighted follower",
+               "cw_felt": "the perception-tuned washout alone (the classical washout MCA)",
                "nmpc": "NMPC, envelope, present reference only"}
 BASELINES = ROOT / "docs" / "baselines.md"
 SHAPED_CARD = ROOT / "jaxmca" / "policies" / "kr500_shaped.md"

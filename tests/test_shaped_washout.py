@@ -267,3 +267,26 @@ def test_the_shipped_shaped_policy_is_felt_safe_and_beats_its_washout_on_a_slalo
     assert limit_violations(mca.robot, mca.config.dt_s, np.vstack([mca.robot.q_neutral_rad, q])) == 0
     assert metrics.perceived_error(log.cues, felt) < metrics.perceived_error(log.cues, own) - 0.1
     assert metrics.amplitude_ratio(log.cues, felt)[1] > 0.1
+
+
+def test_the_washout_alone_of_a_shaped_policy_is_its_washout_on_its_follower(robot, config, drives, rng, tmp_path):
+    """``scripts/washout_alone.py``: the file it writes moves the driver as the policy's env under a zero action does
+    (the washout on the policy's weighted follower), and it refuses a policy that shapes no washout."""
+    import pathlib
+    import runpy
+
+    from jaxmca.deploy.policy_file import write
+    from jaxmca.shaped_mca import load_mca
+
+    script = runpy.run_path(str(pathlib.Path(__file__).resolve().parent.parent / "scripts" / "washout_alone.py"))
+    policy = small_shaped_policy(robot, config, rng, follower_weight_power=2.0)
+    write(str(tmp_path / "shaped.npz"), policy)
+    assert script["main"]([str(tmp_path / "shaped.npz"), str(tmp_path / "alone.npz")]) == 0
+    env = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400),
+                              washout.WashoutParams.from_dict(policy.washout), sw.Shaping.from_dict(policy.shaping))
+    zero = np.asarray(rollout_drives(env, lambda obs: jnp.zeros(obs.shape[:-1] + (6,)), jnp.asarray(drives[:1]))[0])
+    _, felt = load_mca(str(tmp_path / "alone.npz"), backend="numpy").run_drive(drives[0, :, :3], drives[0, :, 3:])
+    np.testing.assert_allclose(felt, zero[0], atol=1e-6)
+    pure = dataclasses.replace(policy, washout=None, shaping=None, layers=policy.layers[:-1] + [(np.zeros((16, 6)), np.zeros(6))])
+    with pytest.raises(ValueError, match="not a shaped-washout one"):
+        script["washout_alone"](pure)
