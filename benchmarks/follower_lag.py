@@ -18,7 +18,6 @@ limits): where the platform swings past the suggestion, and which joint holds th
 from __future__ import annotations
 
 import argparse
-import dataclasses
 
 import numpy as np
 
@@ -75,15 +74,14 @@ def main(argv=None) -> int:
     from tqdm import tqdm
 
     from jaxmca.deploy import policy_file
-    from jaxmca.shaped_mca import ShapedWashoutMCA
+    from jaxmca.shaped_mca import ShapedWashoutMCA, washout_alone
     from jaxmca.validation.validate import load_drives
 
     policy = policy_file.read(args.policy)
     if policy.variant != "shaped":
         parser.error(f"{args.policy}: a {policy.variant} policy, not a shaped-washout one")
     if args.washout_alone:
-        *hidden, (weights, bias) = policy.layers
-        policy = dataclasses.replace(policy, layers=[*hidden, (np.zeros_like(weights), np.zeros_like(bias))])
+        policy = washout_alone(policy)
     logs = load_drives(["validation"], policy.preprocessing)[:-1]
     if args.drives:
         names = {name.removesuffix(".csv") for name in args.drives}

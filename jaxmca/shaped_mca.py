@@ -177,6 +177,17 @@ class ShapedWashoutMCA:
         return report.q_rad, report.felt
 
 
+def washout_alone(policy):
+    """A shaped-washout ``Policy`` with its network's output layer zero: the washout it shapes alone, on the policy's
+    own follower (``Shaping.follower_weight_power``), which is where its training started; ``ValueError`` if it is
+    not a shaped-washout policy."""
+    if policy.variant != "shaped":
+        raise ValueError(f"a {policy.variant} policy, not a shaped-washout one")
+    *hidden, (weights, bias) = policy.layers
+    return dataclasses.replace(policy, layers=[*hidden, (np.zeros_like(weights), np.zeros_like(bias))], compiled_source=None,
+                               metadata=policy.metadata | {"washout_alone": True})
+
+
 def load_mca(path, backend: str = "compiled"):
     """The MCA of a policy file: a ``NumpyMCA``, or for a shaped-washout policy (``Policy.variant`` 'shaped') a
     ``ShapedWashoutMCA`` (NumPy only: a ``CompiledStepWarning`` if ``backend`` asks for the compiled step);

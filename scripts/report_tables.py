@@ -60,18 +60,17 @@ def headline_table() -> str:
              "|---|---|---|---|---|---|---|"]
     entries = [(mca, label, validation, foreign) for mca, label in HEADLINE_MCAS.items()]
     entries.insert(1, ("drl", SHAPED_MCAS["drl"], shaped_validation, shaped_foreign))
-    for mca, label, validation, foreign in entries:
-        if mca not in validation["mcas"]:
+    for mca, label, report, foreign_report in entries:
+        if mca not in report["mcas"]:
             continue
-        rows = _validation_rows(validation)
-        scores = [row["mca"][mca] for row in rows]
+        scores = [row["mca"][mca] for row in _validation_rows(report)]
         J = np.mean([s["J"] for s in scores])
         perceived = np.mean([s["perceived_error"] for s in scores])
         amplitude = np.round(np.mean([s["amplitude"][:2] for s in scores], axis=0), 2) + 0.0  # no -0.00
-        exits = validation["summary"]["envelope_exit_drives"][mca] + foreign["summary"]["envelope_exit_drives"][mca]
-        drives = len(validation["rows"]) + len(foreign["rows"])
-        timing = validation["timing_ms"][mca]
-        lines.append(f"| {label} | {J:.3f} | {perceived:.3f} | {foreign['summary']['mean_perceived_error'][mca]:.3f} "
+        exits = report["summary"]["envelope_exit_drives"][mca] + foreign_report["summary"]["envelope_exit_drives"][mca]
+        drives = len(report["rows"]) + len(foreign_report["rows"])
+        timing = report["timing_ms"][mca]
+        lines.append(f"| {label} | {J:.3f} | {perceived:.3f} | {foreign_report['summary']['mean_perceived_error'][mca]:.3f} "
                      f"| {amplitude[0]:.2f} / {amplitude[1]:.2f} | {exits} of {drives} | {timing['mean']:.3f} / {timing['p99']:.3f} |")
     return "\n".join(lines)
 

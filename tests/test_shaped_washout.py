@@ -287,6 +287,10 @@ def test_the_washout_alone_of_a_shaped_policy_is_its_washout_on_its_follower(rob
     zero = np.asarray(rollout_drives(env, lambda obs: jnp.zeros(obs.shape[:-1] + (6,)), jnp.asarray(drives[:1]))[0])
     _, felt = load_mca(str(tmp_path / "alone.npz"), backend="numpy").run_drive(drives[0, :, :3], drives[0, :, 3:])
     np.testing.assert_allclose(felt, zero[0], atol=1e-6)
+    from jaxmca.shaped_mca import washout_alone
+
     pure = dataclasses.replace(policy, washout=None, shaping=None, layers=policy.layers[:-1] + [(np.zeros((16, 6)), np.zeros(6))])
     with pytest.raises(ValueError, match="not a shaped-washout one"):
-        script["washout_alone"](pure)
+        washout_alone(pure)
+    write(str(tmp_path / "pure.npz"), pure)
+    assert script["main"]([str(tmp_path / "pure.npz"), str(tmp_path / "none.npz")]) == 2 and not (tmp_path / "none.npz").exists()
