@@ -103,7 +103,8 @@ def _pooled(figures: dict) -> dict:
 
 def train(env, config: ppo.PPOConfig, num_timesteps: int, seed: int, progress_fn, policy_params_fn, restore_params=None):
     """Analytic policy gradients on ``env`` (a ``MotionCueingEnv``) for ``num_timesteps`` env steps from
-    ``restore_params`` ((normaliser, policy, value); None: ``initial_params``, the motionless MCA). As ``ppo.train``,
+    ``restore_params`` ((normaliser, policy, value); None: ``initial_params``, the motionless MCA); with
+    ``apg_weight_average`` the policy checkpointed and returned is the weights' moving average. As ``ppo.train``,
     ``policy_params_fn(step, make_policy, params)`` is called at step 0 and every ``num_timesteps /
     num_evals`` steps (steps counted from this call's start), and ``progress_fn(step, metrics)`` with the
     training figures. Returns (make_policy, params, metrics)."""
@@ -123,20 +124,23 @@ def train(env, config: ppo.PPOConfig, num_timesteps: int, seed: int, progress_fn
     opt_state = optimizer.init(policy_params)
     states = jax.vmap(env._fresh)(jax.random.split(k_env, config.num_envs))
 
+    decay = config.apg_weight_average
+
     @jax.jit
-    def update(policy_params, opt_state, normalizer, states):
+    def update(policy_params, averaged, opt_state, normalizer, states):
         grads, (cost, final, figures) = clipped_gradient(policy_params, normalizer, states, env, networks, config)
         updates, opt_state = optimizer.update(grads, opt_state, policy_params)
         policy_params = optax.apply_updates(policy_params, updates)
+        averaged = jax.tree_util.tree_map(lambda a, p: decay * a + (1.0 - decay) * p, averaged, policy_params) if decay else policy_params
         figures = figures | {"cost": cost}
-        return policy_params, opt_state, jax.lax.stop_gradient(final), figures
+        return policy_params, averaged, opt_state, jax.lax.stop_gradient(final), figures
 
     evaluate_every = max(1, updates // max(config.num_evals - 1, 1))
     params = (normalizer, policy_params, value_params)
     policy_params_fn(0, make_policy, params)
-    clock, last, figures = time.perf_counter(), 0, {}
+    clock, last, figures, averaged = time.perf_counter(), 0, {}, policy_params
     for index in range(1, updates + 1):
-        policy_params, opt_state, states, figures = update(policy_params, opt_state, normalizer, states)
+        policy_params, averaged, opt_state, states, figures = update(policy_params, averaged, opt_state, normalizer, states)
         if index % evaluate_every == 0 or index == updates:
             step = index * steps_per_update
             jax.block_until_ready(policy_params)
@@ -144,7 +148,7 @@ def train(env, config: ppo.PPOConfig, num_timesteps: int, seed: int, progress_fn
             metrics = {f"training/{k}": float(v) for k, v in figures.items()} | {
                 "training/sps": (index - last) * steps_per_update / max(now - clock, 1e-9)}
             progress_fn(step, metrics)
-            params = (normalizer, policy_params, value_params)
+            params = (normalizer, averaged, value_params)
             policy_params_fn(step, make_policy, params)
             clock, last = time.perf_counter(), index
-    return make_policy, (normalizer, policy_params, value_params), {k: float(v) for k, v in figures.items()}
+    return make_policy, (normalizer, averaged, value_params), {k: float(v) for k, v in figures.items()}

@@ -172,6 +172,11 @@ class PPOConfig:
     apg_decay_start_fraction: float = 0.0
     """With ``apg_final_learning_rate``: the share of the run's updates at ``learning_rate`` before the cosine starts
     (0: it decays from the first update)."""
+    apg_weight_average: float = 0.0
+    """With ``algo="apg"``: the decay per update of an exponential moving average of the policy's weights, from
+    its start (0.95: a memory of about 20 updates); the checkpoints, their selection and the returned policy are
+    the average, while Adam goes on from the weights themselves (0: the weights themselves). A resumed run
+    restarts the average at its checkpoint."""
     shaped_washout: str | None = None
     """A shaped-washout policy, a separate variant of the MCA (``jaxmca.shaped_washout``): the network's action
     shapes the input of this classical washout ('washout_felt': the perception-tuned one, ``SHAPED_WASHOUTS``),
@@ -307,6 +312,7 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "apg_action_weight": (">= 0", lambda v: v >= 0),
     "apg_final_learning_rate": ("> 0 or null", lambda v: v > 0),
     "apg_decay_start_fraction": ("in [0, 1)", lambda v: 0 <= v < 1),
+    "apg_weight_average": ("in [0, 1)", lambda v: 0 <= v < 1),
     "shaping_f_scale_m_s2": ("> 0", lambda v: v > 0),
     "shaping_omega_scale_rad_s": ("> 0", lambda v: v > 0),
     "shaping_gate_full_margin": ("in [0, 1]", lambda v: 0 <= v <= 1),

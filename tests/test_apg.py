@@ -163,6 +163,31 @@ def test_the_learning_rate_decays_to_its_final_value(env):
     np.testing.assert_allclose(np.array(late[2:]) / np.array(constant[2:]), [1.0, 0.5], rtol=0.1)
 
 
+def test_the_weight_average_is_what_the_checkpoints_hold(env):
+    """``apg_weight_average``: Adam moves the same weights as without it, and each checkpoint (one per update
+    here) is their exponential moving average from the start, which a run without it checkpoints as they are."""
+
+    def checkpoints(**settings):
+        config = ppo.PPOConfig(algo="apg", num_envs=2, apg_horizon_steps=10, policy_hidden=(16, 16), num_evals=5, learning_rate=1e-3, **settings)
+        kept = []
+        _, returned, _ = apg.train(env, config, 80, 0, lambda *_: None, lambda step, make, params: kept.append(params[1]))
+        return kept, returned[1]
+
+    plain, _ = checkpoints()
+    averaged, returned = checkpoints(apg_weight_average=0.7)
+    assert len(plain) == len(averaged) == 5
+    expected = plain[0]
+    for raw, got in zip(plain, averaged):
+        expected = jax.tree_util.tree_map(lambda a, p: 0.7 * a + 0.3 * p, expected, raw)
+        for e, g in zip(jax.tree_util.tree_leaves(expected), jax.tree_util.tree_leaves(got)):
+            np.testing.assert_allclose(np.asarray(g), np.asarray(e), rtol=1e-5, atol=1e-9)
+    assert float(optax.global_norm(jax.tree_util.tree_map(jnp.subtract, averaged[-1], plain[-1]))) > 0.1 * float(
+        optax.global_norm(jax.tree_util.tree_map(jnp.subtract, plain[-1], plain[0])))  # the average lags the weights
+    assert all(np.array_equal(a, b) for a, b in zip(jax.tree_util.tree_leaves(returned), jax.tree_util.tree_leaves(averaged[-1])))
+    with pytest.raises(ValueError, match="'apg_weight_average'"):
+        ppo.preset("smoke", algo="apg", apg_weight_average=1.0)
+
+
 def test_bad_apg_settings_fail_by_name():
     with pytest.raises(ValueError, match="'algo'"):
         ppo.preset("smoke", algo="sgd")
