@@ -36,11 +36,16 @@ def initial_params(env, config: ppo.PPOConfig, key):
     jerks, a bias of 0.01 drives the cockpit out of its envelope within seconds), and the gradient still
     reaches every layer through the output layer's. The normaliser is the identity, which APG keeps: the
     observation is scaled to order 1 already (``cueing.fixed_scale``), and statistics of the motionless
-    start would blow up every platform entry."""
+    start would blow up every platform entry. With ``shaping_washout_rate`` the policy also holds the washout it
+    learns (``shaped_washout.LEARNED_WASHOUT``), at first its env's."""
     normalizer, policy, value = ppo.fresh_params(config, env.robot, key)
     layers = policy["params"]
     last = "Dense_0" if "Dense_0" in layers else max(layers, key=lambda k: int(k.split("_")[-1]))
     policy = {**policy, "params": {**layers, last: jax.tree_util.tree_map(jnp.zeros_like, layers[last])}}
+    if config.shaping_washout_rate:  # the washout it learns, from the one it shapes
+        from jaxmca import shaped_washout
+
+        policy[shaped_washout.LEARNED_WASHOUT] = shaped_washout.initial_learned_washout(jnp.float32)
     return normalizer, policy, value
 
 
@@ -49,6 +54,7 @@ def env_cost(policy_params, normalizer, es, env, networks, config: ppo.PPOConfig
     ``env.EnvState``) under the deterministic policy; returns (cost, (the env state after the horizon, the
     mean of each reward term, of the barrier and of the tracking term, and the envelope exits))."""
     policy = ppo_networks.make_inference_fn(networks)((normalizer, policy_params), deterministic=True)
+    env = env.for_policy(policy_params)
 
     def body(es, _):
         obs = env._observe(es)

@@ -127,6 +127,11 @@ class MotionCueingEnv(Env):
         env.base_policy = base_policy
         return env
 
+    def for_policy(self, policy_params) -> "MotionCueingEnv":
+        """The env a policy with these parameters (Brax's policy params) acts in: this one (a shaped washout's
+        carries the washout it learns, ``ShapedWashoutEnv.for_policy``)."""
+        return self
+
     def applied_action(self, obs, action):
         """What the platform is given for the policy's ``action`` at observation ``obs`` (..., 42): the
         action, plus the base policy's if this env has one (``with_base``)."""

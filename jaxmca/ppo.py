@@ -193,6 +193,11 @@ class PPOConfig:
     """With ``shaped_washout`` and a gate: the relative pose margin at which the network has no authority left."""
     shaping_follower_weight_power: float = 0.0
     """With ``shaped_washout``: the pose follower's IK weighting (``Shaping.follower_weight_power``; 0: unweighted)."""
+    shaping_washout_rate: float = 0.0
+    """With ``shaped_washout``: APG learns the washout's parameters with the network, each its start times
+    exp(rate * θ), θ from 0 in the policy's parameters (``shaped_washout.learned_washout``): the rate of their
+    logarithm's change against the network's weights' (Adam's steps are about ``learning_rate`` for both); the
+    exported policy file carries the learnt washout. 0: the washout is fixed."""
     observe_perceived: bool = False
     """With ``shaped_washout``: the policy also observes the vestibular model's state of the perceived error
     (``cueing.perceived_observation``, 12 entries after the 42): the memory the perception score is made of."""
@@ -237,6 +242,8 @@ class PPOConfig:
                                                 or self.residual or self.start_policy is not None):
             raise ValueError(f"PPO config 'shaped_washout': {self.shaped_washout!r} must be null or one of {', '.join(SHAPED_WASHOUTS)}, "
                              "with 'algo' 'apg' and no 'warm_start', 'residual' or 'start_policy'")
+        if self.shaping_washout_rate and self.shaped_washout is None:
+            raise ValueError("PPO config 'shaping_washout_rate': a learnt washout needs 'shaped_washout'")
         if self.observe_perceived is True and self.shaped_washout is None:
             raise ValueError("PPO config 'observe_perceived': true needs 'shaped_washout' (its MCA alone tracks the perceived error)")
         if self.shaping_gate_full_margin and self.shaping_gate_zero_margin >= self.shaping_gate_full_margin:
@@ -318,6 +325,7 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "shaping_gate_full_margin": ("in [0, 1]", lambda v: 0 <= v <= 1),
     "shaping_gate_zero_margin": ("in [0, 1)", lambda v: 0 <= v < 1),
     "shaping_follower_weight_power": (">= 0", lambda v: v >= 0),
+    "shaping_washout_rate": (">= 0", lambda v: v >= 0),
 }
 
 # The paper (Stable-Baselines3 names in brackets): n_steps 2^17 transitions per update

@@ -8,13 +8,15 @@ action clipped to [-1, 1], faded out near the envelope's edge with ``Shaping.gat
 (``platform.step_pose``) as the washout MCA's does. An action of zero is the washout exactly; its filters,
 tilt-rate limit and return to neutral stay in the loop whatever the network says, and the platform model's
 limits after them. ``ShapedWashoutEnv`` has ``MotionCueingEnv``'s windows, reward, envelope and whole-drive
-rollout (``env.drive_scores``); it trains with ``jaxmca.apg`` (``PPOConfig.shaped_washout``).
+rollout (``env.drive_scores``); it trains with ``jaxmca.apg`` (``PPOConfig.shaped_washout``). With
+``PPOConfig.shaping_washout_rate`` APG learns the washout's parameters with the network (``learned_washout``).
 """
 
 from __future__ import annotations
 
 import copy
 import dataclasses
+import math
 import os
 
 import jax
@@ -43,17 +45,26 @@ class ShapedState:
 class ShapedWashoutEnv(MotionCueingEnv):
     """``base``'s drives, windows, reward and envelope with the platform driven by the washout ``params`` on
     cues the action shapes (module note). Each window starts the washout's filters at zero, as the washout
-    MCA starts a drive. For APG (``transition``) and whole drives (``env.rollout_drives``); not Brax PPO's
+    MCA starts a drive. ``washout_rate``: ``learned_washout``'s rate, for ``for_policy``. For APG (``transition``) and whole drives (``env.rollout_drives``); not Brax PPO's
     ``reset`` / ``step``."""
 
-    def __init__(self, base: MotionCueingEnv, params: washout.WashoutParams, shaping: Shaping = Shaping()):
+    def __init__(self, base: MotionCueingEnv, params: washout.WashoutParams, shaping: Shaping = Shaping(), washout_rate: float = 0.0):
         if base.base_policy is not None:
             raise ValueError("ShapedWashoutEnv: expects an env without a base policy")
         washout.register_jax_pytrees()
         self.__dict__.update(copy.copy(base).__dict__)
-        self.params, self.shaping = params, shaping
+        self.params, self.shaping, self.washout_rate = params, shaping, washout_rate
         self.coeffs = washout.coefficients(params, self.platform_config.dt_s, jnp)
         self.joint_weights = platform.follower_joint_weights(self.robot, shaping.follower_weight_power)
+
+    def for_policy(self, policy_params) -> "ShapedWashoutEnv":
+        """This env with the washout that ``policy_params`` learn (``learned_washout``; this one if they learn none)."""
+        if LEARNED_WASHOUT not in policy_params:
+            return self
+        env = copy.copy(self)
+        env.params = learned_washout(self.params, policy_params, self.washout_rate, jnp)
+        env.coeffs = washout.coefficients(env.params, self.platform_config.dt_s, jnp)
+        return env
 
     def reset(self, rng):
         raise NotImplementedError("ShapedWashoutEnv trains with APG (jaxmca.apg), not Brax PPO")
@@ -98,6 +109,30 @@ class ShapedWashoutEnv(MotionCueingEnv):
         stepped, terms, margin, exited, truncated, done = self.settle(s.env, platform_state, felt, end_on_exit)
         nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), self._fresh(s.env.rng), ShapedState(stepped, filters))
         return Transition(nxt, platform_state, felt, terms, margin, exited, truncated)
+
+
+LEARNED_WASHOUT = "washout_log_scale"
+"""The entry of a shaped policy's parameters (Brax's policy params, beside flax's 'params') that holds the
+washout it learns: one number per ``WashoutParams`` field (``learned_washout``)."""
+
+
+def learned_washout(start: washout.WashoutParams, policy_params, rate: float, xp=None) -> washout.WashoutParams:
+    """``start`` with each field times exp(``rate`` * θ), θ that field's number in ``policy_params``'
+    ``LEARNED_WASHOUT`` entry (``PPOConfig.shaping_washout_rate``); ``start`` if they have none. ``xp``: jnp
+    (traced, for training), or None: plain floats, for the policy file."""
+    theta = policy_params.get(LEARNED_WASHOUT)
+    if theta is None:
+        return start
+    if xp is None:
+        scaled = {f.name: getattr(start, f.name) * math.exp(rate * float(theta[f.name])) for f in dataclasses.fields(start)}
+    else:  # in the platform's precision, not the network's float32
+        scaled = {f.name: getattr(start, f.name) * xp.exp(rate * xp.asarray(theta[f.name], xp.asarray(0.0).dtype)) for f in dataclasses.fields(start)}
+    return washout.WashoutParams(**scaled)
+
+
+def initial_learned_washout(dtype) -> dict:
+    """The ``LEARNED_WASHOUT`` entry of a policy that starts at its washout: every θ zero."""
+    return {f.name: jnp.zeros((), dtype) for f in dataclasses.fields(washout.WashoutParams)}
 
 
 def washout_params(name: str) -> washout.WashoutParams:

@@ -135,7 +135,7 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
     if config.shaped_washout is not None:
         from jaxmca import shaped_washout
 
-        policy_env = shaped_washout.ShapedWashoutEnv(env, *shaped_washout.run_parts(run_dir, config))
+        policy_env = shaped_washout.ShapedWashoutEnv(env, *shaped_washout.run_parts(run_dir, config), washout_rate=config.shaping_washout_rate)
     remaining = max(config.num_timesteps - done_steps, 1)
     bar = tqdm(total=config.num_timesteps, initial=done_steps, unit="step", disable=not progress, dynamic_ncols=True)
     # A resumed run's clock goes on from its last checkpoint's evaluation (the killed run's time after it is not counted).
@@ -153,7 +153,7 @@ def run(run_dir: str, config: PPOConfig, weights: RewardWeights, seed: int = 0, 
 
             def scores(p, refs):
                 policy = make_policy(p, deterministic=True)
-                return drive_scores(policy_env, lambda obs: policy(obs, jax.random.PRNGKey(0))[0], refs)
+                return drive_scores(policy_env.for_policy(p[1]), lambda obs: policy(obs, jax.random.PRNGKey(0))[0], refs)
 
             compiled["scores"] = jax.jit(scores)
             if bank_refs is not None:

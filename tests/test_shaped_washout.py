@@ -119,6 +119,38 @@ def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, confi
         assert np.abs(felt_blind - felt_jax).max() > 0.05
 
 
+def test_the_numpy_mca_of_a_learnt_washout_steps_as_the_env_that_trained_it(robot, config, drives, rng, tmp_path):
+    """``shaping_washout_rate``: the washout a policy's parameters hold (``learned_washout``), as the env trains with
+    it (``for_policy``) and as export writes it into the policy file, moves the deployed NumPy MCA as it moved the env;
+    its parameters are the start's times exp(rate * θ), and the gradient reaches every θ."""
+    from jaxmca import apg, run_folder
+    from jaxmca.deploy.policy_file import write
+    from jaxmca.reference.preprocessing import ReferencePreprocessing
+    from jaxmca.shaped_mca import load_mca
+
+    start = tune_washout.load_tuned(tune_washout.TUNED_FELT)
+    ppo_config = ppo.PPOConfig(algo="apg", shaped_washout="washout_felt", shaping_washout_rate=30.0, num_envs=2, apg_horizon_steps=20,
+                               policy_hidden=(16, 16), num_evals=2, learning_rate=1e-2, float64_platform=True, adaptive_kl=None)
+    env = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400), start, washout_rate=30.0)
+    _, params, _ = apg.train(env, ppo_config, 80, 0, lambda *_: None, lambda *_: None)
+    theta = {k: float(v) for k, v in params[1][sw.LEARNED_WASHOUT].items()}
+    assert sum(abs(v) > 1e-3 for v in theta.values()) >= 8, theta  # Adam moves each θ by about the rate per update
+    run_config = run_folder.RunConfig(ppo_config, env.reward_weights, 0, None, robot, config, ReferencePreprocessing())
+    exported = export.policy_from_params(params, run_config, {}, shaped=(start, sw.Shaping()))
+    for name, value in exported.washout.items():
+        assert value == pytest.approx(getattr(start, name) * np.exp(30.0 * theta[name]), rel=1e-6)
+    policy = dataclasses.replace(small_shaped_policy(robot, config, rng, references_only=True), washout=exported.washout)
+    felt_jax = np.asarray(rollout_drives(env.for_policy(params[1]), lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
+    felt_start = np.asarray(rollout_drives(env, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
+    assert np.abs(felt_jax - felt_start).max() > 1e-3  # the learnt washout moves the driver otherwise
+    write(str(tmp_path / "learnt.npz"), policy)
+    mca = load_mca(str(tmp_path / "learnt.npz"))
+    for i, drive in enumerate(drives):
+        np.testing.assert_allclose(mca.run_drive(drive[:, :3], drive[:, 3:])[1], felt_jax[i], atol=1e-6)
+    with pytest.raises(ValueError, match="'shaping_washout_rate'"):
+        ppo.preset("smoke", shaping_washout_rate=1.0)
+
+
 def test_the_authority_gate_fades_the_network_out_between_its_margins_on_the_platform_and_the_suggested_pose(robot, config):
     """``authority`` against pose margins set by hand: the envelope's roll bound is 30 deg, so a roll of 30 (1 - m)
     deg has the relative margin m; the gate (0.4, 0.2) gives 1 above 0.4, 0 below 0.2 and the line between, on the
@@ -226,7 +258,8 @@ def test_a_shaped_apg_run_starts_at_its_washout_and_exports_a_shaped_policy(tmp_
     done = subprocess.run(train_cmd(out, "--set", 'algo="apg"', "--set", "apg_horizon_steps=16", "--set", "bank_every=45",
                                     "--set", 'shaped_washout="washout_felt"', "--set", "float64_platform=true", "--set", "adaptive_kl=null",
                                     "--set", "num_evals=2", "--set", "observe_perceived=true",
-                                    "--set", "mirror_symmetric=true"), cwd=ROOT, timeout=900, capture_output=True, text=True)
+                                    "--set", "mirror_symmetric=true", "--set", "shaping_washout_rate=30", "--set", "learning_rate=3e-3"),
+                            cwd=ROOT, timeout=900, capture_output=True, text=True)
     assert done.returncode == 0, done.stderr[-3000:]
     assert json.loads((out / "shaped_washout.json").read_text())["washout"] == tune_washout.load_tuned(tune_washout.TUNED_FELT).to_dict()
     first = json.loads((out / "metrics.jsonl").read_text().splitlines()[0])
@@ -239,6 +272,18 @@ def test_a_shaped_apg_run_starts_at_its_washout_and_exports_a_shaped_policy(tmp_
     _, own = washout_mca_run(washout_mca, test[0])
     np.testing.assert_allclose(felt, own, atol=1e-9)
     assert first["step"] == 0 and first["test_perceived_error"] == pytest.approx(float(metrics.perceived_error(test[0], felt)), abs=1e-6)
+    # The last checkpoint learnt its washout (``shaping_washout_rate``): its file carries it, and the deployed MCA
+    # of that file scores the test drive as the run's selection did with the washout it trained.
+    last = json.loads((out / "metrics.jsonl").read_text().splitlines()[-1])
+    export.export_run(str(out), step=last["step"], out=str(tmp_path / "last.npz"))
+    learnt = load_mca(str(tmp_path / "last.npz"))
+    start = tune_washout.load_tuned(tune_washout.TUNED_FELT).to_dict()
+    ratios = {k: v / start[k] for k, v in learnt.params.to_dict().items() if start[k]}
+    assert max(abs(np.log(r)) for r in ratios.values()) > 0.01, ratios
+    _, felt = learnt.run_drive(test[0, :, :3], test[0, :, 3:])
+    # Within the float32 network's drift through the platform (2e-4 here); the start's washout under the same
+    # network scores 0.76 against the learnt one's 1.19 (a smoke run's rate learns nothing good).
+    assert last["test_perceived_error"] == pytest.approx(float(metrics.perceived_error(test[0], felt)), abs=2e-3)
 
 
 def washout_mca_run(mca, drive):
