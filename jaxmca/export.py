@@ -98,7 +98,10 @@ def policy_from_params(params, run_config: run_folder.RunConfig, metadata: dict,
     if shaped is not None:  # the washout the run started from, or the one this checkpoint learnt
         from jaxmca import shaped_washout
 
-        shaped = (shaped_washout.learned_washout(shaped[0], params[1], run_config.ppo.shaping_washout_rate), shaped[1])
+        learnt = shaped_washout.learned_washout(shaped[0], params[1], run_config.ppo.shaping_washout_rate)
+        if learnt != shaped[0]:  # where the network's training started (``shaped_mca.washout_alone``)
+            metadata = metadata | {"washout_start": shaped[0].to_dict()}
+        shaped = (learnt, shaped[1])
     washout, shaping = (None, None) if shaped is None else (shaped[0].to_dict(), shaped[1].to_dict())
     return network_policy(params, run_config.ppo, run_config.robot, run_config.platform, preprocessing=run_config.preprocessing,
                           reward_weights=dataclasses.asdict(run_config.reward_weights), metadata=metadata, base=base, washout=washout,

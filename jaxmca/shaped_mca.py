@@ -178,14 +178,16 @@ class ShapedWashoutMCA:
 
 
 def washout_alone(policy):
-    """A shaped-washout ``Policy`` with its network's output layer zero: the washout it shapes alone, on the policy's
-    own follower (``Shaping.follower_weight_power``), which is where its training started; ``ValueError`` if it is
-    not a shaped-washout policy."""
+    """A shaped-washout ``Policy`` with its network's output layer zero: the washout its training started from (for a
+    policy that learnt its washout, ``PPOConfig.shaping_washout_rate``, the one its metadata's ``washout_start``
+    names) alone, on the policy's own follower (``Shaping.follower_weight_power``), which is where its training
+    started; ``ValueError`` if it is not a shaped-washout policy."""
     if policy.variant != "shaped":
         raise ValueError(f"a {policy.variant} policy, not a shaped-washout one")
     *hidden, (weights, bias) = policy.layers
+    start = policy.metadata.get("washout_start", policy.washout)
     return dataclasses.replace(policy, layers=[*hidden, (np.zeros_like(weights), np.zeros_like(bias))], compiled_source=None,
-                               metadata=policy.metadata | {"washout_alone": True})
+                               washout=washout.WashoutParams.from_dict(start).to_dict(), metadata=policy.metadata | {"washout_alone": True})
 
 
 def load_mca(path, backend: str = "compiled"):

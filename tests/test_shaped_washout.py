@@ -284,6 +284,12 @@ def test_a_shaped_apg_run_starts_at_its_washout_and_exports_a_shaped_policy(tmp_
     # Within the float32 network's drift through the platform (2e-4 here); the start's washout under the same
     # network scores 0.76 against the learnt one's 1.19 (a smoke run's rate learns nothing good).
     assert last["test_perceived_error"] == pytest.approx(float(metrics.perceived_error(test[0], felt)), abs=2e-3)
+    # Its start is still the washout it started from: the zeroed network on the washout the run was given.
+    from jaxmca.deploy import policy_file
+    from jaxmca.shaped_mca import washout_alone
+
+    assert washout_alone(policy_file.read(str(tmp_path / "last.npz"))).washout == start
+    assert "washout_start" not in policy_file.read(str(tmp_path / "start.npz")).metadata
 
 
 def washout_mca_run(mca, drive):
