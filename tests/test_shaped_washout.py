@@ -301,7 +301,8 @@ def washout_mca_run(mca, drive):
 
 def test_the_shipped_shaped_policy_is_felt_safe_and_beats_its_washout_on_a_slalom():
     """On a validation slalom, where the washout's tilt lags (its score 1.08, worse than holding still), the shipped
-    shaped policy stays inside every joint limit, renders the lateral force and scores clearly better."""
+    shaped policy stays inside every joint limit, renders the lateral force and scores clearly better than the
+    washout it started from."""
     from safety import limit_violations
 
     from jaxmca import metrics
@@ -311,10 +312,11 @@ def test_the_shipped_shaped_policy_is_felt_safe_and_beats_its_washout_on_a_slalo
     from jaxmca.shaped_mca import load_mca
 
     mca = load_mca(SHIPPED_SHAPED_POLICY)
-    assert mca.policy.variant == "shaped" and mca.params == tune_washout.load_tuned(tune_washout.TUNED_FELT)
+    start = tune_washout.load_tuned(tune_washout.TUNED_FELT)  # the washout it started from, whose parameters it learnt
+    assert mca.policy.variant == "shaped" and mca.policy.metadata["washout_start"] == start.to_dict() and mca.params != start
     log = mca.preprocessing.apply(next(log for log in simulate_split("validation") if log.name == "slalom_3.csv"))
     q, felt = mca.run_drive(log.f_m_s2, log.omega_rad_s)
-    _, own = washout_mca_run(WashoutMCA(mca.params, mca.robot, mca.config, backend="numpy"), log.cues)
+    _, own = washout_mca_run(WashoutMCA(start, mca.robot, mca.config, backend="numpy"), log.cues)
     assert limit_violations(mca.robot, mca.config.dt_s, np.vstack([mca.robot.q_neutral_rad, q])) == 0
     assert metrics.perceived_error(log.cues, felt) < metrics.perceived_error(log.cues, own) - 0.1
     assert metrics.amplitude_ratio(log.cues, felt)[1] > 0.1
