@@ -4,8 +4,9 @@ For each set (the 15 validation drives, comma2k19, the 45 bank drives, the nine 
 from rest through the shaped washout in JAX (``env.rollout_drives``; the drives padded to one length with
 their last sample, scored on their own length) under the file's network (``Policy.action``, what the deployed
 ``ShapedWashoutMCA`` runs) and under a zero action (its washout alone: the perception-tuned washout, as
-``validate``'s ``cw_felt`` runs it): mean perception score, mean J, f_x / f_y amplitude, drives leaving the
-envelope, drives the policy scores better on. Faster than ``validate`` (one compiled rollout per set); its
+``validate``'s ``cw_felt`` runs it; for a file that learnt its washout, ``PPOConfig.shaping_washout_rate``, the
+learnt one, not its start, which ``scripts/washout_alone.py`` writes): mean perception score, mean J, f_x / f_y
+amplitude, drives leaving the envelope, drives the policy scores better on. Faster than ``validate`` (one compiled rollout per set); its
 figures are the JAX platform's, which rounding makes differ slightly from the NumPy MCA's on a feedback policy.
 
     python benchmarks/shaped_washout_eval.py runs/apg_shaped/policy.npz --out runs/apg_shaped/heldout.json

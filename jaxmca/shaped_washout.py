@@ -16,11 +16,11 @@ from __future__ import annotations
 
 import copy
 import dataclasses
-import math
 import os
 
 import jax
 import jax.numpy as jnp
+import numpy as np
 
 from jaxmca import cueing, platform
 from jaxmca import jax_backend as jb
@@ -45,8 +45,8 @@ class ShapedState:
 class ShapedWashoutEnv(MotionCueingEnv):
     """``base``'s drives, windows, reward and envelope with the platform driven by the washout ``params`` on
     cues the action shapes (module note). Each window starts the washout's filters at zero, as the washout
-    MCA starts a drive. ``washout_rate``: ``learned_washout``'s rate, for ``for_policy``. For APG (``transition``) and whole drives (``env.rollout_drives``); not Brax PPO's
-    ``reset`` / ``step``."""
+    MCA starts a drive. ``washout_rate``: ``learned_washout``'s rate, for ``for_policy``. For APG (``transition``)
+    and whole drives (``env.rollout_drives``); not Brax PPO's ``reset`` / ``step``."""
 
     def __init__(self, base: MotionCueingEnv, params: washout.WashoutParams, shaping: Shaping = Shaping(), washout_rate: float = 0.0):
         if base.base_policy is not None:
@@ -116,18 +116,15 @@ LEARNED_WASHOUT = "washout_log_scale"
 washout it learns: one number per ``WashoutParams`` field (``learned_washout``)."""
 
 
-def learned_washout(start: washout.WashoutParams, policy_params, rate: float, xp=None) -> washout.WashoutParams:
+def learned_washout(start: washout.WashoutParams, policy_params, rate: float, xp=np) -> washout.WashoutParams:
     """``start`` with each field times exp(``rate`` * θ), θ that field's number in ``policy_params``'
-    ``LEARNED_WASHOUT`` entry (``PPOConfig.shaping_washout_rate``); ``start`` if they have none. ``xp``: jnp
-    (traced, for training), or None: plain floats, for the policy file."""
+    ``LEARNED_WASHOUT`` entry (``PPOConfig.shaping_washout_rate``), in float64 where ``xp`` has it (not the network's
+    float32); ``start`` if they have none. ``xp``: jnp (traced, for training) or np (for the policy file)."""
     theta = policy_params.get(LEARNED_WASHOUT)
     if theta is None:
         return start
-    if xp is None:
-        scaled = {f.name: getattr(start, f.name) * math.exp(rate * float(theta[f.name])) for f in dataclasses.fields(start)}
-    else:  # in the platform's precision, not the network's float32
-        scaled = {f.name: getattr(start, f.name) * xp.exp(rate * xp.asarray(theta[f.name], xp.asarray(0.0).dtype)) for f in dataclasses.fields(start)}
-    return washout.WashoutParams(**scaled)
+    real = xp.asarray(0.0).dtype
+    return washout.WashoutParams(**{f.name: getattr(start, f.name) * xp.exp(rate * xp.asarray(theta[f.name], real)) for f in dataclasses.fields(start)})
 
 
 def initial_learned_washout(dtype) -> dict:

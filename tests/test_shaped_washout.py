@@ -122,7 +122,8 @@ def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, confi
 def test_the_numpy_mca_of_a_learnt_washout_steps_as_the_env_that_trained_it(robot, config, drives, rng, tmp_path):
     """``shaping_washout_rate``: the washout a policy's parameters hold (``learned_washout``), as the env trains with
     it (``for_policy``) and as export writes it into the policy file, moves the deployed NumPy MCA as it moved the env;
-    its parameters are the start's times exp(rate * θ), and the gradient reaches every θ."""
+    its parameters are the start's times exp(rate * θ), and the gradient reaches most θs (a clip's
+    limit only where it clips, a zero parameter never)."""
     from jaxmca import apg, run_folder
     from jaxmca.deploy.policy_file import write
     from jaxmca.reference.preprocessing import ReferencePreprocessing
