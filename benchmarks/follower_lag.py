@@ -1,13 +1,14 @@
 """How far the platform is from the pose a shaped-washout MCA's washout suggests, drive by drive.
 
 The washout suggests a head pose every step; ``platform.step_pose`` follows it within the joint limits and can
-lag far behind and then swing past it. For each validation drive (or those named), the deployed NumPy MCA
+lag far behind and then swing past it. For each validation or bank drive (or those named), the deployed NumPy MCA
 (``shaped_mca.ShapedWashoutMCA``, supervisor off) runs the drive from rest and this prints the distance between the
 platform's pose and the suggested one before each step (``envelope.pose_distance``: in units of the envelope's
 bounds, so 0.5 is half its tilt, yaw or head box on some axis), as its median, 90th and 99th percentile and
 largest, with the drive's smallest pose margin (``envelope.pose_margin``; below 0: out of the envelope).
 
     python benchmarks/follower_lag.py runs/shaped_g42_s2/policy.npz --drives normal_0 slalom_1 slalom_3 [--washout-alone]
+    python benchmarks/follower_lag.py runs/emalw_s0/policy.npz --data bank --drives slalom_2
 
 ``--trace START END`` prints, for the one drive named, every 10th step between: the suggested and the platform's
 roll (deg) and lateral head offset (m), the joint velocities the follower emitted (rad/s) and those that would
@@ -64,7 +65,8 @@ def trace(mca, log, start: int, end: int) -> None:
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("policy", help="a shaped-washout policy file")
-    parser.add_argument("--drives", nargs="*", default=None, help="validation drive names (default: all 15)")
+    parser.add_argument("--data", default="validation", help="'validation' or 'bank' (the robustness bank), as validate's --data")
+    parser.add_argument("--drives", nargs="*", default=None, help="drive names of that set (default: all)")
     parser.add_argument("--washout-alone", action="store_true", help="the file's washout with the network's output zero (its start)")
     parser.add_argument("--trace", nargs=2, type=int, metavar=("START", "END"), help="step by step between these steps of one drive")
     args = parser.parse_args(argv)
@@ -82,12 +84,13 @@ def main(argv=None) -> int:
         parser.error(f"{args.policy}: a {policy.variant} policy, not a shaped-washout one")
     if args.washout_alone:
         policy = washout_alone(policy)
-    logs = load_drives(["validation"], policy.preprocessing)[:-1]
+    logs = load_drives([args.data], policy.preprocessing)
+    logs = logs[:-1] if args.data == "validation" else logs  # validation's last log is comma2k19
     if args.drives:
         names = {name.removesuffix(".csv") for name in args.drives}
         unknown = names - {log.name.removesuffix(".csv") for log in logs}
         if unknown:
-            parser.error(f"no validation drive named {', '.join(sorted(unknown))}")
+            parser.error(f"no {args.data} drive named {', '.join(sorted(unknown))}")
         logs = [log for log in logs if log.name.removesuffix(".csv") in names]
     mca = ShapedWashoutMCA(policy)
     if args.trace:

@@ -193,6 +193,9 @@ class PPOConfig:
     """With ``shaped_washout`` and a gate: the relative pose margin at which the network has no authority left."""
     shaping_follower_weight_power: float = 0.0
     """With ``shaped_washout``: the pose follower's IK weighting (``Shaping.follower_weight_power``; 0: unweighted)."""
+    shaping_gate_lookahead_s: float = 0.0
+    """With ``shaped_washout`` and a gate: the gate also takes the margin of the platform's pose this many seconds
+    ahead at its present head velocity (``Shaping.gate_lookahead_s``; 0: the present poses alone)."""
     shaping_washout_rate: float = 0.0
     """With ``shaped_washout``: APG learns the washout's parameters with the network, each its start times
     exp(rate * θ), θ from 0 in the policy's parameters (``shaped_washout.learned_washout``): the rate of their
@@ -325,6 +328,7 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "shaping_gate_full_margin": ("in [0, 1]", lambda v: 0 <= v <= 1),
     "shaping_gate_zero_margin": ("in [0, 1)", lambda v: 0 <= v < 1),
     "shaping_follower_weight_power": (">= 0", lambda v: v >= 0),
+    "shaping_gate_lookahead_s": (">= 0", lambda v: v >= 0),
     "shaping_washout_rate": (">= 0", lambda v: v >= 0),
 }
 

@@ -24,6 +24,7 @@ from jaxmca.deploy import policy_file
 from jaxmca.deploy.loop import run_loop
 from jaxmca.deploy.mca import Command, NumpyMCA, _reference, fall_back
 from jaxmca.records import NumberRecord
+from jaxmca.so3 import exp_map
 
 
 @dataclasses.dataclass(frozen=True)
@@ -50,12 +51,18 @@ class Shaping(NumberRecord):
     """The pose follower's IK weighting (``platform.follower_joint_weights``: joint j weighted by its acceleration
     limit over the largest, to this power), so that the joint slowest to change speed moves least; 0: unweighted,
     as the classical washout MCA's follower."""
+    gate_lookahead_s: float = 0.0
+    """With a gate: it also takes the margin of the pose the platform would reach in this many seconds at its
+    head's present velocity and angular velocity (W), so that the network fades out before a fast swing reaches
+    the edge, while the follower can still brake; 0: the present poses alone."""
 
     def __post_init__(self):
         if self.observe_perceived not in (0, 1):
             raise ValueError(f"shaping 'observe_perceived': expected 0 or 1, got {self.observe_perceived!r}")
         if not self.follower_weight_power >= 0.0:
             raise ValueError(f"shaping 'follower_weight_power': expected a number >= 0, got {self.follower_weight_power!r}")
+        if not self.gate_lookahead_s >= 0.0:
+            raise ValueError(f"shaping 'gate_lookahead_s': expected a number >= 0, got {self.gate_lookahead_s!r}")
         if self.gate_full_margin != 0.0 and not 0.0 <= self.gate_zero_margin < self.gate_full_margin <= 1.0:
             raise ValueError("shaping 'gate_full_margin', 'gate_zero_margin': expected 0 <= gate_zero_margin < gate_full_margin <= 1 "
                              f"(or gate_full_margin 0: no gate), got {self.gate_full_margin!r}, {self.gate_zero_margin!r}")
@@ -66,18 +73,23 @@ class Shaping(NumberRecord):
         return cueing.observation_size(bool(self.observe_perceived))
 
 
-def authority(shaping: Shaping, head_origin_m, head_rot0, head_pos_m, head_rot, filters: washout.WashoutState, xp=np):
+def authority(shaping: Shaping, head_origin_m, head_rot0, state: platform.PlatformState, filters: washout.WashoutState, xp=np):
     """The share (..., 1), in [0, 1], of the network's action that reaches the washout before a step:
-    ``Shaping.gate_full_margin``'s gate on the smaller pose margin of the platform (head position m in W,
-    rotation) and of the pose the washout's ``filters`` last suggested, which the platform follows with a lag
-    and can overshoot; 1 without a gate. Near the envelope's edge the washout alone moves the cockpit."""
+    ``Shaping.gate_full_margin``'s gate on the smallest pose margin of the platform ``state`` (its head in W),
+    of the pose the washout's ``filters`` last suggested, which the platform follows with a lag and can
+    overshoot, and, with ``Shaping.gate_lookahead_s``, of the platform's pose that far ahead at its present
+    head velocity; 1 without a gate. Near the envelope's edge the washout alone moves the cockpit."""
     if not shaping.gate_full_margin:
-        return xp.ones(xp.shape(head_pos_m)[:-1] + (1,))
+        return xp.ones(xp.shape(state.head_pos_m)[:-1] + (1,))
     cockpit = envelope.CockpitEnvelope()
     offset, attitude = washout.suggested_pose(filters, xp)
-    m = xp.minimum(envelope.pose_margin(cockpit, head_origin_m, head_rot0, head_pos_m, head_rot, xp),
-                   envelope.pose_margin(cockpit, head_origin_m, head_rot0, head_origin_m + offset, matmul(attitude, head_rot0, xp), xp))[..., None]
-    return xp.clip((m - shaping.gate_zero_margin) / (shaping.gate_full_margin - shaping.gate_zero_margin), 0.0, 1.0)
+    m = xp.minimum(envelope.pose_margin(cockpit, head_origin_m, head_rot0, state.head_pos_m, state.head_rot, xp),
+                   envelope.pose_margin(cockpit, head_origin_m, head_rot0, head_origin_m + offset, matmul(attitude, head_rot0, xp), xp))
+    if shaping.gate_lookahead_s:
+        tau = shaping.gate_lookahead_s
+        ahead_rot = matmul(exp_map(tau * state.head_omega_rad_s, xp), state.head_rot, xp)
+        m = xp.minimum(m, envelope.pose_margin(cockpit, head_origin_m, head_rot0, state.head_pos_m + tau * state.head_vel_m_s, ahead_rot, xp))
+    return xp.clip((m[..., None] - shaping.gate_zero_margin) / (shaping.gate_full_margin - shaping.gate_zero_margin), 0.0, 1.0)
 
 
 def shaped_cues(shaping: Shaping, f_ref, omega_ref, action, share=1.0, xp=np):
@@ -128,7 +140,7 @@ class ShapedWashoutMCA:
         obs = cueing.observation(self.robot, self.head_origin_m, self.state, self.felt, f_ref, omega_ref)
         if self.shaping.observe_perceived:
             obs = np.concatenate([obs, cueing.perceived_observation(self._perceived_state(f_ref, omega_ref))])
-        share = authority(self.shaping, self.head_origin_m, self.head_rot0, self.state.head_pos_m, self.state.head_rot, self.filters)
+        share = authority(self.shaping, self.head_origin_m, self.head_rot0, self.state, self.filters)
         f, omega = shaped_cues(self.shaping, f_ref, omega_ref, self.policy.action(obs), share)
         supervisor = self.supervisor
         active = supervisor is not None and supervisor.active

@@ -76,7 +76,7 @@ class ShapedWashoutEnv(MotionCueingEnv):
 
     def drive_step(self, filters, platform_state, ref, obs, action):
         """One step of the shaped washout and the platform: (filters, platform state, felt)."""
-        share = authority(self.shaping, self.head_origin_m, self.head_rot0, platform_state.head_pos_m, platform_state.head_rot, filters, jnp)
+        share = authority(self.shaping, self.head_origin_m, self.head_rot0, platform_state, filters, jnp)
         f, omega = shaped_cues(self.shaping, ref[:3], ref[3:], action.astype(ref.dtype), share.astype(ref.dtype), jnp)
         filters, (offset, vel, attitude, omega_w) = washout.washout_step(self.params, self.coeffs, self.platform_config.dt_s, filters, f, omega, jnp)
         platform_state, felt = jb.step_pose(self.robot, self.platform_config, platform_state, self.head_origin_m + offset,
@@ -154,7 +154,7 @@ def run_parts(run_dir: str, config=None) -> tuple[washout.WashoutParams, Shaping
         recorded = {"washout": washout_params(config.shaped_washout).to_dict(),
                     "shaping": Shaping(config.shaping_f_scale_m_s2, config.shaping_omega_scale_rad_s, int(config.observe_perceived),
                                        config.shaping_gate_full_margin, config.shaping_gate_zero_margin,
-                                       config.shaping_follower_weight_power).to_dict()}
+                                       config.shaping_follower_weight_power, config.shaping_gate_lookahead_s).to_dict()}
         write_json(path, recorded)
     try:
         return washout.WashoutParams.from_dict(recorded["washout"]), Shaping.from_dict(recorded["shaping"])

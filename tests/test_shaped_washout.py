@@ -64,11 +64,12 @@ def small_shaped_policy(robot, config, rng, references_only=False, perceived=Fal
     """A shaped-washout policy with a small random network whose actions are of order 0.3; ``references_only``:
     blind to the platform's entries of the observation (no feedback through it, so no rounding grows);
     ``perceived``: it also observes the perceived error (``Shaping.observe_perceived``); ``gate``: the
-    authority gate's (full, zero) margins; ``follower_weight_power``: the follower's IK weighting."""
+    authority gate's (full, zero) margins and optionally its look-ahead (s); ``follower_weight_power``: the
+    follower's IK weighting."""
     from jaxmca.deploy.policy_file import Policy
 
     shaping = sw.Shaping(observe_perceived=int(perceived), gate_full_margin=gate[0], gate_zero_margin=gate[1],
-                         follower_weight_power=follower_weight_power)
+                         follower_weight_power=follower_weight_power, gate_lookahead_s=gate[2] if len(gate) > 2 else 0.0)
     n_in = shaping.observation_size
     sizes = [n_in, 16, 6]
     layers = [(rng.normal(0.0, 0.6 / np.sqrt(n), (n, m)), rng.normal(0.0, 0.05, m)) for n, m in zip(sizes[:-1], sizes[1:])]
@@ -78,13 +79,15 @@ def small_shaped_policy(robot, config, rng, references_only=False, perceived=Fal
                   washout=tune_washout.load_tuned(tune_washout.TUNED_FELT).to_dict(), shaping=shaping.to_dict())
 
 
-@pytest.mark.parametrize("perceived, gate, power", [(False, (0.0, 0.0), 0.0), (True, (0.0, 0.0), 0.0), (False, (0.95, 0.7), 0.0), (False, (0.0, 0.0), 2.0)],
-                         ids=["platform", "perceived", "gated", "weighted_follower"])
+@pytest.mark.parametrize("perceived, gate, power", [(False, (0.0, 0.0), 0.0), (True, (0.0, 0.0), 0.0), (False, (0.95, 0.7), 0.0),
+                                                   (False, (0.95, 0.7, 0.5), 0.0), (False, (0.0, 0.0), 2.0)],
+                         ids=["platform", "perceived", "gated", "gated_lookahead", "weighted_follower"])
 def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, config, drives, rng, tmp_path, perceived, gate, power):
     """The deployed NumPy MCA (no JAX) and the JAX env's whole-drive rollout, one policy: the same felt cues (a
     policy blind to the platform's entries, whose action the platform's rounding cannot change; ``perceived``: it
     sees the perceived error's memory besides, which the MCA and the env each track; ``gated``: an authority gate
     that acts on most steps of these drives, each computing it from its own platform and filters;
+    ``gated_lookahead``: the gate also on the platform's pose 0.5 s ahead, which fades the network otherwise;
     ``weighted_follower``: the follower's IK weighted, which moves the platform otherwise than the unweighted one)."""
     from jaxmca.deploy.policy_file import write
     from jaxmca.shaped_mca import load_mca
@@ -108,6 +111,11 @@ def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, confi
         ungated = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400), env.params, sw.Shaping())
         felt_ungated = np.asarray(rollout_drives(ungated, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
         assert np.abs(felt_ungated - felt_jax).max() > 0.05
+    if len(gate) > 2:  # the look-ahead acts: the gate on the present poses alone moves the driver otherwise
+        present = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400), env.params,
+                                      dataclasses.replace(env.shaping, gate_lookahead_s=0.0))
+        felt_present = np.asarray(rollout_drives(present, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
+        assert np.abs(felt_present - felt_jax).max() > 1e-3
     if power:  # the weighting acts: the unweighted follower moves the same platform otherwise
         unweighted = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400), env.params,
                                          dataclasses.replace(env.shaping, follower_weight_power=0.0))
@@ -152,10 +160,11 @@ def test_the_numpy_mca_of_a_learnt_washout_steps_as_the_env_that_trained_it(robo
         ppo.preset("smoke", shaping_washout_rate=1.0)
 
 
-def test_the_authority_gate_fades_the_network_out_between_its_margins_on_the_platform_and_the_suggested_pose(robot, config):
+def test_the_authority_gate_fades_the_network_out_between_its_margins_on_the_platform_and_the_suggested_pose(robot, config, tmp_path):
     """``authority`` against pose margins set by hand: the envelope's roll bound is 30 deg, so a roll of 30 (1 - m)
     deg has the relative margin m; the gate (0.4, 0.2) gives 1 above 0.4, 0 below 0.2 and the line between, on the
-    smaller margin of the platform's pose and the washout's suggested one."""
+    smaller margin of the platform's pose and the washout's suggested one; with a look-ahead of 0.5 s, also on the
+    pose that the platform's roll rate (about the cockpit's x axis) reaches in 0.5 s."""
     from jaxmca import platform
     from jaxmca.shaped_mca import authority
     from jaxmca.so3 import rot_zyx
@@ -165,19 +174,32 @@ def test_the_authority_gate_fades_the_network_out_between_its_margins_on_the_pla
     origin, rot0 = start.head_pos_m, start.head_rot
     roll = lambda m: np.radians(30.0) * (1.0 - m)  # noqa: E731
     filters = lambda m: dataclasses.replace(washout.initial_state(), tilt_rad=np.array([roll(m), 0.0]))  # noqa: E731
-    platform_rolled = lambda m: rot_zyx(np.array([roll(m), 0.0, 0.0]), np) @ rot0  # noqa: E731
-    assert authority(gate, origin, rot0, origin, rot0, washout.initial_state()) == pytest.approx(1.0)
+    rolled = lambda m: start.replace(head_rot=rot_zyx(np.array([roll(m), 0.0, 0.0]), np) @ rot0)  # noqa: E731
+    assert authority(gate, origin, rot0, start, washout.initial_state()) == pytest.approx(1.0)
     for m, share in [(0.5, 1.0), (0.3, 0.5), (0.25, 0.25), (0.1, 0.0)]:
-        assert authority(gate, origin, rot0, origin, rot0, filters(m)) == pytest.approx(share, abs=1e-9)
-        assert authority(gate, origin, rot0, origin, platform_rolled(m), washout.initial_state()) == pytest.approx(share, abs=1e-9)
-        assert authority(gate, origin, rot0, origin, platform_rolled(0.35), filters(m)) == pytest.approx(min(share, 0.75), abs=1e-9)
-    shifted = origin + np.array([0.0, 0.7, 0.0])  # the head box's 1 m laterally: margin 0.3
-    assert authority(gate, origin, rot0, shifted, rot0, washout.initial_state()) == pytest.approx(0.5, abs=1e-9)
-    assert authority(sw.Shaping(), origin, rot0, shifted, platform_rolled(0.0), filters(0.0)) == 1.0  # no gate
+        assert authority(gate, origin, rot0, start, filters(m)) == pytest.approx(share, abs=1e-9)
+        assert authority(gate, origin, rot0, rolled(m), washout.initial_state()) == pytest.approx(share, abs=1e-9)
+        assert authority(gate, origin, rot0, rolled(0.35), filters(m)) == pytest.approx(min(share, 0.75), abs=1e-9)
+        # At neutral, rolling at the rate that reaches margin m in 0.5 s: only the look-ahead sees it.
+        rolling = start.replace(head_omega_rad_s=rot0 @ np.array([roll(m) / 0.5, 0.0, 0.0]))
+        assert authority(gate, origin, rot0, rolling, washout.initial_state()) == pytest.approx(1.0)
+        ahead = dataclasses.replace(gate, gate_lookahead_s=0.5)
+        assert authority(ahead, origin, rot0, rolling, washout.initial_state()) == pytest.approx(share, abs=1e-9)
+        assert authority(ahead, origin, rot0, rolled(m), washout.initial_state()) == pytest.approx(share, abs=1e-9)  # at rest: as before
+    shifted = start.replace(head_pos_m=origin + np.array([0.0, 0.7, 0.0]))  # the head box's 1 m laterally: margin 0.3
+    assert authority(gate, origin, rot0, shifted, washout.initial_state()) == pytest.approx(0.5, abs=1e-9)
+    sliding = start.replace(head_vel_m_s=np.array([0.0, 1.4, 0.0]))  # 0.7 m in 0.5 s
+    assert authority(dataclasses.replace(gate, gate_lookahead_s=0.5), origin, rot0, sliding, washout.initial_state()) == pytest.approx(0.5, abs=1e-9)
+    assert authority(sw.Shaping(), origin, rot0, shifted.replace(head_rot=rolled(0.0).head_rot), filters(0.0)) == 1.0  # no gate
     with pytest.raises(ValueError, match="gate_zero_margin < gate_full_margin"):
         sw.Shaping(gate_full_margin=0.2, gate_zero_margin=0.3)
+    with pytest.raises(ValueError, match="gate_lookahead_s"):
+        sw.Shaping(gate_full_margin=0.4, gate_zero_margin=0.2, gate_lookahead_s=-0.1)
     with pytest.raises(ValueError, match="shaping_gate_zero_margin"):
         ppo.PPOConfig(shaping_gate_full_margin=0.2, shaping_gate_zero_margin=0.2)
+    run = ppo.PPOConfig(algo="apg", shaped_washout="washout_felt", shaping_gate_full_margin=0.4, shaping_gate_zero_margin=0.2,
+                        shaping_gate_lookahead_s=0.3)
+    assert sw.run_parts(str(tmp_path), run)[1] == dataclasses.replace(gate, f_scale_m_s2=3.0, gate_lookahead_s=0.3)  # the run's shaping
 
 
 def test_the_gate_keeps_a_network_that_tilts_the_cockpit_out_of_its_envelope_inside(env, drives):
