@@ -457,14 +457,16 @@ PRESETS["apg_residual"] = PRESETS["apg"] | dict(start_policy=None, warm_start="f
 # the perceived error's memory (``observe_perceived``); twice the first authority (6 m/s^2, 0.6 rad/s), faded out
 # by the gate between 0.4 and 0.2 of the envelope's margin, a barrier of 30, and the pose follower's IK weighted by
 # the joints' acceleration limits squared; the washout's parameters learnt with the network (rate 10) and the
-# checkpoints a moving average of the weights (0.95 per update). Measured (BENCHMARKS.md, the JAX rollout), seeds 0 and 4:
-# validation 0.690 -> 0.603 / 0.596, bank 0.651 -> 0.582 / 0.583, foreign 0.810 -> 0.637 / 0.645 (without the
-# last two settings: 0.652 / 0.608, 0.594 / 0.591, 0.644 / 0.701); one bank slalom of seed 0 leaves the envelope.
+# checkpoints a moving average of the weights (0.95 per update); the gate also on the platform's pose 0.3 s ahead
+# (``Shaping.gate_lookahead_s``), which keeps in the bank slalom that two of five seeds left without it. Measured
+# (BENCHMARKS.md, the JAX rollout) over five seeds: validation 0.690 -> 0.599, bank 0.651 -> 0.582, foreign
+# 0.810 -> 0.623, no drive out of the envelope (without the look-ahead: 0.593, 0.583, 0.630, two bank exits).
 PRESETS["apg_shaped"] = PRESETS["apg"] | dict(start_policy=None, shaped_washout="washout_felt", learning_rate=3e-4, num_timesteps=3_000_000,
                                               num_evals=13, observe_perceived=True, shaping_f_scale_m_s2=6.0,
                                               shaping_omega_scale_rad_s=0.6, shaping_gate_full_margin=0.4,
                                               shaping_gate_zero_margin=0.2, apg_barrier=30.0,
-                                              shaping_follower_weight_power=2.0, shaping_washout_rate=10.0, apg_weight_average=0.95)
+                                              shaping_follower_weight_power=2.0, shaping_washout_rate=10.0, apg_weight_average=0.95,
+                                              shaping_gate_lookahead_s=0.3)
 # PPO from the shipped policy (no warm start: its network is the start, the value network fresh), paid on
 # what the driver perceives (``PRESET_REWARD_WEIGHTS``), selection on the perception score: issue 29's lever 1.
 PRESETS["felt_from_shipped"] = PRESETS["warm_start"] | dict(

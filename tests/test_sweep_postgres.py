@@ -63,16 +63,17 @@ def postgres_url():
 
 
 def test_smoke_sweep_with_two_workers_on_postgresql(tmp_path, postgres_url):
-    """Two worker processes share a study on a real PostgreSQL server (in a subprocess: float32 training)."""
+    """Two worker processes share a study on a real PostgreSQL server, a trial each (in a subprocess: float32
+    training; ``test_sweep.py`` runs the smoke sweep's four trials on SQLite)."""
     import subprocess
     import sys
 
     import optuna
 
-    args = ["--config", SMOKE, "--storage", postgres_url, "--study", "pg", "--out", str(tmp_path / "pg")]
+    args = ["--config", SMOKE, "--storage", postgres_url, "--study", "pg", "--trials", "2", "--out", str(tmp_path / "pg")]
     subprocess.run([sys.executable, "-m", "jaxmca.train", "--sweep", *args], cwd=ROOT, check=True, timeout=900, capture_output=True)
     trials = optuna.load_study(study_name="pg", storage=postgres_url).trials
-    assert [t.state for t in trials] == [optuna.trial.TrialState.COMPLETE] * 4
-    assert len({tuple(sorted(t.params.items())) for t in trials}) == 4
+    assert [t.state for t in trials] == [optuna.trial.TrialState.COMPLETE] * 2
+    assert len({tuple(sorted(t.params.items())) for t in trials}) == 2
     best = json.loads((tmp_path / "pg" / "best_reward_weights.json").read_text())
     assert best["selection"] == "J" and best["selection_value"] == min(t.value for t in trials)

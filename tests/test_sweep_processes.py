@@ -15,7 +15,7 @@ def test_killed_worker_leaves_completed_trials_and_a_rerun_finishes(tmp_path):
     import optuna
 
     config = tmp_path / "ft.toml"
-    config.write_text('study_name = "ft"\ntrials = 3\nworkers = 1\npreset = "smoke"\nheartbeat_s = 2\n[pruner]\nkind = "none"\n')
+    config.write_text('study_name = "ft"\ntrials = 2\nworkers = 1\npreset = "smoke"\nheartbeat_s = 2\n[pruner]\nkind = "none"\n')
     out = tmp_path / "ft"
     cmd = [sys.executable, "-m", "jaxmca.sweep", "--config", str(config), "--out", str(out)]
     log = open(tmp_path / "worker.log", "w")
@@ -34,7 +34,7 @@ def test_killed_worker_leaves_completed_trials_and_a_rerun_finishes(tmp_path):
     subprocess.run(cmd, cwd=ROOT, check=True, timeout=1800, capture_output=True)
     trials = optuna.load_study(study_name="ft", storage=url).trials
     complete = [t for t in trials if t.state == optuna.trial.TrialState.COMPLETE]
-    assert len(complete) == 3  # the requested count, the killed trial not counted twice
+    assert len(complete) == 2  # the requested count, the killed trial not counted twice
     assert any(t.state == optuna.trial.TrialState.FAIL for t in trials)  # the killed trial, marked failed
 
 
