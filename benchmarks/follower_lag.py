@@ -10,7 +10,7 @@ largest, with the drive's smallest pose margin (``envelope.pose_margin``; below 
     python benchmarks/follower_lag.py runs/shaped_g42_s2/policy.npz --drives normal_0 slalom_1 slalom_3 [--washout-alone]
     python benchmarks/follower_lag.py runs/emalw_s0/policy.npz --data bank --drives slalom_2
 
-``--trace START END`` prints, for the one drive named, every 10th step between: the suggested and the platform's
+``--trace START END`` prints, for the one drive named, every 10th step between: the platform's pose margin, the suggested and the platform's
 roll (deg) and lateral head offset (m), the joint velocities the follower emitted (rad/s) and those that would
 reach the suggestion in one step (``platform._pose_ik_velocity``, before the follower's braking and acceleration
 limits): where the platform swings past the suggestion, and which joint holds the others back.
@@ -42,14 +42,15 @@ def drive_lags(mca, log) -> tuple[np.ndarray, np.ndarray]:
 
 
 def trace(mca, log, start: int, end: int) -> None:
-    """Print the suggestion, the platform and the follower's joint velocities every 10th step in [start, end)."""
-    from jaxmca import platform
+    """Print the pose margin, the suggestion, the platform and the follower's joint velocities every 10th step in [start, end)."""
+    from jaxmca import envelope, platform
     from jaxmca.baselines import washout
     from jaxmca.so3 import euler_zyx
 
     np.set_printoptions(precision=2, suppress=True, floatmode="fixed")
-    print("step: roll suggested / platform (deg); lateral offset suggested / platform (m); joint velocities emitted | to reach "
-          "the suggestion in one step (rad/s)")
+    print("step: pose margin; roll suggested / platform (deg); lateral offset suggested / platform (m); joint velocities emitted | "
+          "to reach the suggestion in one step (rad/s)")
+    cockpit = envelope.CockpitEnvelope()
     mca.reset()
     for t in range(min(end, len(log))):
         mca.step(log.f_m_s2[t], log.omega_rad_s[t])
@@ -59,7 +60,8 @@ def trace(mca, log, start: int, end: int) -> None:
         offset, attitude = washout.suggested_pose(mca.filters)
         roll = np.degrees([euler_zyx(attitude, np)[0], euler_zyx(mca.head_rot0.T @ s.head_rot, np)[0]])
         one_step, _ = platform._pose_ik_velocity(mca.robot, mca.config, s, mca.head_origin_m + offset, attitude @ mca.head_rot0, np)
-        print(f"{t}: {roll[0]:6.1f} / {roll[1]:6.1f}; {offset[1]:5.2f} / {s.head_pos_m[1] - mca.head_origin_m[1]:5.2f}; {s.qd_rad_s} | {one_step}")
+        margin = envelope.pose_margin(cockpit, mca.head_origin_m, mca.head_rot0, s.head_pos_m, s.head_rot)
+        print(f"{t}: {margin:6.3f}; {roll[0]:6.1f} / {roll[1]:6.1f}; {offset[1]:5.2f} / {s.head_pos_m[1] - mca.head_origin_m[1]:5.2f}; {s.qd_rad_s} | {one_step}")
 
 
 def main(argv=None) -> int:

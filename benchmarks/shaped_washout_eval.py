@@ -10,6 +10,7 @@ amplitude, drives leaving the envelope, drives the policy scores better on. Fast
 figures are the JAX platform's, which rounding makes differ slightly from the NumPy MCA's on a feedback policy.
 
     python benchmarks/shaped_washout_eval.py runs/apg_shaped/policy.npz --out runs/apg_shaped/heldout.json
+    python benchmarks/shaped_washout_eval.py runs/emalw_s0/policy.npz --gate-lookahead-s 0.3   # a file trained without the look-ahead, with it
 """
 
 from __future__ import annotations
@@ -27,6 +28,8 @@ def main(argv=None) -> int:
     parser.add_argument("policy", help="a shaped-washout policy file (python -m jaxmca.export of an apg_shaped run)")
     parser.add_argument("--foreign", default=FOREIGN, help="folder of the foreign drives (default ../shared/data/foreign)")
     parser.add_argument("--out", default=None, help="JSON to write")
+    parser.add_argument("--gate-lookahead-s", type=float, default=None,
+                        help="score the file with its gate's look-ahead set to this (Shaping.gate_lookahead_s; default: the file's)")
     args = parser.parse_args(argv)
 
     import jax
@@ -44,12 +47,13 @@ def main(argv=None) -> int:
     policy = policy_file.read(args.policy)
     if policy.variant != "shaped":
         parser.error(f"{args.policy}: a {policy.variant} policy, not a shaped-washout one")
+    shaping = policy.shaping | ({} if args.gate_lookahead_s is None else {"gate_lookahead_s": args.gate_lookahead_s})
     prep = policy.preprocessing
     sets = {"validation": load_drives(["validation"], prep)[:-1], "comma2k19": [datasets.real_drive(prep)], "bank": load_drives(["bank"], prep),
             "foreign": load_drives([args.foreign], prep)}
     rest = np.tile(np.concatenate([[0.0, 0.0, 9.81], np.zeros(3)]), (1, 2, 1))
     env = sw.ShapedWashoutEnv(MotionCueingEnv(rest, robot=policy.robot, platform_config=policy.platform, window_steps=1),
-                              WashoutParams.from_dict(policy.washout), sw.Shaping.from_dict(policy.shaping))
+                              WashoutParams.from_dict(policy.washout), sw.Shaping.from_dict(shaping))
     mcas = {"shaped": lambda obs: policy.action(obs, jnp), "washout": lambda obs: jnp.zeros(obs.shape[:-1] + (6,))}
     rollouts = {name: jax.jit(lambda r, p=p: (lambda out: (out[0], out[3]))(rollout_drives(env, p, r))) for name, p in mcas.items()}
     result = {"policy": args.policy}

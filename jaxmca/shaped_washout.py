@@ -152,9 +152,11 @@ def run_parts(run_dir: str, config=None) -> tuple[washout.WashoutParams, Shaping
         if config is None:
             raise ValueError(f"{path}: missing (the run was not trained as a shaped washout)")
         recorded = {"washout": washout_params(config.shaped_washout).to_dict(),
-                    "shaping": Shaping(config.shaping_f_scale_m_s2, config.shaping_omega_scale_rad_s, int(config.observe_perceived),
-                                       config.shaping_gate_full_margin, config.shaping_gate_zero_margin,
-                                       config.shaping_follower_weight_power, config.shaping_gate_lookahead_s).to_dict()}
+                    "shaping": Shaping(f_scale_m_s2=config.shaping_f_scale_m_s2, omega_scale_rad_s=config.shaping_omega_scale_rad_s,
+                                       observe_perceived=int(config.observe_perceived), gate_full_margin=config.shaping_gate_full_margin,
+                                       gate_zero_margin=config.shaping_gate_zero_margin,
+                                       follower_weight_power=config.shaping_follower_weight_power,
+                                       gate_lookahead_s=config.shaping_gate_lookahead_s).to_dict()}
         write_json(path, recorded)
     try:
         return washout.WashoutParams.from_dict(recorded["washout"]), Shaping.from_dict(recorded["shaping"])
