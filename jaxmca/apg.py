@@ -6,14 +6,16 @@ as Brax's ``apg`` agent and differentiable predictive control do. Each of ``num_
 its own windows of the training drives; an update unrolls ``apg_horizon_steps`` steps of every env from
 where the last update left it, under the deterministic policy (the action mean), and descends
 
-    cost = mean over envs and steps of  -reward  +  apg_barrier * relu(b - margin)^2 / b^2,   b = apg_barrier_margin
+    cost = mean over envs and steps of  -reward  +  apg_barrier * max over bounds i of relu(b_i - margin_i)^2 / b_i^2
                                         (+ apg_tracking * the tracking term + apg_action_weight * mean(action^2))
 
 ``reward``: the env's reward terms (``RewardWeights``; with ``perceived`` the squared perceived error above
-threshold, what the perception score is made of); ``margin``: the cockpit envelope's relative margin after
-the step (``envelope.margin``, 1 at neutral, 0 on the edge): a smooth barrier that pushes back before the
-edge, where the env's exit (an episode end, no gradient) would come too late. Gradients stop at the start
-of each horizon and where an episode ends. The networks, the normaliser and the checkpoints are Brax
+threshold, what the perception score is made of); ``margin_i``: each bound's relative margin after the step
+(``MotionCueingEnv.envelope_margins``, 1 at neutral, 0 on the edge); ``b_i``: ``apg_barrier_margin``, or
+``apg_barrier_tilt_margin`` for roll and pitch (``barrier_bands``; with one ``b`` for all, the barrier is on the
+smallest margin, ``envelope.margin``). A smooth barrier that pushes back before the edge, where the env's exit (an
+episode end, no gradient) would come too late. Gradients stop at the start of each horizon and where an episode
+ends. The networks, the normaliser and the checkpoints are Brax
 PPO's (``ppo.network_factory``), so a run exports, evaluates, resumes and can go on with PPO as any other;
 the value network is carried unchanged.
 """
@@ -27,7 +29,7 @@ import jax.numpy as jnp
 import optax
 from brax.training.agents.ppo import networks as ppo_networks
 
-from jaxmca import platform, ppo
+from jaxmca import envelope, platform, ppo
 
 
 def initial_params(env, config: ppo.PPOConfig, key):
@@ -55,12 +57,13 @@ def env_cost(policy_params, normalizer, es, env, networks, config: ppo.PPOConfig
     mean of each reward term, of the barrier and of the tracking term, and the envelope exits))."""
     policy = ppo_networks.make_inference_fn(networks)((normalizer, policy_params), deterministic=True)
     env = env.for_policy(policy_params)
+    bands = barrier_bands(config)
 
     def body(es, _):
         obs = env._observe(es)
         action = policy(obs.astype(jnp.float32), jax.random.PRNGKey(0))[0].astype(obs.dtype)
         step = env.transition(es, action, end_on_exit=config.apg_end_on_exit)
-        barrier = jnp.square(jnp.maximum(config.apg_barrier_margin - step.margin, 0.0) / config.apg_barrier_margin)
+        barrier = jnp.max(jnp.square(jnp.maximum(bands - env.envelope_margins(step.platform, step.felt), 0.0) / bands), axis=-1)
         # What the platform did, as an action (``platform.action_for_rates``), against what was asked: zero
         # unless the action left [-1, 1] or the limiter or the IK could not follow it.
         done = platform.action_for_rates(env.platform_config, es.platform, step.platform.head_acc_m_s2, step.platform.head_omega_rad_s, jnp)
@@ -73,6 +76,15 @@ def env_cost(policy_params, normalizer, es, env, networks, config: ppo.PPOConfig
 
     final, (costs, logged) = jax.lax.scan(body, es, None, length=config.apg_horizon_steps)
     return jnp.mean(costs), (final, _pooled(logged))
+
+
+def barrier_bands(config: ppo.PPOConfig):
+    """The barrier's ``b`` for each bound of ``envelope.MARGIN_NAMES`` (7,): ``apg_barrier_margin``, and
+    ``apg_barrier_tilt_margin`` for roll and pitch where set."""
+    bands = [config.apg_barrier_margin] * len(envelope.MARGIN_NAMES)
+    if config.apg_barrier_tilt_margin is not None:
+        bands[envelope.MARGIN_NAMES.index("roll")] = bands[envelope.MARGIN_NAMES.index("pitch")] = config.apg_barrier_tilt_margin
+    return jnp.asarray(bands)
 
 
 def horizon_cost(policy_params, normalizer, env_states, env, networks, config: ppo.PPOConfig):

@@ -186,10 +186,15 @@ class MotionCueingEnv(Env):
     def envelope_margin(self, platform, felt):
         """The cockpit envelope's relative margin after a step (``envelope.margin``: 1 at neutral at rest, 0 on
         the edge, negative outside; +inf without an envelope)."""
+        return jnp.min(self.envelope_margins(platform, felt), axis=-1)
+
+    def envelope_margins(self, platform, felt):
+        """Each bound's relative margin after a step (..., 7), in the order of ``envelope.MARGIN_NAMES`` (each of
+        ``envelope.margins`` over its ``envelope.scales``; +inf without an envelope)."""
         if self.cockpit is None:
-            return jnp.full(platform.q_rad.shape[:-1], jnp.inf, platform.q_rad.dtype)
-        return envelope_model.margin(self.cockpit, self.head_origin_m, self.head_rot0, platform.head_pos_m, platform.head_rot,
-                                     felt.specific_force_m_s2, jnp)
+            return jnp.full(platform.q_rad.shape[:-1] + (len(envelope_model.MARGIN_NAMES),), jnp.inf, platform.q_rad.dtype)
+        return envelope_model.margins(self.cockpit, self.head_origin_m, self.head_rot0, platform.head_pos_m, platform.head_rot,
+                                      felt.specific_force_m_s2, jnp) / envelope_model.scales(self.cockpit)
 
     def left_envelope(self, platform, felt):
         """Whether the cockpit is outside its envelope after a step (False without an envelope)."""

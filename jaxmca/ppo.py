@@ -156,6 +156,10 @@ class PPOConfig:
     """With ``algo="apg"``: weight per step of the envelope barrier ``relu(b - margin)^2 / b^2`` (0: none)."""
     apg_barrier_margin: float = 0.25
     """With ``algo="apg"``: ``b``, the relative envelope margin (1 at neutral, 0 on the edge) below which the barrier acts."""
+    apg_barrier_tilt_margin: float | None = None
+    """With ``algo="apg"``: the barrier's ``b`` for the cockpit's roll and pitch alone (their relative margins,
+    ``envelope.MARGIN_NAMES``), so that a sustained tilt (tilt coordination of a long braking or a circle) is not
+    paid for until it nears the envelope's tilt; the other bounds keep ``apg_barrier_margin``. None: that one for all."""
     apg_end_on_exit: bool = False
     """With ``algo="apg"``: an envelope exit ends the episode (the next window starts at rest), as in PPO; False:
     the episode goes on outside, paying the barrier (an exit that ends the episode carries no gradient)."""
@@ -318,6 +322,7 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "imitation_coef": (">= 0", lambda v: v >= 0),
     "apg_barrier": (">= 0", lambda v: v >= 0),
     "apg_barrier_margin": ("in (0, 1]", lambda v: 0 < v <= 1),
+    "apg_barrier_tilt_margin": ("in (0, 1] or null", lambda v: 0 < v <= 1),
     "apg_tracking": (">= 0", lambda v: v >= 0),
     "apg_action_weight": (">= 0", lambda v: v >= 0),
     "apg_final_learning_rate": ("> 0 or null", lambda v: v > 0),

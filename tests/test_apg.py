@@ -101,6 +101,36 @@ def test_the_action_weight_pays_for_the_networks_own_action(env):
     assert float(figures["action_size"]) == pytest.approx(size, rel=1e-4)
 
 
+def test_the_barrier_has_its_own_band_for_the_tilt(env):
+    """``apg_barrier_tilt_margin``: with the tilt's band 1 and the others' vanishing, the logged barrier is the mean over
+    steps of the larger of (roll / 30 deg)^2 and (pitch / 30 deg)^2, from the head's rotation; with one band for all
+    it is the barrier on the smallest margin, relu(b - envelope.margin)^2 / b^2."""
+    config = ppo.PPOConfig(algo="apg", num_envs=1, apg_horizon_steps=30, policy_hidden=(16, 16), apg_barrier=1.0)
+    networks = ppo.networks(config, env.robot)
+    normalizer, policy, _ = apg.initial_params(env, config, jax.random.PRNGKey(0))
+    bias = jnp.zeros_like(policy["params"]["Dense_0"]["bias"]).at[:6].set(jnp.array([0.3, 0.0, 0.0, 0.6, -0.4, 0.0], jnp.float32))
+    policy = {**policy, "params": {**policy["params"], "Dense_0": {**policy["params"]["Dense_0"], "bias": bias}}}
+    es = env._fresh(jax.random.PRNGKey(1))
+
+    def body(s, _):
+        obs = env._observe(s)
+        step = env.transition(s, ppo_action(networks, normalizer, policy, obs[None].astype(jnp.float32))[0].astype(obs.dtype), end_on_exit=False)
+        return step.next, (step.platform.head_rot, step.margin)
+
+    _, (rot, margin) = jax.lax.scan(body, es, None, length=config.apg_horizon_steps)
+    rot0 = np.asarray(env.head_rot0)
+    tilt = np.abs(so3.euler_zyx(np.swapaxes(rot0, -1, -2) @ np.asarray(rot), np)[:, :2]).max(axis=-1) / np.radians(30.0)
+    assert tilt.max() > 0.01  # the constant action rolls and pitches the cockpit
+    tilt_only = config.replace(apg_barrier_margin=1e-9, apg_barrier_tilt_margin=1.0)
+    logged = apg.env_cost(policy, normalizer, es, env, networks, tilt_only)[1][1]["barrier"]
+    assert float(logged) == pytest.approx(float(np.mean(tilt ** 2)), rel=1e-6)
+    one_band = config.replace(apg_barrier_margin=1.0)
+    logged = apg.env_cost(policy, normalizer, es, env, networks, one_band)[1][1]["barrier"]
+    assert float(logged) == pytest.approx(float(np.mean(np.maximum(1.0 - np.asarray(margin), 0.0) ** 2)), rel=1e-9)
+    with pytest.raises(ValueError, match="'apg_barrier_tilt_margin'"):
+        ppo.preset("smoke", algo="apg", apg_barrier_tilt_margin=0.0)
+
+
 def ppo_action(networks, normalizer, policy, obs):
     from brax.training.agents.ppo import networks as ppo_networks
 
