@@ -39,7 +39,7 @@ def main(argv=None) -> int:
         log = logs[name]
         q, felt = mca.run_drive(log.cues[:, :3], log.cues[:, 3:])
         pos, rot = kinematics.head_pose(mca.robot, q)
-        m = envelope.margins(cockpit, pos0, rot0, pos, rot, felt[:, :3]) / envelope.scales(cockpit)
+        m = envelope.relative_margins(cockpit, pos0, rot0, pos, rot, felt[:, :3])
         print(f"| {name} | " + " | ".join(f"{v:.3f}" for v in m.min(axis=0)) + f" | {int(np.argmin(m.min(axis=1)))} |")
     return 0
 

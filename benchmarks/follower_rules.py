@@ -64,7 +64,7 @@ def main(argv=None) -> int:
         finally:
             platform.approach_velocity = as_it_is
         pos, rot = kinematics.head_pose(robot, q)
-        relative = envelope.margins(cockpit, pos0, rot0, pos, rot, felt[..., :3]) / envelope.scales(cockpit)
+        relative = envelope.relative_margins(cockpit, pos0, rot0, pos, rot, felt[..., :3])
         lows = [relative[i, : len(log)].min(axis=0) for i, log in enumerate(logs)]
         worst = int(np.argmin([low.min() for low in lows]))
         perception = np.mean([metrics.perceived_error(log.cues, felt[i, : len(log)]) for i, log in enumerate(logs)])

@@ -189,12 +189,12 @@ class MotionCueingEnv(Env):
         return jnp.min(self.envelope_margins(platform, felt), axis=-1)
 
     def envelope_margins(self, platform, felt):
-        """Each bound's relative margin after a step (..., 7), in the order of ``envelope.MARGIN_NAMES`` (each of
-        ``envelope.margins`` over its ``envelope.scales``; +inf without an envelope)."""
+        """Each bound's relative margin after a step (..., 7), in the order of ``envelope.MARGIN_NAMES``
+        (``envelope.relative_margins``; +inf without an envelope)."""
         if self.cockpit is None:
             return jnp.full(platform.q_rad.shape[:-1] + (len(envelope_model.MARGIN_NAMES),), jnp.inf, platform.q_rad.dtype)
-        return envelope_model.margins(self.cockpit, self.head_origin_m, self.head_rot0, platform.head_pos_m, platform.head_rot,
-                                      felt.specific_force_m_s2, jnp) / envelope_model.scales(self.cockpit)
+        return envelope_model.relative_margins(self.cockpit, self.head_origin_m, self.head_rot0, platform.head_pos_m, platform.head_rot,
+                                               felt.specific_force_m_s2, jnp)
 
     def left_envelope(self, platform, felt):
         """Whether the cockpit is outside its envelope after a step (False without an envelope)."""

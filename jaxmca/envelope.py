@@ -83,9 +83,15 @@ def scales(envelope: CockpitEnvelope) -> np.ndarray:
                      GRAVITY_M_S2 - envelope.f_z_min_m_s2])
 
 
+def relative_margins(envelope: CockpitEnvelope, head_origin_m, head_rot0, head_pos_m, head_rot, f_m_s2, xp=np):
+    """Each bound's ``margins`` over its ``scales`` (..., 7), in the order of ``MARGIN_NAMES``: 1 at neutral and at
+    rest, 0 on the edge, negative outside."""
+    return margins(envelope, head_origin_m, head_rot0, head_pos_m, head_rot, f_m_s2, xp) / scales(envelope)
+
+
 def margin(envelope: CockpitEnvelope, head_origin_m, head_rot0, head_pos_m, head_rot, f_m_s2, xp=np):
     """The smallest relative margin (...,): 1 at neutral and at rest, 0 on the edge, negative outside."""
-    return xp.min(margins(envelope, head_origin_m, head_rot0, head_pos_m, head_rot, f_m_s2, xp) / scales(envelope), axis=-1)
+    return xp.min(relative_margins(envelope, head_origin_m, head_rot0, head_pos_m, head_rot, f_m_s2, xp), axis=-1)
 
 
 def pose_margin(envelope: CockpitEnvelope, head_origin_m, head_rot0, head_pos_m, head_rot, xp=np):
