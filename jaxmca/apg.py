@@ -7,7 +7,8 @@ its own windows of the training drives; an update unrolls ``apg_horizon_steps`` 
 where the last update left it, under the deterministic policy (the action mean), and descends
 
     cost = mean over envs and steps of  -reward  +  apg_barrier * max over bounds i of relu(b_i - margin_i)^2 / b_i^2
-                                        (+ apg_tracking * the tracking term + apg_action_weight * mean(action^2))
+                                        (+ apg_tracking * the tracking term + apg_action_weight * mean(action^2)
+                                         + apg_action_rate_weight * mean((action - the step before's action)^2))
 
 ``reward``: the env's reward terms (``RewardWeights``; with ``perceived`` the squared perceived error above
 threshold, what the perception score is made of); ``margin_i``: each bound's relative margin after the step
@@ -59,22 +60,27 @@ def env_cost(policy_params, normalizer, es, env, networks, config: ppo.PPOConfig
     env = env.for_policy(policy_params)
     bands = barrier_bands(config)
 
-    def body(es, _):
+    def body(carry, _):
+        es, previous, has_previous = carry
         obs = env._observe(es)
         action = policy(obs.astype(jnp.float32), jax.random.PRNGKey(0))[0].astype(obs.dtype)
         step = env.transition(es, action, end_on_exit=config.apg_end_on_exit)
+        rate = has_previous * jnp.mean(jnp.square(action - previous))  # zero on a horizon's or an episode's first step
         barrier = jnp.max(jnp.square(jnp.maximum(bands - env.envelope_margins(step.platform, step.felt), 0.0) / bands), axis=-1)
         # What the platform did, as an action (``platform.action_for_rates``), against what was asked: zero
         # unless the action left [-1, 1] or the limiter or the IK could not follow it.
         done = platform.action_for_rates(env.platform_config, es.platform, step.platform.head_acc_m_s2, step.platform.head_omega_rad_s, jnp)
         tracking = jnp.mean(jnp.square(done - action))
         size = jnp.mean(jnp.square(action))  # the network's own action (a residual's: what it adds to the base)
-        cost = -sum(step.terms.values()) + config.apg_barrier * barrier + config.apg_tracking * tracking + config.apg_action_weight * size
+        cost = (-sum(step.terms.values()) + config.apg_barrier * barrier + config.apg_tracking * tracking + config.apg_action_weight * size
+                + config.apg_action_rate_weight * rate)
         logged = {f"reward/{k}": v for k, v in step.terms.items()} | {"barrier": barrier, "tracking": tracking, "action_size": size,
-                                                                      "envelope_exits": step.exited}
-        return step.next, (cost, logged)
+                                                                      "action_rate": rate, "envelope_exits": step.exited}
+        restarted = jnp.logical_or(step.truncated, jnp.logical_and(step.exited, config.apg_end_on_exit))
+        return (step.next, action, jnp.where(restarted, 0.0, 1.0).astype(has_previous.dtype)), (cost, logged)
 
-    final, (costs, logged) = jax.lax.scan(body, es, None, length=config.apg_horizon_steps)
+    zero = jnp.zeros((6,), es.platform.q_rad.dtype)
+    (final, _, _), (costs, logged) = jax.lax.scan(body, (es, zero, jnp.zeros((), zero.dtype)), None, length=config.apg_horizon_steps)
     return jnp.mean(costs), (final, _pooled(logged))
 
 

@@ -1,6 +1,7 @@
 """Analytic policy gradients (``jaxmca.apg``): gradients through the platform are finite and right, a policy
 file converts to the networks it came from, and an ``algo="apg"`` run trains, selects, exports and resumes."""
 
+import dataclasses
 import json
 import subprocess
 import sys
@@ -129,6 +130,37 @@ def test_the_barrier_has_its_own_band_for_the_tilt(env):
     assert float(logged) == pytest.approx(float(np.mean(np.maximum(1.0 - np.asarray(margin), 0.0) ** 2)), rel=1e-9)
     with pytest.raises(ValueError, match="'apg_barrier_tilt_margin'"):
         ppo.preset("smoke", algo="apg", apg_barrier_tilt_margin=0.0)
+
+
+def test_the_action_rate_weight_pays_for_an_action_that_changes(env):
+    """``apg_action_rate_weight``: a constant action (zero kernel) pays nothing; a network of the observation pays
+    weight * the mean over the horizon's steps of mean((a_t - a_(t-1))^2), the first step zero, as an env stepped by
+    hand gives it, and the window's end starts the count again."""
+    config = ppo.PPOConfig(algo="apg", num_envs=1, apg_horizon_steps=25, policy_hidden=(16, 16))
+    networks = ppo.networks(config, env.robot)
+    normalizer, policy, _ = apg.initial_params(env, config, jax.random.PRNGKey(0))
+    last = policy["params"]["Dense_0"]
+    constant = {**policy, "params": {**policy["params"], "Dense_0": {**last, "bias": last["bias"].at[:6].set(jnp.float32(0.02))}}}
+    es = env._fresh(jax.random.PRNGKey(1))
+    rated = config.replace(apg_action_rate_weight=40.0)
+    assert float(apg.env_cost(constant, normalizer, es, env, networks, rated)[1][1]["action_rate"]) == 0.0
+    kernel = 0.05 * jax.random.normal(jax.random.PRNGKey(2), last["kernel"].shape, last["kernel"].dtype)
+    moving = {**policy, "params": {**policy["params"], "Dense_0": {**last, "kernel": kernel}}}
+    es = dataclasses.replace(es, window_len=jnp.asarray(10, es.window_len.dtype))  # the episode restarts after 10 steps
+    actions, s = [], es
+    for _ in range(config.apg_horizon_steps):
+        obs = env._observe(s)
+        actions.append(np.asarray(ppo_action(networks, normalizer, moving, obs[None].astype(jnp.float32))[0], np.float64))
+        s = env.transition(s, jnp.asarray(actions[-1], obs.dtype)).next
+    changes = [np.mean(np.square(actions[t] - actions[t - 1])) for t in range(1, len(actions)) if t != 10]
+    expected = sum(changes) / config.apg_horizon_steps
+    assert expected > 0.0
+    plain = float(apg.env_cost(moving, normalizer, es, env, networks, config)[0])
+    paid, (_, figures) = apg.env_cost(moving, normalizer, es, env, networks, rated)
+    assert float(figures["action_rate"]) == pytest.approx(expected, rel=1e-4)
+    assert float(paid) - plain == pytest.approx(40.0 * expected, rel=1e-4)
+    with pytest.raises(ValueError, match="'apg_action_rate_weight'"):
+        ppo.preset("smoke", algo="apg", apg_action_rate_weight=-1.0)
 
 
 def ppo_action(networks, normalizer, policy, obs):
