@@ -6,7 +6,8 @@ their last sample, scored on their own length) under the file's network (``Polic
 ``ShapedWashoutMCA`` runs) and under a zero action (its washout alone: the perception-tuned washout, as
 ``validate``'s ``cw_felt`` runs it; for a file that learnt its washout, ``PPOConfig.shaping_washout_rate``, the
 learnt one, not its start, which ``scripts/washout_alone.py`` writes): mean perception score, mean J, f_x / f_y
-amplitude, drives leaving the envelope, drives the policy scores better on. Faster than ``validate`` (one compiled rollout per set); its
+amplitude, drives leaving the envelope, drives the policy scores better on, and each joint's RMS jerk (the joints' third
+difference over 12 ms cubed, rad/s^3, the mean over the drives): how much the motion shakes. Faster than ``validate`` (one compiled rollout per set); its
 figures are the JAX platform's, which rounding makes differ slightly from the NumPy MCA's on a feedback policy.
 
     python benchmarks/shaped_washout_eval.py runs/apg_shaped/policy.npz --out runs/apg_shaped/heldout.json
@@ -55,23 +56,26 @@ def main(argv=None) -> int:
     env = sw.ShapedWashoutEnv(MotionCueingEnv(rest, robot=policy.robot, platform_config=policy.platform, window_steps=1),
                               WashoutParams.from_dict(policy.washout), sw.Shaping.from_dict(shaping))
     mcas = {"shaped": lambda obs: policy.action(obs, jnp), "washout": lambda obs: jnp.zeros(obs.shape[:-1] + (6,))}
-    rollouts = {name: jax.jit(lambda r, p=p: (lambda out: (out[0], out[3]))(rollout_drives(env, p, r))) for name, p in mcas.items()}
+    rollouts = {name: jax.jit(lambda r, p=p: (lambda out: (out[0], out[3], out[1]))(rollout_drives(env, p, r))) for name, p in mcas.items()}
     result = {"policy": args.policy}
     for set_name, logs in sets.items():
         lengths = [len(log) for log in logs]
         padded = np.stack([np.concatenate([log.cues, np.repeat(log.cues[-1:], max(lengths) - len(log), axis=0)]) for log in logs])
         rows = {}
         for name, rollout in rollouts.items():
-            felt, outside = (np.asarray(x) for x in rollout(jnp.asarray(padded)))
+            felt, outside, q = (np.asarray(x) for x in rollout(jnp.asarray(padded)))
+            jerk = [np.sqrt(np.mean(np.square(np.diff(q[i, :n], 3, axis=0)), axis=0)) / policy.platform.dt_s ** 3 for i, n in enumerate(lengths)]
             per = [(metrics.perceived_error(log.cues, felt[i, :n]), float(metrics.objective(log.cues, felt[i, :n])),
                     metrics.amplitude_ratio(log.cues, felt[i, :n])[:2], bool(outside[i, :n].any())) for i, (log, n) in enumerate(zip(logs, lengths))]
             rows[name] = {"perception": [float(p[0]) for p in per], "J": [p[1] for p in per], "amplitude_f_xy": np.mean([p[2] for p in per], axis=0).tolist(),
-                          "exits": int(sum(p[3] for p in per)), "exit_drives": [log.name for log, p in zip(logs, per) if p[3]]}
+                          "exits": int(sum(p[3] for p in per)), "exit_drives": [log.name for log, p in zip(logs, per) if p[3]],
+                          "joint_jerk_rms_rad_s3": np.mean(jerk, axis=0).tolist()}
         better = int(np.sum(np.array(rows["shaped"]["perception"]) < np.array(rows["washout"]["perception"])))
         result[set_name] = {"drives": [log.name for log in logs], "better_on_perception": better} | rows
         print(f"{set_name} ({len(logs)}): perception {np.mean(rows['washout']['perception']):.4f} -> {np.mean(rows['shaped']['perception']):.4f}, "
               f"J {np.mean(rows['washout']['J']):.3f} -> {np.mean(rows['shaped']['J']):.3f}, exits {rows['washout']['exit_drives']} -> {rows['shaped']['exit_drives']}, "
-              f"better on {better}, f_x/f_y amplitude {np.round(rows['shaped']['amplitude_f_xy'], 2).tolist()}", flush=True)
+              f"better on {better}, f_x/f_y amplitude {np.round(rows['shaped']['amplitude_f_xy'], 2).tolist()}, "
+              f"joint jerk RMS {np.round(rows['washout']['joint_jerk_rms_rad_s3'], 0).tolist()} -> {np.round(rows['shaped']['joint_jerk_rms_rad_s3'], 0).tolist()} rad/s^3", flush=True)
     if args.out:
         from jaxmca.files import write_json
 

@@ -204,6 +204,9 @@ class PPOConfig:
     shaping_gate_lookahead_s: float = 0.0
     """With ``shaped_washout`` and a gate: the gate also takes the margin of the platform's pose this many seconds
     ahead at its present head velocity (``Shaping.gate_lookahead_s``; 0: the present poses alone)."""
+    shaping_action_smoothing: float = 0.0
+    """With ``shaped_washout``: the low-pass on the network's action before it shapes the cues (``Shaping.action_smoothing``:
+    applied = this * the step before's + (1 - this) * the action; 0: none)."""
     shaping_washout_rate: float = 0.0
     """With ``shaped_washout``: APG learns the washout's parameters with the network, each its start times
     exp(rate * θ), θ from 0 in the policy's parameters (``shaped_washout.learned_washout``): the rate of their
@@ -339,6 +342,7 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "shaping_gate_zero_margin": ("in [0, 1)", lambda v: 0 <= v < 1),
     "shaping_follower_weight_power": (">= 0", lambda v: v >= 0),
     "shaping_gate_lookahead_s": (">= 0", lambda v: v >= 0),
+    "shaping_action_smoothing": ("in [0, 1)", lambda v: 0 <= v < 1),
     "shaping_washout_rate": (">= 0", lambda v: v >= 0),
 }
 

@@ -4,8 +4,9 @@ Outside ``jaxmca.deploy``, which the classical washout builds on (``deploy.onlin
 MCA builds on both. ``load_mca`` loads any policy file.
 
 Every 12 ms the network's action ``a`` (6,) for the DRL observation (``cueing.observation``, and with
-``Shaping.observe_perceived`` the perceived error's memory, ``cueing.perceived_observation``), clipped to [-1, 1]
-and, with ``Shaping.gate_full_margin``, faded out near the envelope's edge (``authority``), shapes the references
+``Shaping.observe_perceived`` the perceived error's memory, ``cueing.perceived_observation``), clipped to [-1, 1],
+with ``Shaping.action_smoothing`` low-passed (``smoothed_action``) and, with ``Shaping.gate_full_margin``, faded
+out near the envelope's edge (``authority``), shapes the references
 (``shaped_cues``) and the classical washout (``baselines.washout.online_step``: its filters,
 ``platform.step_pose``, the supervisor) moves the platform on them. Trained by ``jaxmca.shaped_washout``;
 the policy file names the washout's parameters and the shaping (``policy_file``: ``washout/``, ``shaping/``).
@@ -55,12 +56,19 @@ class Shaping(NumberRecord):
     """With a gate: it also takes the margin of the pose the platform would reach in this many seconds at its
     head's present velocity and angular velocity (W), so that the network fades out before a fast swing reaches
     the edge, while the follower can still brake; 0: the present poses alone."""
+    action_smoothing: float = 0.0
+    """The network's action (clipped to [-1, 1]) passes a first-order low-pass before it shapes the cues
+    (``smoothed_action``): applied = this * the applied action of the step before + (1 - this) * the action, from
+    zero at a drive's start. A time constant of 12 ms * this / (1 - this) (0.7: 28 ms), and a step-to-step
+    alternation (the fastest a 12 ms loop can chatter) cut to (1 - this) / (1 + this) of itself; 0: none."""
 
     def __post_init__(self):
         if self.observe_perceived not in (0, 1):
             raise ValueError(f"shaping 'observe_perceived': expected 0 or 1, got {self.observe_perceived!r}")
         if not self.follower_weight_power >= 0.0:
             raise ValueError(f"shaping 'follower_weight_power': expected a number >= 0, got {self.follower_weight_power!r}")
+        if not 0.0 <= self.action_smoothing < 1.0:
+            raise ValueError(f"shaping 'action_smoothing': expected a number in [0, 1), got {self.action_smoothing!r}")
         if not self.gate_lookahead_s >= 0.0:
             raise ValueError(f"shaping 'gate_lookahead_s': expected a number >= 0, got {self.gate_lookahead_s!r}")
         if self.gate_full_margin != 0.0 and not 0.0 <= self.gate_zero_margin < self.gate_full_margin <= 1.0:
@@ -92,9 +100,17 @@ def authority(shaping: Shaping, head_origin_m, head_rot0, state: platform.Platfo
     return xp.clip((m[..., None] - shaping.gate_zero_margin) / (shaping.gate_full_margin - shaping.gate_zero_margin), 0.0, 1.0)
 
 
+def smoothed_action(shaping: Shaping, applied_before, action, xp=np):
+    """The action (..., 6) that shapes the cues this step (``Shaping.action_smoothing``): the network's ``action``
+    clipped to [-1, 1] (NaN: 0), low-passed with ``applied_before``, the one of the step before (zero at a
+    drive's start); in [-1, 1]."""
+    clipped = xp.clip(xp.where(xp.isnan(action), 0.0, action), -1.0, 1.0)
+    return shaping.action_smoothing * applied_before + (1.0 - shaping.action_smoothing) * clipped
+
+
 def shaped_cues(shaping: Shaping, f_ref, omega_ref, action, share=1.0, xp=np):
-    """(f, omega) fed to the washout for the network's ``action`` (..., 6), clipped to [-1, 1] (NaN: 0), times
-    ``share`` (``authority``)."""
+    """(f, omega) fed to the washout for the applied ``action`` (..., 6) (``smoothed_action``), clipped to [-1, 1]
+    (NaN: 0), times ``share`` (``authority``)."""
     a = share * xp.clip(xp.where(xp.isnan(action), 0.0, action), -1.0, 1.0)
     return f_ref + shaping.f_scale_m_s2 * a[..., :3], omega_ref + shaping.omega_scale_rad_s * a[..., 3:]
 
@@ -126,6 +142,8 @@ class ShapedWashoutMCA:
         self.head_origin_m, self.head_rot0 = self.state.head_pos_m, self.state.head_rot
         self.felt = cueing.rest_output(self.robot, self.state)
         self.filters = washout.initial_state()
+        self.applied_action = np.zeros(6)
+        """The action that shaped the cues at the last step (``smoothed_action``)."""
         self.perceived_state = None
         """The vestibular state (6, 2) of the perceived error (``Shaping.observe_perceived``); None: from the next
         reference on, as a driver who has sat still in it."""
@@ -141,7 +159,8 @@ class ShapedWashoutMCA:
         if self.shaping.observe_perceived:
             obs = np.concatenate([obs, cueing.perceived_observation(self._perceived_state(f_ref, omega_ref))])
         share = authority(self.shaping, self.head_origin_m, self.head_rot0, self.state, self.filters)
-        f, omega = shaped_cues(self.shaping, f_ref, omega_ref, self.policy.action(obs), share)
+        self.applied_action = smoothed_action(self.shaping, self.applied_action, self.policy.action(obs))
+        f, omega = shaped_cues(self.shaping, f_ref, omega_ref, self.applied_action, share)
         supervisor = self.supervisor
         active = supervisor is not None and supervisor.active
         self.filters, self.state, self.felt, supervised = washout.online_step(
@@ -174,7 +193,7 @@ class ShapedWashoutMCA:
         watchdog), as ``NumpyMCA.step_to_neutral``: ``platform.step_pose`` towards neutral, inside every limit;
         the washout's filters restart at zero, so the drive resumes from neutral. ``Command.supervised`` is set."""
         self.state, self.felt = platform.step_pose(self.robot, self.config, self.state, self.head_origin_m, self.head_rot0)
-        self.filters, self.perceived_state = washout.initial_state(), None
+        self.filters, self.perceived_state, self.applied_action = washout.initial_state(), None, np.zeros(6)
         return self._command(True)
 
     def _command(self, supervised: bool) -> Command:

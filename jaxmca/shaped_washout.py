@@ -4,7 +4,8 @@ The perception-tuned classical washout (``baselines/washout_felt.json``) holds t
 filters that remember the drive, which no memoryless network of the platform's state can reproduce
 (``feedback_washout``'s note). Here the network does not replace it but shapes what it is given
 (``jaxmca.shaped_mca``: ``f_ref + f_scale_m_s2 * a[:3]``, ``omega_ref + omega_scale_rad_s * a[3:]``, ``a`` the
-action clipped to [-1, 1], faded out near the envelope's edge with ``Shaping.gate_full_margin``); the washout's filters run on the shaped cues and the platform follows their pose
+action clipped to [-1, 1], low-passed with ``Shaping.action_smoothing``, faded out near the envelope's edge with
+``Shaping.gate_full_margin``); the washout's filters run on the shaped cues and the platform follows their pose
 (``platform.step_pose``) as the washout MCA's does. An action of zero is the washout exactly; its filters,
 tilt-rate limit and return to neutral stay in the loop whatever the network says, and the platform model's
 limits after them. ``ShapedWashoutEnv`` has ``MotionCueingEnv``'s windows, reward, envelope and whole-drive
@@ -26,16 +27,18 @@ from jaxmca import cueing, platform
 from jaxmca import jax_backend as jb
 from jaxmca.baselines import washout
 from jaxmca.env import EnvState, MotionCueingEnv, Transition
-from jaxmca.shaped_mca import Shaping, authority, shaped_cues
+from jaxmca.shaped_mca import Shaping, authority, shaped_cues, smoothed_action
 
 
 @jax.tree_util.register_dataclass
 @dataclasses.dataclass(frozen=True)
 class ShapedState:
-    """An env state of ``MotionCueingEnv`` and the washout's filters."""
+    """An env state of ``MotionCueingEnv``, the washout's filters and the action that shaped the cues at the last
+    step (6,) (``shaped_mca.smoothed_action``)."""
 
     env: EnvState
     filters: washout.WashoutState
+    applied_action: jax.Array
 
     @property
     def platform(self):
@@ -72,20 +75,24 @@ class ShapedWashoutEnv(MotionCueingEnv):
     step = reset
 
     def drive_start(self, dtype):
-        return washout.initial_state(jnp, dtype)
+        """(the washout's filters, the applied action) at a drive's start: zero."""
+        return washout.initial_state(jnp, dtype), jnp.zeros(6, dtype)
 
-    def drive_step(self, filters, platform_state, ref, obs, action):
-        """One step of the shaped washout and the platform: (filters, platform state, felt)."""
+    def drive_step(self, own, platform_state, ref, obs, action):
+        """One step of the shaped washout and the platform from ``own`` (the washout's filters, the action applied
+        the step before): ((filters, applied action), platform state, felt)."""
+        filters, applied_before = own
         share = authority(self.shaping, self.head_origin_m, self.head_rot0, platform_state, filters, jnp)
-        f, omega = shaped_cues(self.shaping, ref[:3], ref[3:], action.astype(ref.dtype), share.astype(ref.dtype), jnp)
+        applied = smoothed_action(self.shaping, applied_before, action.astype(ref.dtype), jnp)
+        f, omega = shaped_cues(self.shaping, ref[:3], ref[3:], applied, share.astype(ref.dtype), jnp)
         filters, (offset, vel, attitude, omega_w) = washout.washout_step(self.params, self.coeffs, self.platform_config.dt_s, filters, f, omega, jnp)
         platform_state, felt = jb.step_pose(self.robot, self.platform_config, platform_state, self.head_origin_m + offset,
                                             attitude @ self.head_rot0, vel, omega_w, joint_weights=self.joint_weights)
-        return filters, platform_state, felt
+        return (filters, applied), platform_state, felt
 
     def _fresh(self, rng) -> ShapedState:
         es = super()._fresh(rng)
-        return ShapedState(es, self.drive_start(es.platform.q_rad.dtype))
+        return ShapedState(es, *self.drive_start(es.platform.q_rad.dtype))
 
     def _observe(self, s: ShapedState):
         return super()._observe(s.env)
@@ -105,9 +112,9 @@ class ShapedWashoutEnv(MotionCueingEnv):
     def transition(self, s: ShapedState, action, end_on_exit: bool = True) -> Transition:
         """One step under ``action`` (6,), as ``MotionCueingEnv.transition``; ``next`` is a ``ShapedState``."""
         ref = self.references[s.env.drive, s.env.t].astype(s.env.platform.q_rad.dtype)  # the washout in the platform's precision
-        filters, platform_state, felt = self.drive_step(s.filters, s.env.platform, ref, None, action)
+        (filters, applied), platform_state, felt = self.drive_step((s.filters, s.applied_action), s.env.platform, ref, None, action)
         stepped, terms, margin, exited, truncated, done = self.settle(s.env, platform_state, felt, end_on_exit)
-        nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), self._fresh(s.env.rng), ShapedState(stepped, filters))
+        nxt = jax.tree_util.tree_map(lambda a, b: jnp.where(done, a, b), self._fresh(s.env.rng), ShapedState(stepped, filters, applied))
         return Transition(nxt, platform_state, felt, terms, margin, exited, truncated)
 
 
@@ -156,7 +163,8 @@ def run_parts(run_dir: str, config=None) -> tuple[washout.WashoutParams, Shaping
                                        observe_perceived=int(config.observe_perceived), gate_full_margin=config.shaping_gate_full_margin,
                                        gate_zero_margin=config.shaping_gate_zero_margin,
                                        follower_weight_power=config.shaping_follower_weight_power,
-                                       gate_lookahead_s=config.shaping_gate_lookahead_s).to_dict()}
+                                       gate_lookahead_s=config.shaping_gate_lookahead_s,
+                                       action_smoothing=config.shaping_action_smoothing).to_dict()}
         write_json(path, recorded)
     try:
         return washout.WashoutParams.from_dict(recorded["washout"]), Shaping.from_dict(recorded["shaping"])

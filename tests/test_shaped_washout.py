@@ -43,11 +43,41 @@ def test_a_zero_shaping_is_the_washout_and_a_constant_one_the_washout_of_shifted
     np.testing.assert_allclose(np.asarray(felt), np.asarray(own), atol=1e-9)
 
 
+def test_a_smoothed_constant_action_shapes_the_cues_by_its_step_response(env, drives):
+    """``Shaping.action_smoothing`` b: a constant action c, from zero at the drive's start, shapes step t's cues by
+    c (1 - b^(t+1)) (a first-order low-pass's step response), so the felt cues are the washout's of the cues shifted
+    so; and a network that alternates its action from step to step shapes them by (1 - b) / (1 + b) of it once settled."""
+    smooth = sw.ShapedWashoutEnv(env, env.params, dataclasses.replace(env.shaping, action_smoothing=0.7))
+    action = np.array([0.5, -0.25, 0.0, 0.2, 0.0, -2.0])  # the last entry clips to -1
+    constant = lambda obs: jnp.broadcast_to(jnp.asarray(action), obs.shape[:-1] + (6,))  # noqa: E731
+    felt = jax.jit(lambda r: rollout_drives(smooth, constant, r)[0])(jnp.asarray(drives))
+    scale = np.repeat([env.shaping.f_scale_m_s2, env.shaping.omega_scale_rad_s], 3)
+    response = 1.0 - 0.7 ** np.arange(1, drives.shape[1] + 1)
+    shifted = drives + response[:, None] * scale * np.clip(action, -1.0, 1.0)
+    own = jax.jit(jax.vmap(lambda r: washout.rollout(env.robot, env.platform_config, env.params, r)[0]))(jnp.asarray(shifted))
+    np.testing.assert_allclose(np.asarray(felt), np.asarray(own), atol=1e-6)  # the shift's rounding, through the limiter's clamps
+    unsmoothed = jax.jit(lambda r: rollout_drives(env, constant, r)[0])(jnp.asarray(drives))
+    assert np.abs(np.asarray(unsmoothed) - np.asarray(felt)).max() > 0.05  # the step response is felt at the start
+
+    counter = {"sign": 1.0}
+    steps = 60
+    (filters, applied), state = smooth.drive_start(jnp.float64), smooth._rest
+    for t in range(steps):  # a network answering +1, -1, +1, ...: the applied action settles to +-(1 - b) / (1 + b)
+        (filters, applied), state, _ = smooth.drive_step((filters, applied), state, jnp.asarray(drives[0, t]), None,
+                                                         jnp.full(6, counter["sign"]))
+        counter["sign"] *= -1.0
+    assert np.abs(np.asarray(applied)) == pytest.approx(np.full(6, 0.3 / 1.7), rel=1e-6)
+    with pytest.raises(ValueError, match="'action_smoothing'"):
+        sw.Shaping(action_smoothing=1.0)
+    with pytest.raises(ValueError, match="'shaping_action_smoothing'"):
+        ppo.preset("smoke", shaping_action_smoothing=-0.1)
+
+
 def test_the_env_steps_as_the_rollout_and_restarts_the_filters_with_the_window(env, drives):
     """From a fresh state at a drive's start, ``transition`` under zero action follows the washout's own run."""
     start = env._fresh(jax.random.PRNGKey(0))
     es = dataclasses.replace(start.env, t=jnp.zeros((), jnp.int32), window_len=jnp.asarray(400, jnp.int32))
-    state = sw.ShapedState(es, start.filters)
+    state = sw.ShapedState(es, start.filters, start.applied_action)
     step = jax.jit(lambda s: env.transition(s, jnp.zeros(6)))
     felt = []
     for _ in range(400):
@@ -60,16 +90,18 @@ def test_the_env_steps_as_the_rollout_and_restarts_the_filters_with_the_window(e
     assert int(state.env.window_step) == 0 and all(np.all(np.asarray(x) == 0) for x in jax.tree_util.tree_leaves(state.filters))
 
 
-def small_shaped_policy(robot, config, rng, references_only=False, perceived=False, gate=(0.0, 0.0), follower_weight_power=0.0):
+def small_shaped_policy(robot, config, rng, references_only=False, perceived=False, gate=(0.0, 0.0), follower_weight_power=0.0,
+                        action_smoothing=0.0):
     """A shaped-washout policy with a small random network whose actions are of order 0.3; ``references_only``:
     blind to the platform's entries of the observation (no feedback through it, so no rounding grows);
     ``perceived``: it also observes the perceived error (``Shaping.observe_perceived``); ``gate``: the
     authority gate's (full, zero) margins and optionally its look-ahead (s); ``follower_weight_power``: the
-    follower's IK weighting."""
+    follower's IK weighting; ``action_smoothing``: the low-pass on its action."""
     from jaxmca.deploy.policy_file import Policy
 
     shaping = sw.Shaping(observe_perceived=int(perceived), gate_full_margin=gate[0], gate_zero_margin=gate[1],
-                         follower_weight_power=follower_weight_power, gate_lookahead_s=gate[2] if len(gate) > 2 else 0.0)
+                         follower_weight_power=follower_weight_power, gate_lookahead_s=gate[2] if len(gate) > 2 else 0.0,
+                         action_smoothing=action_smoothing)
     n_in = shaping.observation_size
     sizes = [n_in, 16, 6]
     layers = [(rng.normal(0.0, 0.6 / np.sqrt(n), (n, m)), rng.normal(0.0, 0.05, m)) for n, m in zip(sizes[:-1], sizes[1:])]
@@ -79,20 +111,23 @@ def small_shaped_policy(robot, config, rng, references_only=False, perceived=Fal
                   washout=tune_washout.load_tuned(tune_washout.TUNED_FELT).to_dict(), shaping=shaping.to_dict())
 
 
-@pytest.mark.parametrize("perceived, gate, power", [(False, (0.0, 0.0), 0.0), (True, (0.0, 0.0), 0.0), (False, (0.95, 0.7), 0.0),
-                                                   (False, (0.95, 0.7, 0.5), 0.0), (False, (0.0, 0.0), 2.0)],
-                         ids=["platform", "perceived", "gated", "gated_lookahead", "weighted_follower"])
-def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, config, drives, rng, tmp_path, perceived, gate, power):
+@pytest.mark.parametrize("perceived, gate, power, smoothing", [(False, (0.0, 0.0), 0.0, 0.0), (True, (0.0, 0.0), 0.0, 0.0), (False, (0.95, 0.7), 0.0, 0.0),
+                                                              (False, (0.95, 0.7, 0.5), 0.0, 0.0), (False, (0.0, 0.0), 2.0, 0.0),
+                                                              (False, (0.95, 0.7), 0.0, 0.7)],
+                         ids=["platform", "perceived", "gated", "gated_lookahead", "weighted_follower", "gated_smoothed"])
+def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, config, drives, rng, tmp_path, perceived, gate, power, smoothing):
     """The deployed NumPy MCA (no JAX) and the JAX env's whole-drive rollout, one policy: the same felt cues (a
     policy blind to the platform's entries, whose action the platform's rounding cannot change; ``perceived``: it
     sees the perceived error's memory besides, which the MCA and the env each track; ``gated``: an authority gate
     that acts on most steps of these drives, each computing it from its own platform and filters;
     ``gated_lookahead``: the gate also on the platform's pose 0.5 s ahead, which fades the network otherwise;
-    ``weighted_follower``: the follower's IK weighted, which moves the platform otherwise than the unweighted one)."""
+    ``weighted_follower``: the follower's IK weighted, which moves the platform otherwise than the unweighted one;
+    ``gated_smoothed``: the gate and the low-pass on the action, which each carries from step to step)."""
     from jaxmca.deploy.policy_file import write
     from jaxmca.shaped_mca import load_mca
 
-    policy = small_shaped_policy(robot, config, rng, references_only=True, perceived=perceived, gate=gate, follower_weight_power=power)
+    policy = small_shaped_policy(robot, config, rng, references_only=True, perceived=perceived, gate=gate, follower_weight_power=power,
+                                 action_smoothing=smoothing)
     env = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400),
                               washout.WashoutParams.from_dict(policy.washout), sw.Shaping.from_dict(policy.shaping))
     felt_jax = np.asarray(rollout_drives(env, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
@@ -102,10 +137,12 @@ def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, confi
     write(path, policy)
     mca = load_mca(path)
     assert type(mca).__name__ == "ShapedWashoutMCA" and mca.policy.variant == "shaped"
-    steps = 400 if perceived else None  # the memory closes a loop through the platform, where rounding grows (1e-12 at first)
+    # The memory closes a loop through the platform, where rounding grows about tenfold per 100 steps, from 1e-12 at
+    # first: 2e-6 by step 250 on one machine's XLA (benchmarks/jax_numpy_parting.py measures the growth).
+    steps, atol = (400, 1e-5) if perceived else (None, 1e-6)
     for i, drive in enumerate(drives):
         q, felt = mca.run_drive(drive[:, :3], drive[:, 3:])
-        np.testing.assert_allclose(felt[:steps], felt_jax[i, :steps], atol=1e-6)
+        np.testing.assert_allclose(felt[:steps], felt_jax[i, :steps], atol=atol)
         assert np.all(np.isfinite(q))
     if gate[0]:  # the gate acts: without it the same network moves the driver otherwise
         ungated = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400), env.params, sw.Shaping())
@@ -116,6 +153,11 @@ def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, confi
                                       dataclasses.replace(env.shaping, gate_lookahead_s=0.0))
         felt_present = np.asarray(rollout_drives(present, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
         assert np.abs(felt_present - felt_jax).max() > 1e-3
+    if smoothing:  # the low-pass acts: the same network unsmoothed moves the driver otherwise
+        sharp = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400), env.params,
+                                    dataclasses.replace(env.shaping, action_smoothing=0.0))
+        felt_sharp = np.asarray(rollout_drives(sharp, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
+        assert np.abs(felt_sharp - felt_jax).max() > 1e-3
     if power:  # the weighting acts: the unweighted follower moves the same platform otherwise
         unweighted = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400), env.params,
                                          dataclasses.replace(env.shaping, follower_weight_power=0.0))
