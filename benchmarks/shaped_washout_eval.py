@@ -31,7 +31,11 @@ def main(argv=None) -> int:
     parser.add_argument("--out", default=None, help="JSON to write")
     parser.add_argument("--gate-lookahead-s", type=float, default=None,
                         help="score the file with its gate's look-ahead set to this (Shaping.gate_lookahead_s; default: the file's)")
+    parser.add_argument("--copies", type=int, default=1, help="runs of each drive, all but the first with perturbed references (default 1)")
+    parser.add_argument("--noise", type=float, default=1e-6, help="the perturbation's standard deviation, m/s^2 and rad/s (default 1e-6)")
     args = parser.parse_args(argv)
+    if args.copies < 1:
+        parser.error("--copies: expected at least 1")
 
     import jax
     import jax.numpy as jnp
@@ -57,23 +61,29 @@ def main(argv=None) -> int:
                               WashoutParams.from_dict(policy.washout), sw.Shaping.from_dict(shaping))
     mcas = {"shaped": lambda obs: policy.action(obs, jnp), "washout": lambda obs: jnp.zeros(obs.shape[:-1] + (6,))}
     rollouts = {name: jax.jit(lambda r, p=p: (lambda out: (out[0], out[3], out[1]))(rollout_drives(env, p, r))) for name, p in mcas.items()}
-    result = {"policy": args.policy}
+    result = {"policy": args.policy, "copies": args.copies, "noise": args.noise}
+    noise = np.random.default_rng(0)
     for set_name, logs in sets.items():
         lengths = [len(log) for log in logs]
         padded = np.stack([np.concatenate([log.cues, np.repeat(log.cues[-1:], max(lengths) - len(log), axis=0)]) for log in logs])
         rows = {}
         for name, rollout in rollouts.items():
-            felt, outside, q = (np.asarray(x) for x in rollout(jnp.asarray(padded)))
+            perturbed = [padded + noise.normal(0.0, args.noise, padded.shape) for _ in range(args.copies - 1)]
+            felt, outside, q = (np.asarray(x) for x in rollout(jnp.asarray(np.concatenate([padded] + perturbed))))
+            left_any = [any(outside[k * len(logs) + i, :n].any() for k in range(args.copies)) for i, n in enumerate(lengths)]
+            felt, outside, q = felt[:len(logs)], outside[:len(logs)], q[:len(logs)]
             jerk = [np.sqrt(np.mean(np.square(np.diff(q[i, :n], 3, axis=0)), axis=0)) / policy.platform.dt_s ** 3 for i, n in enumerate(lengths)]
             per = [(metrics.perceived_error(log.cues, felt[i, :n]), float(metrics.objective(log.cues, felt[i, :n])),
                     metrics.amplitude_ratio(log.cues, felt[i, :n])[:2], bool(outside[i, :n].any())) for i, (log, n) in enumerate(zip(logs, lengths))]
             rows[name] = {"perception": [float(p[0]) for p in per], "J": [p[1] for p in per], "amplitude_f_xy": np.mean([p[2] for p in per], axis=0).tolist(),
                           "exits": int(sum(p[3] for p in per)), "exit_drives": [log.name for log, p in zip(logs, per) if p[3]],
+                          "exit_drives_any_copy": [log.name for log, left in zip(logs, left_any) if left],
                           "joint_jerk_rms_rad_s3": np.mean(jerk, axis=0).tolist()}
         better = int(np.sum(np.array(rows["shaped"]["perception"]) < np.array(rows["washout"]["perception"])))
         result[set_name] = {"drives": [log.name for log in logs], "better_on_perception": better} | rows
         print(f"{set_name} ({len(logs)}): perception {np.mean(rows['washout']['perception']):.4f} -> {np.mean(rows['shaped']['perception']):.4f}, "
-              f"J {np.mean(rows['washout']['J']):.3f} -> {np.mean(rows['shaped']['J']):.3f}, exits {rows['washout']['exit_drives']} -> {rows['shaped']['exit_drives']}, "
+              f"J {np.mean(rows['washout']['J']):.3f} -> {np.mean(rows['shaped']['J']):.3f}, exits {rows['washout']['exit_drives']} -> {rows['shaped']['exit_drives']}"
+              + (f" (in any of {args.copies} copies: {rows['washout']['exit_drives_any_copy']} -> {rows['shaped']['exit_drives_any_copy']})" if args.copies > 1 else "") + ", "
               f"better on {better}, f_x/f_y amplitude {np.round(rows['shaped']['amplitude_f_xy'], 2).tolist()}, "
               f"joint jerk RMS {np.round(rows['washout']['joint_jerk_rms_rad_s3'], 0).tolist()} -> {np.round(rows['shaped']['joint_jerk_rms_rad_s3'], 0).tolist()} rad/s^3", flush=True)
     if args.out:

@@ -204,6 +204,9 @@ class PPOConfig:
     shaping_gate_lookahead_s: float = 0.0
     """With ``shaped_washout`` and a gate: the gate also takes the margin of the platform's pose this many seconds
     ahead at its present head velocity (``Shaping.gate_lookahead_s``; 0: the present poses alone)."""
+    shaping_observe_accelerations: bool = True
+    """With ``shaped_washout``: whether the network observes the joints' and the head's accelerations
+    (``Shaping.observe_accelerations``; False: those entries are zero)."""
     shaping_action_smoothing: float = 0.0
     """With ``shaped_washout``: the low-pass on the network's action before it shapes the cues (``Shaping.action_smoothing``:
     applied = this * the step before's + (1 - this) * the action; 0: none)."""
@@ -237,7 +240,7 @@ class PPOConfig:
         if self.warm_start is not None and self.warm_start not in WARM_START_TEACHERS:
             raise ValueError(f"PPO config 'warm_start': {self.warm_start!r} is neither null nor one of {WARM_START_TEACHERS}")
         for name in ("float64_platform", "residual", "warm_start_standardise_actions", "warm_start_mirrored", "mirror_symmetric", "apg_end_on_exit",
-                     "observe_perceived"):
+                     "observe_perceived", "shaping_observe_accelerations"):
             if not isinstance(getattr(self, name), bool):
                 raise ValueError(f"PPO config {name!r}: must be true or false, got {getattr(self, name)!r}")
         if self.float64_platform and self.adaptive_kl is not None:

@@ -56,6 +56,10 @@ class Shaping(NumberRecord):
     """With a gate: it also takes the margin of the pose the platform would reach in this many seconds at its
     head's present velocity and angular velocity (W), so that the network fades out before a fast swing reaches
     the edge, while the follower can still brake; 0: the present poses alone."""
+    observe_accelerations: int = 1
+    """1: the network observes the joints' accelerations and the head's (``cueing.observation``'s ``qdd`` and
+    ``head_acc``); 0: those entries are zero (``observation_mask``), so that the network's feedback goes through
+    the platform's smoother states only (positions, velocities, the felt cues)."""
     action_smoothing: float = 0.0
     """The network's action (clipped to [-1, 1]) passes a first-order low-pass before it shapes the cues
     (``smoothed_action``): applied = this * the applied action of the step before + (1 - this) * the action, from
@@ -65,6 +69,8 @@ class Shaping(NumberRecord):
     def __post_init__(self):
         if self.observe_perceived not in (0, 1):
             raise ValueError(f"shaping 'observe_perceived': expected 0 or 1, got {self.observe_perceived!r}")
+        if self.observe_accelerations not in (0, 1):
+            raise ValueError(f"shaping 'observe_accelerations': expected 0 or 1, got {self.observe_accelerations!r}")
         if not self.follower_weight_power >= 0.0:
             raise ValueError(f"shaping 'follower_weight_power': expected a number >= 0, got {self.follower_weight_power!r}")
         if not 0.0 <= self.action_smoothing < 1.0:
@@ -79,6 +85,19 @@ class Shaping(NumberRecord):
     def observation_size(self) -> int:
         """The network's observation size: 42, or 54 with ``observe_perceived``."""
         return cueing.observation_size(bool(self.observe_perceived))
+
+
+def observation_mask(shaping: Shaping) -> np.ndarray:
+    """(``Shaping.observation_size``,) ones, with zeros on the entries the network does not observe
+    (``Shaping.observe_accelerations``)."""
+    mask = np.ones(shaping.observation_size)
+    if not shaping.observe_accelerations:
+        start = 0
+        for name, size in cueing.OBSERVATION_FIELDS:
+            if name in ("qdd", "head_acc"):
+                mask[start:start + size] = 0.0
+            start += size
+    return mask
 
 
 def authority(shaping: Shaping, head_origin_m, head_rot0, state: platform.PlatformState, filters: washout.WashoutState, xp=np):
@@ -133,6 +152,7 @@ class ShapedWashoutMCA:
         """The classical washout and the shaping (``WashoutParams``, ``Shaping``) of the policy file's entries."""
         self.coeffs = washout.coefficients(self.params, self.config.dt_s)
         self.joint_weights = platform.follower_joint_weights(self.robot, self.shaping.follower_weight_power)
+        self.mask = observation_mask(self.shaping)
         self.supervisor = None
         self.reset()
 
@@ -155,9 +175,7 @@ class ShapedWashoutMCA:
         """One step: references in the vehicle frame (m/s^2, rad/s) -> ``Command`` (the washout's: NaN or inf
         references make the platform brake and hold)."""
         f_ref, omega_ref = _reference("f_ref", f_ref), _reference("omega_ref", omega_ref)
-        obs = cueing.observation(self.robot, self.head_origin_m, self.state, self.felt, f_ref, omega_ref)
-        if self.shaping.observe_perceived:
-            obs = np.concatenate([obs, cueing.perceived_observation(self._perceived_state(f_ref, omega_ref))])
+        obs = self.observation(f_ref, omega_ref)
         share = authority(self.shaping, self.head_origin_m, self.head_rot0, self.state, self.filters)
         self.applied_action = smoothed_action(self.shaping, self.applied_action, self.policy.action(obs))
         f, omega = shaped_cues(self.shaping, f_ref, omega_ref, self.applied_action, share)
@@ -175,6 +193,15 @@ class ShapedWashoutMCA:
             if np.all(np.isfinite(error)):  # a reference that is not finite leaves the memory as it was
                 self.perceived_state = vestibular.perceived_step(self.perceived_state, error)[1]
         return self._command(supervised)
+
+    def observation(self, f_ref, omega_ref):
+        """The network's observation before this step (``Shaping.observation_size``,): ``cueing.observation`` of the
+        platform after the last step and the references now, the perceived error's memory after it
+        (``Shaping.observe_perceived``), times ``observation_mask``."""
+        obs = cueing.observation(self.robot, self.head_origin_m, self.state, self.felt, f_ref, omega_ref)
+        if self.shaping.observe_perceived:
+            obs = np.concatenate([obs, cueing.perceived_observation(self._perceived_state(f_ref, omega_ref))])
+        return obs * self.mask
 
     def _error(self, f_ref, omega_ref):
         """Felt minus reference cues (6,) after the last step."""

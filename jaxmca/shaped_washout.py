@@ -27,7 +27,7 @@ from jaxmca import cueing, platform
 from jaxmca import jax_backend as jb
 from jaxmca.baselines import washout
 from jaxmca.env import EnvState, MotionCueingEnv, Transition
-from jaxmca.shaped_mca import Shaping, authority, shaped_cues, smoothed_action
+from jaxmca.shaped_mca import Shaping, authority, observation_mask, shaped_cues, smoothed_action
 
 
 @jax.tree_util.register_dataclass
@@ -103,11 +103,12 @@ class ShapedWashoutEnv(MotionCueingEnv):
 
     def drive_observation(self, platform, felt, ref, vestibular_state):
         """``MotionCueingEnv``'s observation, and with ``Shaping.observe_perceived`` the perceived error's
-        vestibular state after it (``cueing.perceived_observation``), as ``ShapedWashoutMCA`` observes."""
+        vestibular state after it (``cueing.perceived_observation``), times ``observation_mask``, as
+        ``ShapedWashoutMCA.observation``."""
         obs = super().drive_observation(platform, felt, ref, vestibular_state)
-        if not self.shaping.observe_perceived:
-            return obs
-        return jnp.concatenate([obs, cueing.perceived_observation(vestibular_state.astype(obs.dtype), jnp)], axis=-1)
+        if self.shaping.observe_perceived:
+            obs = jnp.concatenate([obs, cueing.perceived_observation(vestibular_state.astype(obs.dtype), jnp)], axis=-1)
+        return obs if self.shaping.observe_accelerations else obs * jnp.asarray(observation_mask(self.shaping), obs.dtype)
 
     def transition(self, s: ShapedState, action, end_on_exit: bool = True) -> Transition:
         """One step under ``action`` (6,), as ``MotionCueingEnv.transition``; ``next`` is a ``ShapedState``."""
@@ -164,7 +165,8 @@ def run_parts(run_dir: str, config=None) -> tuple[washout.WashoutParams, Shaping
                                        gate_zero_margin=config.shaping_gate_zero_margin,
                                        follower_weight_power=config.shaping_follower_weight_power,
                                        gate_lookahead_s=config.shaping_gate_lookahead_s,
-                                       action_smoothing=config.shaping_action_smoothing).to_dict()}
+                                       action_smoothing=config.shaping_action_smoothing,
+                                       observe_accelerations=int(config.shaping_observe_accelerations)).to_dict()}
         write_json(path, recorded)
     try:
         return washout.WashoutParams.from_dict(recorded["washout"]), Shaping.from_dict(recorded["shaping"])

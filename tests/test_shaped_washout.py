@@ -90,6 +90,39 @@ def test_the_env_steps_as_the_rollout_and_restarts_the_filters_with_the_window(e
     assert int(state.env.window_step) == 0 and all(np.all(np.asarray(x) == 0) for x in jax.tree_util.tree_leaves(state.filters))
 
 
+def test_a_network_blind_to_accelerations_sees_zeros_there_in_the_env_and_the_deployed_mca(robot, config, drives, rng):
+    """``Shaping.observe_accelerations`` 0: the env's and the NumPy MCA's observations of one moving platform are
+    the same, with the joints' and the head's accelerations zero and every other entry as a seeing network's."""
+    from jaxmca import cueing
+    from jaxmca.shaped_mca import ShapedWashoutMCA
+
+    seeing = small_shaped_policy(robot, config, rng, perceived=True)
+    *hidden, (weights, bias) = seeing.layers
+    seeing = dataclasses.replace(seeing, layers=[*hidden, (np.zeros_like(weights), np.zeros_like(bias))])  # both move as the washout alone
+    blind = dataclasses.replace(seeing, shaping=sw.Shaping(observe_perceived=1, observe_accelerations=0).to_dict())
+    mcas = [ShapedWashoutMCA(p) for p in (blind, seeing)]
+    for mca in mcas:
+        for t in range(120):  # the washout moves the platform on the braking's first 1.4 s
+            mca.step(drives[0, t, :3], drives[0, t, 3:])
+    ref = drives[0, 120]
+    obs_blind, obs_seeing = (mca.observation(ref[:3], ref[3:]) for mca in mcas)
+    parts_blind, parts_seeing = (cueing.observation_parts(robot, o[:cueing.OBSERVATION_SIZE]) for o in (obs_blind, obs_seeing))
+    for name, _ in cueing.OBSERVATION_FIELDS:
+        if name in ("qdd", "head_acc"):
+            assert np.abs(parts_seeing[name]).max() > 1e-3 and np.all(parts_blind[name] == 0.0)
+        else:
+            np.testing.assert_array_equal(parts_blind[name], parts_seeing[name])
+    np.testing.assert_array_equal(obs_blind[cueing.OBSERVATION_SIZE:], obs_seeing[cueing.OBSERVATION_SIZE:])
+    env = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400),
+                              washout.WashoutParams.from_dict(blind.washout), sw.Shaping.from_dict(blind.shaping))
+    state = jax.tree_util.tree_map(jnp.asarray, mcas[0].state)
+    obs_env = env.drive_observation(state, jax.tree_util.tree_map(jnp.asarray, mcas[0].felt), jnp.asarray(ref),
+                                    jnp.asarray(mcas[0].perceived_state))
+    np.testing.assert_allclose(np.asarray(obs_env), obs_blind, atol=1e-12)
+    with pytest.raises(ValueError, match="'observe_accelerations'"):
+        sw.Shaping(observe_accelerations=2)
+
+
 def small_shaped_policy(robot, config, rng, references_only=False, perceived=False, gate=(0.0, 0.0), follower_weight_power=0.0,
                         action_smoothing=0.0):
     """A shaped-washout policy with a small random network whose actions are of order 0.3; ``references_only``:
