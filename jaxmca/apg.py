@@ -8,7 +8,8 @@ where the last update left it, under the deterministic policy (the action mean),
 
     cost = mean over envs and steps of  -reward  +  apg_barrier * max over bounds i of relu(b_i - margin_i)^2 / b_i^2
                                         (+ apg_tracking * the tracking term + apg_action_weight * mean(action^2)
-                                         + apg_action_rate_weight * mean((action - the step before's action)^2))
+                                         + apg_action_rate_weight * mean((action - the step before's action)^2)
+                                         + apg_joint_jerk_weight * mean((the joints' acceleration change over the step)^2))
 
 ``reward``: the env's reward terms (``RewardWeights``; with ``perceived`` the squared perceived error above
 threshold, what the perception score is made of); ``margin_i``: each bound's relative margin after the step
@@ -72,10 +73,12 @@ def env_cost(policy_params, normalizer, es, env, networks, config: ppo.PPOConfig
         done = platform.action_for_rates(env.platform_config, es.platform, step.platform.head_acc_m_s2, step.platform.head_omega_rad_s, jnp)
         tracking = jnp.mean(jnp.square(done - action))
         size = jnp.mean(jnp.square(action))  # the network's own action (a residual's: what it adds to the base)
+        jerk = jnp.mean(jnp.square(step.platform.qdd_rad_s2 - es.platform.qdd_rad_s2))
         cost = (-sum(step.terms.values()) + config.apg_barrier * barrier + config.apg_tracking * tracking + config.apg_action_weight * size
-                + config.apg_action_rate_weight * rate)
+                + config.apg_action_rate_weight * rate + config.apg_joint_jerk_weight * jerk)
         logged = {f"reward/{k}": v for k, v in step.terms.items()} | {"barrier": barrier, "tracking": tracking, "action_size": size,
-                                                                      "action_rate": rate, "envelope_exits": step.exited}
+                                                                      "action_rate": rate, "joint_jerk": jerk,
+                                                                      "envelope_exits": step.exited}
         restarted = jnp.logical_or(step.truncated, jnp.logical_and(step.exited, config.apg_end_on_exit))
         return (step.next, action, jnp.where(restarted, 0.0, 1.0).astype(has_previous.dtype)), (cost, logged)
 

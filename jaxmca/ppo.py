@@ -174,6 +174,10 @@ class PPOConfig:
     """With ``algo="apg"``: weight per step of the mean squared change of the network's action since the step
     before (per unit of the action scales, zero on a horizon's or an episode's first step): a price on an action
     that chatters from step to step, which shakes the wrist and makes the closed loop sensitive to rounding (0: none)."""
+    apg_joint_jerk_weight: float = 0.0
+    """With ``algo="apg"``: weight per step of the mean over the joints of the squared change of their acceleration
+    over the step ((rad/s^2)^2 per step; the joints' jerk times 12 ms, squared): a price on a motion that shakes the
+    arm, whatever makes it (0: none)."""
     apg_final_learning_rate: float | None = None
     """With ``algo="apg"``: Adam's rate after the run's last update, reached by cosine decay from ``learning_rate``
     over the run's updates (a resumed run: over those that remain; None: constant)."""
@@ -336,6 +340,7 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "apg_tracking": (">= 0", lambda v: v >= 0),
     "apg_action_weight": (">= 0", lambda v: v >= 0),
     "apg_action_rate_weight": (">= 0", lambda v: v >= 0),
+    "apg_joint_jerk_weight": (">= 0", lambda v: v >= 0),
     "apg_final_learning_rate": ("> 0 or null", lambda v: v > 0),
     "apg_decay_start_fraction": ("in [0, 1)", lambda v: 0 <= v < 1),
     "apg_weight_average": ("in [0, 1)", lambda v: 0 <= v < 1),

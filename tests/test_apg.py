@@ -163,6 +163,30 @@ def test_the_action_rate_weight_pays_for_an_action_that_changes(env):
         ppo.preset("smoke", algo="apg", apg_action_rate_weight=-1.0)
 
 
+def test_the_joint_jerk_weight_pays_for_the_change_of_the_joints_acceleration(env):
+    """``apg_joint_jerk_weight``: the cost grows by weight * the mean over the horizon's steps of the mean over the
+    joints of (qdd after the step - qdd before it)^2, as an env stepped by hand gives it (a constant action, so the
+    platform's own response is all that changes)."""
+    config = ppo.PPOConfig(algo="apg", num_envs=1, apg_horizon_steps=25, policy_hidden=(16, 16))
+    networks = ppo.networks(config, env.robot)
+    normalizer, policy, _ = apg.initial_params(env, config, jax.random.PRNGKey(0))
+    last = policy["params"]["Dense_0"]
+    policy = {**policy, "params": {**policy["params"], "Dense_0": {**last, "bias": last["bias"].at[:6].set(jnp.float32(0.02))}}}
+    es, changes = env._fresh(jax.random.PRNGKey(1)), []
+    s = es
+    for _ in range(config.apg_horizon_steps):
+        obs = env._observe(s)
+        step = env.transition(s, ppo_action(networks, normalizer, policy, obs[None].astype(jnp.float32))[0].astype(obs.dtype))
+        changes.append(np.mean(np.square(np.asarray(step.platform.qdd_rad_s2) - np.asarray(s.platform.qdd_rad_s2))))
+        s = step.next
+    expected = float(np.mean(changes))
+    assert expected > 0.0
+    plain = float(apg.env_cost(policy, normalizer, es, env, networks, config)[0])
+    paid, (_, figures) = apg.env_cost(policy, normalizer, es, env, networks, config.replace(apg_joint_jerk_weight=30.0))
+    assert float(figures["joint_jerk"]) == pytest.approx(expected, rel=1e-6)
+    assert float(paid) - plain == pytest.approx(30.0 * expected, rel=1e-4)
+
+
 def ppo_action(networks, normalizer, policy, obs):
     from brax.training.agents.ppo import networks as ppo_networks
 
