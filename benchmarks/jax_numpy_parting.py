@@ -33,9 +33,9 @@ def main(argv=None) -> int:
     from jaxmca import envelope, kinematics
     from jaxmca import shaped_washout as sw
     from jaxmca.baselines.washout import WashoutParams
+    from jaxmca.deploy import policy_file
     from jaxmca.env import MotionCueingEnv, rollout_drives
     from jaxmca.shaped_mca import ShapedWashoutMCA, washout_alone
-    from jaxmca.deploy import policy_file
     from jaxmca.validation.validate import load_drives
 
     policy = policy_file.read(args.policy)
