@@ -189,6 +189,19 @@ class PPOConfig:
     its start (0.95: a memory of about 20 updates); the checkpoints, their selection and the returned policy are
     the average, while Adam goes on from the weights themselves (0: the weights themselves). A resumed run
     restarts the average at its checkpoint."""
+    apg_critic_discount: float | None = None
+    """With ``algo="apg"``: gamma per step of a critic (the value network trained on TD(lambda) targets of the
+    horizons' costs, ``jaxmca.apg``'s note), whose value of the horizon's last observation ends each env's objective
+    (0.995: a memory of about 200 steps, 2.4 s). None: no critic, the mean cost of the horizon alone."""
+    apg_critic_lambda: float = 0.95
+    """With ``apg_critic_discount``: lambda of the critic's TD(lambda) targets."""
+    apg_critic_learning_rate: float = 1e-3
+    """With ``apg_critic_discount``: Adam's rate for the critic."""
+    apg_critic_iterations: int = 8
+    """With ``apg_critic_discount``: the critic's Adam steps per update, each on all of the update's horizons."""
+    apg_critic_warmup_updates: int = 0
+    """With ``apg_critic_discount``: updates at the run's start that train the critic alone, the policy held (their
+    env steps count towards ``num_timesteps``)."""
     shaped_washout: str | None = None
     """A shaped-washout policy, a separate variant of the MCA (``jaxmca.shaped_washout``): the network's action
     shapes the input of this classical washout ('washout_felt': the perception-tuned one, ``SHAPED_WASHOUTS``),
@@ -313,8 +326,8 @@ class PPOConfig:
 
 
 _COUNT_FIELDS = ("num_timesteps", "num_envs", "unroll_length", "batch_size", "num_minibatches", "num_updates_per_batch", "num_evals", "window_steps",
-                 "warm_start_updates", "warm_start_batch", "apg_horizon_steps")
-_NONNEGATIVE_COUNTS = ("warm_start_env_steps", "warm_start_expert_steps", "bank_every", "warm_start_dagger_rounds", "warm_start_relabelled_copies")
+                 "warm_start_updates", "warm_start_batch", "apg_horizon_steps", "apg_critic_iterations")
+_NONNEGATIVE_COUNTS = ("apg_critic_warmup_updates", "warm_start_env_steps", "warm_start_expert_steps", "bank_every", "warm_start_dagger_rounds", "warm_start_relabelled_copies")
 _NUMBER_RULES = {  # field: (the rule in words, the check)
     "learning_rate": ("> 0", lambda v: v > 0),
     "adaptive_kl": ("> 0 or null", lambda v: v > 0),
@@ -344,6 +357,9 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "apg_final_learning_rate": ("> 0 or null", lambda v: v > 0),
     "apg_decay_start_fraction": ("in [0, 1)", lambda v: 0 <= v < 1),
     "apg_weight_average": ("in [0, 1)", lambda v: 0 <= v < 1),
+    "apg_critic_discount": ("in (0, 1) or null", lambda v: 0 < v < 1),
+    "apg_critic_lambda": ("in [0, 1]", lambda v: 0 <= v <= 1),
+    "apg_critic_learning_rate": ("> 0", lambda v: v > 0),
     "shaping_f_scale_m_s2": ("> 0", lambda v: v > 0),
     "shaping_omega_scale_rad_s": ("> 0", lambda v: v > 0),
     "shaping_gate_full_margin": ("in [0, 1]", lambda v: 0 <= v <= 1),

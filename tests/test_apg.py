@@ -274,6 +274,103 @@ def test_the_weight_average_is_what_the_checkpoints_hold(env):
         ppo.preset("smoke", algo="apg", apg_weight_average=1.0)
 
 
+def test_the_critic_targets_are_td_lambda_as_written_by_hand():
+    """``critic_targets``: y_t = (1 - g) c_t + g ((1 - l) W_(t+1) + l y_(t+1)) from y_h = W_h, computed by a loop here;
+    lambda 0 is the one-step target, lambda 1 the discounted costs bootstrapped at the horizon's end; where a step
+    ends its episode, the target bootstraps from that step's own W."""
+    rng = np.random.default_rng(3)
+    values, costs = rng.normal(size=7), rng.uniform(0.0, 2.0, size=6)
+    restarts = np.array([False, False, True, False, False, False])
+    gamma = 0.9
+
+    def by_hand(lam):
+        targets, following = np.zeros(6), values[6]
+        for t in reversed(range(6)):
+            value_next = values[t] if restarts[t] else values[t + 1]
+            following = values[t] if restarts[t] else following
+            following = (1 - gamma) * costs[t] + gamma * ((1 - lam) * value_next + lam * following)
+            targets[t] = following
+        return targets
+
+    for lam in (0.0, 0.6, 1.0):
+        got = np.asarray(apg.critic_targets(jnp.asarray(values), jnp.asarray(costs), jnp.asarray(restarts), gamma, lam))
+        np.testing.assert_allclose(got, by_hand(lam), rtol=1e-12)
+    one_step = np.asarray(apg.critic_targets(jnp.asarray(values), jnp.asarray(costs), jnp.asarray(restarts), gamma, 0.0))
+    np.testing.assert_allclose(one_step[3:], (1 - gamma) * costs[3:] + gamma * values[4:], rtol=1e-12)
+    none = np.zeros(6, bool)
+    monte_carlo = np.asarray(apg.critic_targets(jnp.asarray(values), jnp.asarray(costs), jnp.asarray(none), gamma, 1.0))
+    expected = (1 - gamma) * sum(gamma**k * costs[k] for k in range(6)) + gamma**6 * values[6]
+    assert monte_carlo[0] == pytest.approx(expected, rel=1e-12)
+
+
+def test_the_critics_objective_is_the_discounted_cost_and_its_value_of_the_last_observation(env):
+    """With ``apg_critic_discount`` an env's objective is (1 - g) sum_t g^t c_t + g^h W(o_h), from the same
+    per-step costs as the plain mean and the critic's value of the observation the horizon ends in; the policy's
+    gradient reaches through that observation (it differs from the discounted costs' alone)."""
+    config = ppo.PPOConfig(algo="apg", num_envs=1, apg_horizon_steps=20, policy_hidden=(16, 16), value_hidden=(16, 16))
+    networks = ppo.networks(config, env.robot)
+    normalizer, policy, value = apg.initial_params(env, config, jax.random.PRNGKey(0))
+    last = policy["params"]["Dense_0"]
+    policy = {**policy, "params": {**policy["params"], "Dense_0": {**last, "kernel": 0.05 * jax.random.normal(jax.random.PRNGKey(2), last["kernel"].shape)}}}
+    es = env._fresh(jax.random.PRNGKey(1))
+    plain, (_, _, trace) = apg.horizon_trace(policy, normalizer, es, env, networks, config)
+    costs = np.asarray(trace["costs"], np.float64)
+    assert float(plain) == pytest.approx(costs.mean(), rel=1e-9)
+    critic = config.replace(apg_critic_discount=0.9)
+    objective, (final, _) = apg.env_cost(policy, normalizer, es, env, networks, critic, value)
+    terminal = float(apg.critic_value(networks, normalizer, value, env._observe(final)))
+    expected = 0.1 * sum(0.9**t * c for t, c in enumerate(costs)) + 0.9**20 * terminal
+    assert float(objective) == pytest.approx(expected, rel=1e-5)
+    np.testing.assert_array_equal(np.asarray(trace["observations"][-1]), np.asarray(env._observe(final)))
+
+    def gradient(value_params):
+        return jax.grad(lambda p: apg.env_cost(p, normalizer, es, env, networks, critic, value_params)[0])(policy)
+
+    zero_value = jax.tree_util.tree_map(jnp.zeros_like, value)  # W = 0 everywhere: the discounted costs alone
+    difference = optax.global_norm(jax.tree_util.tree_map(jnp.subtract, gradient(value), gradient(zero_value)))
+    assert float(difference) > 1e-3 * float(optax.global_norm(gradient(zero_value)))
+
+
+def test_the_critic_learns_the_mean_cost_of_a_constant_cost(env):
+    """``fit_critic`` on horizons whose every step costs c (no episode ends): the discounted mean cost is c from
+    every observation, and the critic's loss falls towards it."""
+    config = ppo.PPOConfig(algo="apg", apg_horizon_steps=10, value_hidden=(16, 16), apg_critic_discount=0.9,
+                           apg_critic_learning_rate=1e-2, apg_critic_iterations=200)
+    networks = ppo.networks(config, env.robot)
+    normalizer, _, value = apg.initial_params(env, config, jax.random.PRNGKey(0))
+    obs = jax.vmap(lambda k: env._observe(env._fresh(k)))(jax.random.split(jax.random.PRNGKey(4), 22)).reshape(2, 11, -1)
+    traces = {"observations": obs, "costs": jnp.full((2, 10), 3.0), "restarts": jnp.zeros((2, 10), bool)}
+    optimizer = optax.adam(config.apg_critic_learning_rate)
+    state = optimizer.init(value)
+    fit = jax.jit(lambda v, s: apg.fit_critic(v, s, optimizer, networks, normalizer, traces, config))
+    value, state, first = fit(value, state)
+    assert float(first["critic_loss_after"]) < 0.1 * float(first["critic_loss"])  # fitted to its targets
+    for _ in range(9):  # each call's targets come from the critic before it: they contract onto c
+        value, state, figures = fit(value, state)
+    assert float(figures["critic_target"]) == pytest.approx(3.0, abs=0.05)
+    np.testing.assert_allclose(np.asarray(apg.critic_value(networks, normalizer, value, obs)), 3.0, atol=0.05)
+
+
+def test_a_critic_run_trains_the_critic_and_holds_the_policy_while_it_warms_up(env):
+    """``apg.train`` with a critic: during ``apg_critic_warmup_updates`` the checkpointed policy stays the start
+    while the value network moves; after it the policy moves too."""
+    config = ppo.PPOConfig(algo="apg", num_envs=2, apg_horizon_steps=10, policy_hidden=(16, 16), value_hidden=(16, 16), num_evals=5,
+                           learning_rate=1e-3, apg_critic_discount=0.9, apg_critic_warmup_updates=2)
+    kept, logged = [], []
+    apg.train(env, config, 80, 0, lambda step, metrics: logged.append(metrics), lambda step, make, params: kept.append(params))
+    assert len(kept) == 5 and "training/critic_loss" in logged[0]
+
+    def moved(a, b):
+        return float(optax.global_norm(jax.tree_util.tree_map(jnp.subtract, a, b)))
+
+    assert moved(kept[1][1], kept[0][1]) == 0.0 and moved(kept[2][1], kept[0][1]) == 0.0  # updates 1, 2: the critic's alone
+    assert moved(kept[1][2], kept[0][2]) > 0.0 and moved(kept[3][1], kept[2][1]) > 0.0
+    with pytest.raises(ValueError, match="'apg_critic_discount'"):
+        ppo.preset("smoke", algo="apg", apg_critic_discount=1.0)
+    with pytest.raises(ValueError, match="'apg_critic_iterations'"):
+        ppo.preset("smoke", algo="apg", apg_critic_discount=0.9, apg_critic_iterations=0)
+
+
 def test_bad_apg_settings_fail_by_name():
     with pytest.raises(ValueError, match="'algo'"):
         ppo.preset("smoke", algo="sgd")
