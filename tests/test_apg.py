@@ -62,11 +62,11 @@ def test_the_horizon_cost_gradient_matches_finite_differences(env):
     assert along(policy64, direction) == pytest.approx(numeric, rel=1e-3)
     assert along(policy, direction) == pytest.approx(numeric, rel=1e-2)  # the float32 network, as trained
     # The training step's gradient: without a norm limit it is this gradient; with one, no env's share exceeds it.
-    unclipped, (mean_cost, _, _) = apg.clipped_gradient(policy64, normalizer, states, env, networks, config.replace(max_grad_norm=None))
+    unclipped, (mean_cost, _, _, _) = apg.clipped_gradient(policy64, normalizer, states, env, networks, config.replace(max_grad_norm=None))
     for a, b in zip(jax.tree_util.tree_leaves(unclipped), jax.tree_util.tree_leaves(jax.grad(cost)(policy64))):
         np.testing.assert_allclose(np.asarray(a), np.asarray(b), rtol=1e-6, atol=1e-9)  # summed in another order
     assert float(mean_cost) == pytest.approx(float(cost(policy64)), rel=1e-12)
-    clipped, (_, _, figures) = apg.clipped_gradient(policy64, normalizer, states, env, networks, config.replace(max_grad_norm=1e-3))
+    clipped, (_, _, figures, _) = apg.clipped_gradient(policy64, normalizer, states, env, networks, config.replace(max_grad_norm=1e-3))
     assert float(figures["clipped"]) == 1.0 and float(optax.global_norm(clipped)) <= 1e-3 * (1 + 1e-9)
 
 
