@@ -16,6 +16,7 @@ import argparse
 import dataclasses
 
 import numpy as np
+import shaped_drives
 
 
 def lag1(x):
@@ -27,29 +28,16 @@ def lag1(x):
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("policy", help="a shaped-washout policy file")
-    parser.add_argument("--data", default="validation", help="'validation', 'bank' or a folder of CSV logs, as validate's --data")
-    parser.add_argument("--drives", nargs="+", required=True, help="drive names of that set (without .csv)")
-    parser.add_argument("--washout-alone", action="store_true", help="the file's network replaced by zero (shaped_mca.washout_alone)")
+    shaped_drives.add_arguments(parser)
     parser.add_argument("--smoothing", type=float, default=None, help="run the file with this Shaping.action_smoothing")
     args = parser.parse_args(argv)
 
     from jaxmca import metrics
-    from jaxmca.deploy import policy_file
-    from jaxmca.shaped_mca import ShapedWashoutMCA, washout_alone
-    from jaxmca.validation.validate import load_drives
+    from jaxmca.shaped_mca import ShapedWashoutMCA
 
-    policy = policy_file.read(args.policy)
-    if policy.variant != "shaped":
-        parser.error(f"{args.policy}: a {policy.variant} policy, not a shaped-washout one")
-    if args.washout_alone:
-        policy = washout_alone(policy)
+    policy, logs = shaped_drives.policy_and_drives(parser, args)
     if args.smoothing is not None:
         policy = dataclasses.replace(policy, shaping=policy.shaping | {"action_smoothing": args.smoothing})
-    logs = {log.name.removesuffix(".csv"): log for log in load_drives([args.data], policy.preprocessing)}
-    missing = [n for n in args.drives if n not in logs]
-    if missing:
-        parser.error(f"--drives: not in {args.data}: {', '.join(missing)}")
     mca = ShapedWashoutMCA(policy)
     fmt = lambda v, d=3: "[" + ", ".join(f"{x:.{d}f}" for x in v) + "]"  # noqa: E731
     for name in args.drives:

@@ -13,16 +13,14 @@ from __future__ import annotations
 import argparse
 
 import numpy as np
+import shaped_drives
 
 TOLERANCES_RAD = (1e-12, 1e-9, 1e-6, 1e-3, 1e-1)
 
 
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__.split("\n\n")[0])
-    parser.add_argument("policy", help="a shaped-washout policy file")
-    parser.add_argument("--data", default="validation", help="'validation', 'bank' or a folder of CSV logs, as validate's --data")
-    parser.add_argument("--drives", nargs="+", required=True, help="drive names of that set (without .csv)")
-    parser.add_argument("--washout-alone", action="store_true", help="the file's network replaced by zero (shaped_mca.washout_alone): its start")
+    shaped_drives.add_arguments(parser)
     parser.add_argument("--trace", nargs=2, type=int, metavar=("FIRST", "LAST"), help="print both side by side over these steps")
     args = parser.parse_args(argv)
 
@@ -33,20 +31,10 @@ def main(argv=None) -> int:
     from jaxmca import envelope, kinematics
     from jaxmca import shaped_washout as sw
     from jaxmca.baselines.washout import WashoutParams
-    from jaxmca.deploy import policy_file
     from jaxmca.env import MotionCueingEnv, rollout_drives
-    from jaxmca.shaped_mca import ShapedWashoutMCA, washout_alone
-    from jaxmca.validation.validate import load_drives
+    from jaxmca.shaped_mca import ShapedWashoutMCA
 
-    policy = policy_file.read(args.policy)
-    if policy.variant != "shaped":
-        parser.error(f"{args.policy}: a {policy.variant} policy, not a shaped-washout one")
-    if args.washout_alone:
-        policy = washout_alone(policy)
-    logs = {log.name.removesuffix(".csv"): log for log in load_drives([args.data], policy.preprocessing)}
-    missing = [n for n in args.drives if n not in logs]
-    if missing:
-        parser.error(f"--drives: not in {args.data}: {', '.join(missing)}")
+    policy, logs = shaped_drives.policy_and_drives(parser, args)
     rest = np.tile(np.concatenate([[0.0, 0.0, 9.81], np.zeros(3)]), (1, 2, 1))
     env = sw.ShapedWashoutEnv(MotionCueingEnv(rest, robot=policy.robot, platform_config=policy.platform, window_steps=1),
                               WashoutParams.from_dict(policy.washout), sw.Shaping.from_dict(policy.shaping))
