@@ -94,10 +94,15 @@ def margin(envelope: CockpitEnvelope, head_origin_m, head_rot0, head_pos_m, head
     return xp.min(relative_margins(envelope, head_origin_m, head_rot0, head_pos_m, head_rot, f_m_s2, xp), axis=-1)
 
 
+def relative_pose_margins(envelope: CockpitEnvelope, head_origin_m, head_rot0, head_pos_m, head_rot, xp=np):
+    """The first six of ``relative_margins`` (..., 6), the pose's alone (roll, pitch, yaw, head x, y, z)."""
+    return _pose_margins(envelope, head_origin_m, head_rot0, head_pos_m, head_rot, xp) / scales(envelope)[:6]
+
+
 def pose_margin(envelope: CockpitEnvelope, head_origin_m, head_rot0, head_pos_m, head_rot, xp=np):
     """``margin`` of the pose alone (...,), without the felt f_z bound: what an MCA knows of a pose before it
     knows the force the step to it will make felt."""
-    return xp.min(_pose_margins(envelope, head_origin_m, head_rot0, head_pos_m, head_rot, xp) / scales(envelope)[:6], axis=-1)
+    return xp.min(relative_pose_margins(envelope, head_origin_m, head_rot0, head_pos_m, head_rot, xp), axis=-1)
 
 
 def run_check(robot, q_rad, felt, cockpit: CockpitEnvelope = CockpitEnvelope()) -> dict:

@@ -216,6 +216,11 @@ class PPOConfig:
     authority, fading to none at ``shaping_gate_zero_margin`` (``shaped_mca.authority``; 0: no gate)."""
     shaping_gate_zero_margin: float = 0.0
     """With ``shaped_washout`` and a gate: the relative pose margin at which the network has no authority left."""
+    shaping_gate_tilt_full_margin: float | None = None
+    """With ``shaped_washout`` and a gate: the roll's and pitch's own band, full authority at and above this relative
+    margin of theirs (``Shaping.gate_tilt_full_margin``); None: the gate's band for the tilt too."""
+    shaping_gate_tilt_zero_margin: float | None = None
+    """With ``shaping_gate_tilt_full_margin``: the relative roll or pitch margin at which the network has no authority left."""
     shaping_follower_weight_power: float = 0.0
     """With ``shaped_washout``: the pose follower's IK weighting (``Shaping.follower_weight_power``; 0: unweighted)."""
     shaping_gate_lookahead_s: float = 0.0
@@ -283,6 +288,11 @@ class PPOConfig:
         if self.shaping_gate_full_margin and self.shaping_gate_zero_margin >= self.shaping_gate_full_margin:
             raise ValueError("PPO config 'shaping_gate_zero_margin': must be below 'shaping_gate_full_margin' "
                              f"({self.shaping_gate_zero_margin!r} >= {self.shaping_gate_full_margin!r})")
+        tilt_band = (self.shaping_gate_tilt_full_margin, self.shaping_gate_tilt_zero_margin)
+        if (tilt_band[0] is None) != (tilt_band[1] is None) or (tilt_band[0] is not None and (not self.shaping_gate_full_margin
+                                                                                            or tilt_band[1] >= tilt_band[0])):
+            raise ValueError("PPO config 'shaping_gate_tilt_full_margin', 'shaping_gate_tilt_zero_margin': both null, or both set "
+                             f"with a gate ('shaping_gate_full_margin' > 0) and the zero margin below the full one, got {tilt_band!r}")
         if self.activation not in mlp.ACTIVATIONS:
             raise ValueError(f"PPO config 'activation': {self.activation!r} is not one of {sorted(mlp.ACTIVATIONS)}")
 
@@ -364,6 +374,8 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "shaping_omega_scale_rad_s": ("> 0", lambda v: v > 0),
     "shaping_gate_full_margin": ("in [0, 1]", lambda v: 0 <= v <= 1),
     "shaping_gate_zero_margin": ("in [0, 1)", lambda v: 0 <= v < 1),
+    "shaping_gate_tilt_full_margin": ("in (0, 1] or null", lambda v: 0 < v <= 1),
+    "shaping_gate_tilt_zero_margin": ("in [0, 1) or null", lambda v: 0 <= v < 1),
     "shaping_follower_weight_power": (">= 0", lambda v: v >= 0),
     "shaping_gate_lookahead_s": (">= 0", lambda v: v >= 0),
     "shaping_action_smoothing": ("in [0, 1)", lambda v: 0 <= v < 1),

@@ -48,6 +48,13 @@ class Shaping(NumberRecord):
     platform. 0: no gate."""
     gate_zero_margin: float = 0.0
     """The relative pose margin at and below which the network has no authority (with ``gate_full_margin`` > 0)."""
+    gate_tilt_full_margin: float = 0.0
+    """With a gate: the cockpit's roll and pitch have a band of their own, full authority at and above this relative
+    margin of theirs, fading to none at ``gate_tilt_zero_margin`` (the other bounds keep ``gate_full_margin``,
+    ``gate_zero_margin``; the gate is the least of the bounds' shares); 0: the gate's band for the tilt too."""
+    gate_tilt_zero_margin: float = 0.0
+    """The relative roll or pitch margin at and below which the network has no authority (with
+    ``gate_tilt_full_margin`` > 0)."""
     follower_weight_power: float = 0.0
     """The pose follower's IK weighting (``platform.follower_joint_weights``: joint j weighted by its acceleration
     limit over the largest, to this power), so that the joint slowest to change speed moves least; 0: unweighted,
@@ -80,6 +87,11 @@ class Shaping(NumberRecord):
         if self.gate_full_margin != 0.0 and not 0.0 <= self.gate_zero_margin < self.gate_full_margin <= 1.0:
             raise ValueError("shaping 'gate_full_margin', 'gate_zero_margin': expected 0 <= gate_zero_margin < gate_full_margin <= 1 "
                              f"(or gate_full_margin 0: no gate), got {self.gate_full_margin!r}, {self.gate_zero_margin!r}")
+        if self.gate_tilt_full_margin != 0.0 and not (self.gate_full_margin != 0.0
+                                                      and 0.0 <= self.gate_tilt_zero_margin < self.gate_tilt_full_margin <= 1.0):
+            raise ValueError("shaping 'gate_tilt_full_margin', 'gate_tilt_zero_margin': expected a gate (gate_full_margin > 0) and "
+                             "0 <= gate_tilt_zero_margin < gate_tilt_full_margin <= 1 (or gate_tilt_full_margin 0: the gate's band), "
+                             f"got {self.gate_tilt_full_margin!r}, {self.gate_tilt_zero_margin!r}")
 
     @property
     def observation_size(self) -> int:
@@ -100,23 +112,36 @@ def observation_mask(shaping: Shaping) -> np.ndarray:
     return mask
 
 
+def gate_bands(shaping: Shaping) -> tuple[np.ndarray, np.ndarray]:
+    """The gate's (full, zero) relative margins for each pose bound (6,) of ``envelope.MARGIN_NAMES``:
+    ``Shaping.gate_full_margin`` and ``gate_zero_margin``, and for roll and pitch ``gate_tilt_full_margin`` and
+    ``gate_tilt_zero_margin`` where set."""
+    full, zero = np.full(6, shaping.gate_full_margin), np.full(6, shaping.gate_zero_margin)
+    if shaping.gate_tilt_full_margin:
+        full[:2], zero[:2] = shaping.gate_tilt_full_margin, shaping.gate_tilt_zero_margin
+    return full, zero
+
+
 def authority(shaping: Shaping, head_origin_m, head_rot0, state: platform.PlatformState, filters: washout.WashoutState, xp=np):
     """The share (..., 1), in [0, 1], of the network's action that reaches the washout before a step:
-    ``Shaping.gate_full_margin``'s gate on the smallest pose margin of the platform ``state`` (its head in W),
-    of the pose the washout's ``filters`` last suggested, which the platform follows with a lag and can
-    overshoot, and, with ``Shaping.gate_lookahead_s``, of the platform's pose that far ahead at its present
-    head velocity; 1 without a gate. Near the envelope's edge the washout alone moves the cockpit."""
+    ``Shaping.gate_full_margin``'s gate (``gate_bands``, the least share over the pose's bounds) on each bound's
+    smallest relative margin of the platform ``state`` (its head in W), of the pose the washout's ``filters`` last
+    suggested, which the platform follows with a lag and can overshoot, and, with ``Shaping.gate_lookahead_s``, of
+    the platform's pose that far ahead at its present head velocity; 1 without a gate. Near the envelope's edge the
+    washout alone moves the cockpit."""
     if not shaping.gate_full_margin:
         return xp.ones(xp.shape(state.head_pos_m)[:-1] + (1,))
     cockpit = envelope.CockpitEnvelope()
     offset, attitude = washout.suggested_pose(filters, xp)
-    m = xp.minimum(envelope.pose_margin(cockpit, head_origin_m, head_rot0, state.head_pos_m, state.head_rot, xp),
-                   envelope.pose_margin(cockpit, head_origin_m, head_rot0, head_origin_m + offset, matmul(attitude, head_rot0, xp), xp))
+    m = xp.minimum(envelope.relative_pose_margins(cockpit, head_origin_m, head_rot0, state.head_pos_m, state.head_rot, xp),
+                   envelope.relative_pose_margins(cockpit, head_origin_m, head_rot0, head_origin_m + offset, matmul(attitude, head_rot0, xp), xp))
     if shaping.gate_lookahead_s:
         tau = shaping.gate_lookahead_s
         ahead_rot = matmul(exp_map(tau * state.head_omega_rad_s, xp), state.head_rot, xp)
-        m = xp.minimum(m, envelope.pose_margin(cockpit, head_origin_m, head_rot0, state.head_pos_m + tau * state.head_vel_m_s, ahead_rot, xp))
-    return xp.clip((m[..., None] - shaping.gate_zero_margin) / (shaping.gate_full_margin - shaping.gate_zero_margin), 0.0, 1.0)
+        m = xp.minimum(m, envelope.relative_pose_margins(cockpit, head_origin_m, head_rot0, state.head_pos_m + tau * state.head_vel_m_s,
+                                                         ahead_rot, xp))
+    full, zero = gate_bands(shaping)
+    return xp.min(xp.clip((m - zero) / (full - zero), 0.0, 1.0), axis=-1, keepdims=True)
 
 
 def smoothed_action(shaping: Shaping, applied_before, action, xp=np):

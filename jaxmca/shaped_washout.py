@@ -163,6 +163,8 @@ def run_parts(run_dir: str, config=None) -> tuple[washout.WashoutParams, Shaping
                     "shaping": Shaping(f_scale_m_s2=config.shaping_f_scale_m_s2, omega_scale_rad_s=config.shaping_omega_scale_rad_s,
                                        observe_perceived=int(config.observe_perceived), gate_full_margin=config.shaping_gate_full_margin,
                                        gate_zero_margin=config.shaping_gate_zero_margin,
+                                       gate_tilt_full_margin=config.shaping_gate_tilt_full_margin or 0.0,
+                                       gate_tilt_zero_margin=config.shaping_gate_tilt_zero_margin or 0.0,
                                        follower_weight_power=config.shaping_follower_weight_power,
                                        gate_lookahead_s=config.shaping_gate_lookahead_s,
                                        action_smoothing=config.shaping_action_smoothing,

@@ -128,12 +128,13 @@ def small_shaped_policy(robot, config, rng, references_only=False, perceived=Fal
     """A shaped-washout policy with a small random network whose actions are of order 0.3; ``references_only``:
     blind to the platform's entries of the observation (no feedback through it, so no rounding grows);
     ``perceived``: it also observes the perceived error (``Shaping.observe_perceived``); ``gate``: the
-    authority gate's (full, zero) margins and optionally its look-ahead (s); ``follower_weight_power``: the
+    authority gate's (full, zero) margins and optionally its look-ahead (s) and the tilt's own (full, zero) margins; ``follower_weight_power``: the
     follower's IK weighting; ``action_smoothing``: the low-pass on its action."""
     from jaxmca.deploy.policy_file import Policy
 
     shaping = sw.Shaping(observe_perceived=int(perceived), gate_full_margin=gate[0], gate_zero_margin=gate[1],
                          follower_weight_power=follower_weight_power, gate_lookahead_s=gate[2] if len(gate) > 2 else 0.0,
+                         gate_tilt_full_margin=gate[3] if len(gate) > 3 else 0.0, gate_tilt_zero_margin=gate[4] if len(gate) > 4 else 0.0,
                          action_smoothing=action_smoothing)
     n_in = shaping.observation_size
     sizes = [n_in, 16, 6]
@@ -146,8 +147,8 @@ def small_shaped_policy(robot, config, rng, references_only=False, perceived=Fal
 
 @pytest.mark.parametrize("perceived, gate, power, smoothing", [(False, (0.0, 0.0), 0.0, 0.0), (True, (0.0, 0.0), 0.0, 0.0), (False, (0.95, 0.7), 0.0, 0.0),
                                                               (False, (0.95, 0.7, 0.5), 0.0, 0.0), (False, (0.0, 0.0), 2.0, 0.0),
-                                                              (False, (0.95, 0.7), 0.0, 0.7)],
-                         ids=["platform", "perceived", "gated", "gated_lookahead", "weighted_follower", "gated_smoothed"])
+                                                              (False, (0.95, 0.7), 0.0, 0.7), (False, (0.95, 0.7, 0.5, 0.99, 0.9), 0.0, 0.0)],
+                         ids=["platform", "perceived", "gated", "gated_lookahead", "weighted_follower", "gated_smoothed", "gated_tilt_band"])
 def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, config, drives, rng, tmp_path, perceived, gate, power, smoothing):
     """The deployed NumPy MCA (no JAX) and the JAX env's whole-drive rollout, one policy: the same felt cues (a
     policy blind to the platform's entries, whose action the platform's rounding cannot change; ``perceived``: it
@@ -155,7 +156,8 @@ def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, confi
     that acts on most steps of these drives, each computing it from its own platform and filters;
     ``gated_lookahead``: the gate also on the platform's pose 0.5 s ahead, which fades the network otherwise;
     ``weighted_follower``: the follower's IK weighted, which moves the platform otherwise than the unweighted one;
-    ``gated_smoothed``: the gate and the low-pass on the action, which each carries from step to step)."""
+    ``gated_smoothed``: the gate and the low-pass on the action, which each carries from step to step;
+    ``gated_tilt_band``: the tilt with a band of its own, which fades the network otherwise)."""
     from jaxmca.deploy.policy_file import write
     from jaxmca.shaped_mca import load_mca
 
@@ -186,6 +188,11 @@ def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, confi
                                       dataclasses.replace(env.shaping, gate_lookahead_s=0.0))
         felt_present = np.asarray(rollout_drives(present, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
         assert np.abs(felt_present - felt_jax).max() > 1e-3
+    if len(gate) > 3:  # the tilt's band acts: the gate's one band for all bounds moves the driver otherwise
+        one_band = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400), env.params,
+                                       dataclasses.replace(env.shaping, gate_tilt_full_margin=0.0, gate_tilt_zero_margin=0.0))
+        felt_one_band = np.asarray(rollout_drives(one_band, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
+        assert np.abs(felt_one_band - felt_jax).max() > 1e-3
     if smoothing:  # the low-pass acts: the same network unsmoothed moves the driver otherwise
         sharp = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400), env.params,
                                     dataclasses.replace(env.shaping, action_smoothing=0.0))
@@ -275,6 +282,45 @@ def test_the_authority_gate_fades_the_network_out_between_its_margins_on_the_pla
     run = ppo.PPOConfig(algo="apg", shaped_washout="washout_felt", shaping_gate_full_margin=0.4, shaping_gate_zero_margin=0.2,
                         shaping_gate_lookahead_s=0.3)
     assert sw.run_parts(str(tmp_path), run)[1] == dataclasses.replace(gate, f_scale_m_s2=3.0, gate_lookahead_s=0.3)  # the run's shaping
+
+
+def test_the_gate_gives_the_tilt_a_band_of_its_own(robot, config, tmp_path):
+    """With ``gate_tilt_full_margin`` (0.2, 0.1) beside the gate's (0.4, 0.2): a roll to relative margin m (30 (1 - m)
+    deg of the 30 deg bound) fades the network on the tilt's band alone, a lateral head shift to margin 0.3 (0.7 m of
+    the 1 m box) still on the gate's, and the two together on the smaller share; the run's config carries the band
+    to the shaping it writes, and a half-set or reversed band is refused."""
+    from jaxmca import platform
+    from jaxmca.shaped_mca import authority, gate_bands
+    from jaxmca.so3 import rot_zyx
+
+    banded = sw.Shaping(gate_full_margin=0.4, gate_zero_margin=0.2, gate_tilt_full_margin=0.2, gate_tilt_zero_margin=0.1)
+    full, zero = gate_bands(banded)
+    np.testing.assert_array_equal(full, [0.2, 0.2, 0.4, 0.4, 0.4, 0.4])
+    np.testing.assert_array_equal(zero, [0.1, 0.1, 0.2, 0.2, 0.2, 0.2])
+    start = platform.initial_state(robot, config)
+    origin, rot0 = start.head_pos_m, start.head_rot
+    rolled = lambda m, pitch=False: start.replace(head_rot=rot_zyx(np.radians(30.0) * (1.0 - m)  # noqa: E731
+                                                                  * np.array([0.0, 1.0, 0.0] if pitch else [1.0, 0.0, 0.0]), np) @ rot0)
+    for m, share in [(0.3, 1.0), (0.2, 1.0), (0.15, 0.5), (0.12, 0.2), (0.05, 0.0)]:
+        assert authority(banded, origin, rot0, rolled(m), washout.initial_state()) == pytest.approx(share, abs=1e-9)
+        assert authority(banded, origin, rot0, rolled(m, pitch=True), washout.initial_state()) == pytest.approx(share, abs=1e-9)
+    shifted = start.replace(head_pos_m=origin + np.array([0.0, 0.7, 0.0]))
+    assert authority(banded, origin, rot0, shifted, washout.initial_state()) == pytest.approx(0.5, abs=1e-9)
+    assert authority(banded, origin, rot0, rolled(0.12).replace(head_pos_m=shifted.head_pos_m), washout.initial_state()) == pytest.approx(0.2, abs=1e-9)
+    one_band = sw.Shaping(gate_full_margin=0.4, gate_zero_margin=0.2)
+    assert authority(one_band, origin, rot0, rolled(0.3), washout.initial_state()) == pytest.approx(0.5, abs=1e-9)
+    with pytest.raises(ValueError, match="gate_tilt_full_margin"):
+        sw.Shaping(gate_full_margin=0.4, gate_zero_margin=0.2, gate_tilt_full_margin=0.1, gate_tilt_zero_margin=0.2)
+    with pytest.raises(ValueError, match="gate_tilt_full_margin"):
+        sw.Shaping(gate_tilt_full_margin=0.2, gate_tilt_zero_margin=0.1)  # no gate to give a band to
+    with pytest.raises(ValueError, match="shaping_gate_tilt_full_margin"):
+        ppo.PPOConfig(shaping_gate_full_margin=0.4, shaping_gate_zero_margin=0.2, shaping_gate_tilt_full_margin=0.2)
+    with pytest.raises(ValueError, match="shaping_gate_tilt_full_margin"):
+        ppo.PPOConfig(shaping_gate_full_margin=0.4, shaping_gate_zero_margin=0.2, shaping_gate_tilt_full_margin=0.1,
+                      shaping_gate_tilt_zero_margin=0.1)
+    run = ppo.PPOConfig(algo="apg", shaped_washout="washout_felt", shaping_gate_full_margin=0.4, shaping_gate_zero_margin=0.2,
+                        shaping_gate_tilt_full_margin=0.2, shaping_gate_tilt_zero_margin=0.1)
+    assert sw.run_parts(str(tmp_path), run)[1] == dataclasses.replace(banded, f_scale_m_s2=3.0)
 
 
 def test_the_gate_keeps_a_network_that_tilts_the_cockpit_out_of_its_envelope_inside(env, drives):
