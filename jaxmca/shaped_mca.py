@@ -123,14 +123,18 @@ def gate_bands(shaping: Shaping) -> tuple[np.ndarray, np.ndarray]:
 
 
 def authority(shaping: Shaping, head_origin_m, head_rot0, state: platform.PlatformState, filters: washout.WashoutState, xp=np):
-    """The share (..., 1), in [0, 1], of the network's action that reaches the washout before a step:
-    ``Shaping.gate_full_margin``'s gate (``gate_bands``, the least share over the pose's bounds) on each bound's
-    smallest relative margin of the platform ``state`` (its head in W), of the pose the washout's ``filters`` last
-    suggested, which the platform follows with a lag and can overshoot, and, with ``Shaping.gate_lookahead_s``, of
-    the platform's pose that far ahead at its present head velocity; 1 without a gate. Near the envelope's edge the
-    washout alone moves the cockpit."""
+    """The share (..., 1), in [0, 1], of the network's action that reaches the washout before a step: the least of
+    ``bound_shares``; 1 without a gate. Near the envelope's edge the washout alone moves the cockpit."""
     if not shaping.gate_full_margin:
         return xp.ones(xp.shape(state.head_pos_m)[:-1] + (1,))
+    return xp.min(bound_shares(shaping, head_origin_m, head_rot0, state, filters, xp), axis=-1, keepdims=True)
+
+
+def bound_shares(shaping: Shaping, head_origin_m, head_rot0, state: platform.PlatformState, filters: washout.WashoutState, xp=np):
+    """Each pose bound's share (..., 6) of the gate (``Shaping.gate_full_margin``, ``gate_bands``), in the order of
+    ``envelope.MARGIN_NAMES``: on the bound's smallest relative margin of the platform ``state`` (its head in W), of
+    the pose the washout's ``filters`` last suggested, which the platform follows with a lag and can overshoot, and,
+    with ``Shaping.gate_lookahead_s``, of the platform's pose that far ahead at its present head velocity."""
     cockpit = envelope.CockpitEnvelope()
     offset, attitude = washout.suggested_pose(filters, xp)
     m = xp.minimum(envelope.relative_pose_margins(cockpit, head_origin_m, head_rot0, state.head_pos_m, state.head_rot, xp),
@@ -141,7 +145,7 @@ def authority(shaping: Shaping, head_origin_m, head_rot0, state: platform.Platfo
         m = xp.minimum(m, envelope.relative_pose_margins(cockpit, head_origin_m, head_rot0, state.head_pos_m + tau * state.head_vel_m_s,
                                                          ahead_rot, xp))
     full, zero = gate_bands(shaping)
-    return xp.min(xp.clip((m - zero) / (full - zero), 0.0, 1.0), axis=-1, keepdims=True)
+    return xp.clip((m - zero) / (full - zero), 0.0, 1.0)
 
 
 def smoothed_action(shaping: Shaping, applied_before, action, xp=np):
