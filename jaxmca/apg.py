@@ -135,11 +135,13 @@ def critic_targets(values, costs, restarts, gamma: float, lam: float):
 
 
 def barrier_bands(config: ppo.PPOConfig):
-    """The barrier's ``b`` for each bound of ``envelope.MARGIN_NAMES`` (7,): ``apg_barrier_margin``, and
-    ``apg_barrier_tilt_margin`` for roll and pitch where set."""
+    """The barrier's ``b`` for each bound of ``envelope.MARGIN_NAMES`` (7,): ``apg_barrier_margin``,
+    ``apg_barrier_tilt_margin`` for roll and pitch and ``apg_barrier_head_margin`` for the head box where set."""
     bands = [config.apg_barrier_margin] * len(envelope.MARGIN_NAMES)
-    if config.apg_barrier_tilt_margin is not None:
-        bands[envelope.MARGIN_NAMES.index("roll")] = bands[envelope.MARGIN_NAMES.index("pitch")] = config.apg_barrier_tilt_margin
+    for names, band in ((("roll", "pitch"), config.apg_barrier_tilt_margin), (("head_x", "head_y", "head_z"), config.apg_barrier_head_margin)):
+        if band is not None:
+            for name in names:
+                bands[envelope.MARGIN_NAMES.index(name)] = band
     return jnp.asarray(bands)
 
 

@@ -160,6 +160,9 @@ class PPOConfig:
     """With ``algo="apg"``: the barrier's ``b`` for the cockpit's roll and pitch alone (their relative margins,
     ``envelope.MARGIN_NAMES``), so that a sustained tilt (tilt coordination of a long braking or a circle) is not
     paid for until it nears the envelope's tilt; the other bounds keep ``apg_barrier_margin``. None: that one for all."""
+    apg_barrier_head_margin: float | None = None
+    """With ``algo="apg"``: the barrier's ``b`` for the head box (x, y, z) alone, as ``apg_barrier_tilt_margin`` for
+    the tilt. None: ``apg_barrier_margin``."""
     apg_end_on_exit: bool = False
     """With ``algo="apg"``: an envelope exit ends the episode (the next window starts at rest), as in PPO; False:
     the episode goes on outside, paying the barrier (an exit that ends the episode carries no gradient)."""
@@ -221,6 +224,10 @@ class PPOConfig:
     margin of theirs (``Shaping.gate_tilt_full_margin``); None: the gate's band for the tilt too."""
     shaping_gate_tilt_zero_margin: float | None = None
     """With ``shaping_gate_tilt_full_margin``: the relative roll or pitch margin at which the network has no authority left."""
+    shaping_gate_head_full_margin: float | None = None
+    """With ``shaped_washout`` and a gate: the head box's own band (``Shaping.gate_head_full_margin``); None: the gate's."""
+    shaping_gate_head_zero_margin: float | None = None
+    """With ``shaping_gate_head_full_margin``: the relative head-box margin at which the network has no authority left."""
     shaping_follower_weight_power: float = 0.0
     """With ``shaped_washout``: the pose follower's IK weighting (``Shaping.follower_weight_power``; 0: unweighted)."""
     shaping_gate_lookahead_s: float = 0.0
@@ -288,11 +295,11 @@ class PPOConfig:
         if self.shaping_gate_full_margin and self.shaping_gate_zero_margin >= self.shaping_gate_full_margin:
             raise ValueError("PPO config 'shaping_gate_zero_margin': must be below 'shaping_gate_full_margin' "
                              f"({self.shaping_gate_zero_margin!r} >= {self.shaping_gate_full_margin!r})")
-        tilt_band = (self.shaping_gate_tilt_full_margin, self.shaping_gate_tilt_zero_margin)
-        if (tilt_band[0] is None) != (tilt_band[1] is None) or (tilt_band[0] is not None and (not self.shaping_gate_full_margin
-                                                                                            or tilt_band[1] >= tilt_band[0])):
-            raise ValueError("PPO config 'shaping_gate_tilt_full_margin', 'shaping_gate_tilt_zero_margin': both null, or both set "
-                             f"with a gate ('shaping_gate_full_margin' > 0) and the zero margin below the full one, got {tilt_band!r}")
+        for bound in ("tilt", "head"):
+            full, zero = getattr(self, f"shaping_gate_{bound}_full_margin"), getattr(self, f"shaping_gate_{bound}_zero_margin")
+            if (full is None) != (zero is None) or (full is not None and (not self.shaping_gate_full_margin or zero >= full)):
+                raise ValueError(f"PPO config 'shaping_gate_{bound}_full_margin', 'shaping_gate_{bound}_zero_margin': both null, or both "
+                                 f"set with a gate ('shaping_gate_full_margin' > 0) and the zero margin below the full one, got {(full, zero)!r}")
         if self.activation not in mlp.ACTIVATIONS:
             raise ValueError(f"PPO config 'activation': {self.activation!r} is not one of {sorted(mlp.ACTIVATIONS)}")
 
@@ -360,6 +367,7 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "apg_barrier": (">= 0", lambda v: v >= 0),
     "apg_barrier_margin": ("in (0, 1]", lambda v: 0 < v <= 1),
     "apg_barrier_tilt_margin": ("in (0, 1] or null", lambda v: 0 < v <= 1),
+    "apg_barrier_head_margin": ("in (0, 1] or null", lambda v: 0 < v <= 1),
     "apg_tracking": (">= 0", lambda v: v >= 0),
     "apg_action_weight": (">= 0", lambda v: v >= 0),
     "apg_action_rate_weight": (">= 0", lambda v: v >= 0),
@@ -376,6 +384,8 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "shaping_gate_zero_margin": ("in [0, 1)", lambda v: 0 <= v < 1),
     "shaping_gate_tilt_full_margin": ("in (0, 1] or null", lambda v: 0 < v <= 1),
     "shaping_gate_tilt_zero_margin": ("in [0, 1) or null", lambda v: 0 <= v < 1),
+    "shaping_gate_head_full_margin": ("in (0, 1] or null", lambda v: 0 < v <= 1),
+    "shaping_gate_head_zero_margin": ("in [0, 1) or null", lambda v: 0 <= v < 1),
     "shaping_follower_weight_power": (">= 0", lambda v: v >= 0),
     "shaping_gate_lookahead_s": (">= 0", lambda v: v >= 0),
     "shaping_action_smoothing": ("in [0, 1)", lambda v: 0 <= v < 1),

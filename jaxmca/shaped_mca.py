@@ -55,6 +55,11 @@ class Shaping(NumberRecord):
     gate_tilt_zero_margin: float = 0.0
     """The relative roll or pitch margin at and below which the network has no authority (with
     ``gate_tilt_full_margin`` > 0)."""
+    gate_head_full_margin: float = 0.0
+    """With a gate: the head box (x, y, z) has a band of its own, as ``gate_tilt_full_margin`` for the tilt; 0: the
+    gate's band for the head too."""
+    gate_head_zero_margin: float = 0.0
+    """The relative head-box margin at and below which the network has no authority (with ``gate_head_full_margin`` > 0)."""
     follower_weight_power: float = 0.0
     """The pose follower's IK weighting (``platform.follower_joint_weights``: joint j weighted by its acceleration
     limit over the largest, to this power), so that the joint slowest to change speed moves least; 0: unweighted,
@@ -87,11 +92,12 @@ class Shaping(NumberRecord):
         if self.gate_full_margin != 0.0 and not 0.0 <= self.gate_zero_margin < self.gate_full_margin <= 1.0:
             raise ValueError("shaping 'gate_full_margin', 'gate_zero_margin': expected 0 <= gate_zero_margin < gate_full_margin <= 1 "
                              f"(or gate_full_margin 0: no gate), got {self.gate_full_margin!r}, {self.gate_zero_margin!r}")
-        if self.gate_tilt_full_margin != 0.0 and not (self.gate_full_margin != 0.0
-                                                      and 0.0 <= self.gate_tilt_zero_margin < self.gate_tilt_full_margin <= 1.0):
-            raise ValueError("shaping 'gate_tilt_full_margin', 'gate_tilt_zero_margin': expected a gate (gate_full_margin > 0) and "
-                             "0 <= gate_tilt_zero_margin < gate_tilt_full_margin <= 1 (or gate_tilt_full_margin 0: the gate's band), "
-                             f"got {self.gate_tilt_full_margin!r}, {self.gate_tilt_zero_margin!r}")
+        for bound in ("tilt", "head"):
+            full, zero = getattr(self, f"gate_{bound}_full_margin"), getattr(self, f"gate_{bound}_zero_margin")
+            if full != 0.0 and not (self.gate_full_margin != 0.0 and 0.0 <= zero < full <= 1.0):
+                raise ValueError(f"shaping 'gate_{bound}_full_margin', 'gate_{bound}_zero_margin': expected a gate (gate_full_margin > 0) "
+                                 f"and 0 <= gate_{bound}_zero_margin < gate_{bound}_full_margin <= 1 (or gate_{bound}_full_margin 0: "
+                                 f"the gate's band), got {full!r}, {zero!r}")
 
     @property
     def observation_size(self) -> int:
@@ -114,11 +120,12 @@ def observation_mask(shaping: Shaping) -> np.ndarray:
 
 def gate_bands(shaping: Shaping) -> tuple[np.ndarray, np.ndarray]:
     """The gate's (full, zero) relative margins for each pose bound (6,) of ``envelope.MARGIN_NAMES``:
-    ``Shaping.gate_full_margin`` and ``gate_zero_margin``, and for roll and pitch ``gate_tilt_full_margin`` and
-    ``gate_tilt_zero_margin`` where set."""
+    ``Shaping.gate_full_margin`` and ``gate_zero_margin``, for roll and pitch ``gate_tilt_full_margin`` and
+    ``gate_tilt_zero_margin`` where set, and for the head box ``gate_head_full_margin`` and ``gate_head_zero_margin``."""
     full, zero = np.full(6, shaping.gate_full_margin), np.full(6, shaping.gate_zero_margin)
-    if shaping.gate_tilt_full_margin:
-        full[:2], zero[:2] = shaping.gate_tilt_full_margin, shaping.gate_tilt_zero_margin
+    for bounds, bound in ((slice(0, 2), "tilt"), (slice(3, 6), "head")):
+        if getattr(shaping, f"gate_{bound}_full_margin"):
+            full[bounds], zero[bounds] = getattr(shaping, f"gate_{bound}_full_margin"), getattr(shaping, f"gate_{bound}_zero_margin")
     return full, zero
 
 

@@ -13,7 +13,7 @@ import optax
 import pytest
 from test_training import ROOT, train_cmd
 
-from jaxmca import apg, cueing, export, ppo, so3
+from jaxmca import apg, cueing, envelope, export, ppo, so3
 from jaxmca.cueing import RewardWeights
 from jaxmca.deploy import policy_file
 from jaxmca.env import MotionCueingEnv
@@ -130,6 +130,16 @@ def test_the_barrier_has_its_own_band_for_the_tilt(env):
     assert float(logged) == pytest.approx(float(np.mean(np.maximum(1.0 - np.asarray(margin), 0.0) ** 2)), rel=1e-9)
     with pytest.raises(ValueError, match="'apg_barrier_tilt_margin'"):
         ppo.preset("smoke", algo="apg", apg_barrier_tilt_margin=0.0)
+
+
+def test_the_barrier_has_its_own_band_for_the_head_box():
+    """``apg_barrier_head_margin`` sets ``b`` for head x, y and z alone, beside the tilt's band and the others'."""
+    config = ppo.PPOConfig(algo="apg", apg_barrier_margin=0.5, apg_barrier_tilt_margin=0.2, apg_barrier_head_margin=0.25)
+    bands = dict(zip(envelope.MARGIN_NAMES, np.asarray(apg.barrier_bands(config)).tolist()))
+    assert bands == {"roll": 0.2, "pitch": 0.2, "yaw": 0.5, "head_x": 0.25, "head_y": 0.25, "head_z": 0.25, "f_z": 0.5}
+    assert np.asarray(apg.barrier_bands(config.replace(apg_barrier_head_margin=None))).tolist() == [0.2, 0.2, 0.5, 0.5, 0.5, 0.5, 0.5]
+    with pytest.raises(ValueError, match="'apg_barrier_head_margin'"):
+        ppo.PPOConfig(algo="apg", apg_barrier_head_margin=1.5)
 
 
 def test_the_action_rate_weight_pays_for_an_action_that_changes(env):

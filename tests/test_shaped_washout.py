@@ -284,11 +284,12 @@ def test_the_authority_gate_fades_the_network_out_between_its_margins_on_the_pla
     assert sw.run_parts(str(tmp_path), run)[1] == dataclasses.replace(gate, f_scale_m_s2=3.0, gate_lookahead_s=0.3)  # the run's shaping
 
 
-def test_the_gate_gives_the_tilt_a_band_of_its_own(robot, config, tmp_path):
+def test_the_gate_gives_the_tilt_and_the_head_box_bands_of_their_own(robot, config, tmp_path):
     """With ``gate_tilt_full_margin`` (0.2, 0.1) beside the gate's (0.4, 0.2): a roll to relative margin m (30 (1 - m)
     deg of the 30 deg bound) fades the network on the tilt's band alone, a lateral head shift to margin 0.3 (0.7 m of
-    the 1 m box) still on the gate's, and the two together on the smaller share; the run's config carries the band
-    to the shaping it writes, and a half-set or reversed band is refused."""
+    the 1 m box) still on the gate's, and the two together on the smaller share; with the head box's own band (0.25,
+    0.15) too, the head on it; the run's config carries the bands to the shaping it writes, and a half-set or
+    reversed band is refused."""
     from jaxmca import platform
     from jaxmca.shaped_mca import authority, gate_bands
     from jaxmca.so3 import rot_zyx
@@ -309,6 +310,16 @@ def test_the_gate_gives_the_tilt_a_band_of_its_own(robot, config, tmp_path):
     assert authority(banded, origin, rot0, rolled(0.12).replace(head_pos_m=shifted.head_pos_m), washout.initial_state()) == pytest.approx(0.2, abs=1e-9)
     one_band = sw.Shaping(gate_full_margin=0.4, gate_zero_margin=0.2)
     assert authority(one_band, origin, rot0, rolled(0.3), washout.initial_state()) == pytest.approx(0.5, abs=1e-9)
+    head_band = dataclasses.replace(banded, gate_head_full_margin=0.25, gate_head_zero_margin=0.15)  # the head box's own band too
+    np.testing.assert_array_equal(gate_bands(head_band)[0], [0.2, 0.2, 0.4, 0.25, 0.25, 0.25])
+    assert authority(head_band, origin, rot0, shifted, washout.initial_state()) == pytest.approx(1.0, abs=1e-9)
+    lifted = start.replace(head_pos_m=origin + np.array([0.0, 0.0, 0.6 * 0.8]))  # 0.48 m of the 0.6 m box: margin 0.2
+    assert authority(head_band, origin, rot0, lifted, washout.initial_state()) == pytest.approx(0.5, abs=1e-9)
+    assert authority(banded, origin, rot0, lifted, washout.initial_state()) == pytest.approx(0.0, abs=1e-9)
+    with pytest.raises(ValueError, match="gate_head_full_margin"):
+        dataclasses.replace(banded, gate_head_full_margin=0.1, gate_head_zero_margin=0.1)
+    with pytest.raises(ValueError, match="shaping_gate_head_full_margin"):
+        ppo.PPOConfig(shaping_gate_full_margin=0.4, shaping_gate_zero_margin=0.2, shaping_gate_head_zero_margin=0.1)
     with pytest.raises(ValueError, match="gate_tilt_full_margin"):
         sw.Shaping(gate_full_margin=0.4, gate_zero_margin=0.2, gate_tilt_full_margin=0.1, gate_tilt_zero_margin=0.2)
     with pytest.raises(ValueError, match="gate_tilt_full_margin"):
@@ -319,8 +330,9 @@ def test_the_gate_gives_the_tilt_a_band_of_its_own(robot, config, tmp_path):
         ppo.PPOConfig(shaping_gate_full_margin=0.4, shaping_gate_zero_margin=0.2, shaping_gate_tilt_full_margin=0.1,
                       shaping_gate_tilt_zero_margin=0.1)
     run = ppo.PPOConfig(algo="apg", shaped_washout="washout_felt", shaping_gate_full_margin=0.4, shaping_gate_zero_margin=0.2,
-                        shaping_gate_tilt_full_margin=0.2, shaping_gate_tilt_zero_margin=0.1)
-    assert sw.run_parts(str(tmp_path), run)[1] == dataclasses.replace(banded, f_scale_m_s2=3.0)
+                        shaping_gate_tilt_full_margin=0.2, shaping_gate_tilt_zero_margin=0.1, shaping_gate_head_full_margin=0.25,
+                        shaping_gate_head_zero_margin=0.15)
+    assert sw.run_parts(str(tmp_path), run)[1] == dataclasses.replace(head_band, f_scale_m_s2=3.0)
 
 
 def test_the_gate_keeps_a_network_that_tilts_the_cockpit_out_of_its_envelope_inside(env, drives):
