@@ -241,7 +241,7 @@ def step_jerk(robot: Robot, config: PlatformConfig, state: PlatformState, action
 
 
 def step_pose(robot: Robot, config: PlatformConfig, state: PlatformState, head_pos_m, head_rot, head_vel_m_s=None,
-              head_omega_rad_s=None, xp=np, joint_weights=None):
+              head_omega_rad_s=None, xp=np, joint_weights=None, task_weights=None):
     """One step towards a suggested head pose in W: position (..., 3) m, rotation (..., 3, 3), and
     optionally the pose's own velocity (..., 3) m/s and angular velocity (..., 3) rad/s in W (default:
     a target at rest).
@@ -253,11 +253,13 @@ def step_pose(robot: Robot, config: PlatformConfig, state: PlatformState, head_p
     without overshoot; an unreachable one ends at rest in the pose the IK converges to.
 
     ``joint_weights`` (6,), optional: the IK's joint weighting (``dls_pseudo_inverse``; ``follower_joint_weights``).
+    ``task_weights`` (6,), optional: the IK's weights on the pose error's position (m) and rotation (rad) entries
+    (``follower_task_weights``), which decide what the follower gives up where the joints cannot reach the pose.
     """
     input_ok = xp.logical_and(_all_finite(head_pos_m, xp, -1), _all_finite(head_rot, xp, (-2, -1)))
     target_pos = xp.where(input_ok[..., None], head_pos_m, state.head_pos_m)
     target_rot = xp.where(input_ok[..., None, None], head_rot, state.head_rot)
-    qd_one_step, free_pinv = _pose_ik_velocity(robot, config, state, target_pos, target_rot, xp, joint_weights)
+    qd_one_step, free_pinv = _pose_ik_velocity(robot, config, state, target_pos, target_rot, xp, joint_weights, task_weights)
     qd_target = xp.zeros_like(qd_one_step)
     if head_vel_m_s is not None or head_omega_rad_s is not None:
         zeros = xp.zeros_like(target_pos)
@@ -269,7 +271,8 @@ def step_pose(robot: Robot, config: PlatformConfig, state: PlatformState, head_p
     return _advance(robot, config, state, qd_wanted, input_ok, None, xp)
 
 
-def _pose_ik_velocity(robot: Robot, config: PlatformConfig, state: PlatformState, target_pos, target_rot, xp, joint_weights=None):
+def _pose_ik_velocity(robot: Robot, config: PlatformConfig, state: PlatformState, target_pos, target_rot, xp, joint_weights=None,
+                      task_weights=None):
     """The joint velocity that would reach a (possibly far or unreachable) head pose in one step.
 
     ``ik_iterations`` Levenberg-Marquardt steps from q_{t-1}, damped by ``lambda^2 = ik_damping^2 + |e|^2``
@@ -279,13 +282,17 @@ def _pose_ik_velocity(robot: Robot, config: PlatformConfig, state: PlatformState
     Each step knows the joint ranges (one active-set pass): joints the step would carry past a limit
     go to that limit, and the others are solved again for the error that remains. So an unreachable
     target pulls the head to the nearest pose the iteration converges to, not into a joint stop
-    while the other joints wander.
+    while the other joints wander. ``task_weights`` (6,): the least squares of the weighted pose error ``S e`` (rows
+    of J and entries of e times S), so that where the free joints cannot reach the pose, a heavier entry keeps closer
+    to its target; the returned pseudo-inverse is ``pinv(S J) S``, which still maps an unweighted twist.
     """
     lim = robot.limits
     q = state.q_rad
     for _ in range(config.ik_iterations):
         pos, rot, jac = head_pose_and_jacobian(robot, q, xp)
         err = pose_error(target_pos, target_rot, pos, rot, xp)
+        if task_weights is not None:
+            err, jac = err * task_weights, jac * task_weights[:, None]
         damping = xp.sqrt(config.ik_damping * config.ik_damping + sum_squares(err, xp))[..., None]  # (..., 1, 1)
         step = matvec(dls_pseudo_inverse(jac, damping, xp, joint_weights), err, xp)
         reached = q + step
@@ -294,7 +301,7 @@ def _pose_ik_velocity(robot: Robot, config: PlatformConfig, state: PlatformState
         free_jac = xp.where(blocked[..., None, :], 0.0, jac)  # the blocked joints' columns removed
         free_pinv = dls_pseudo_inverse(free_jac, damping, xp, joint_weights)
         q = q + to_limit + matvec(free_pinv, err - matvec(jac, to_limit, xp), xp)
-    return (q - state.q_rad) / config.dt_s, free_pinv
+    return (q - state.q_rad) / config.dt_s, free_pinv if task_weights is None else free_pinv * task_weights
 
 
 def follower_joint_weights(robot: Robot, power: float) -> np.ndarray | None:
@@ -305,6 +312,16 @@ def follower_joint_weights(robot: Robot, power: float) -> np.ndarray | None:
         return None
     a = np.asarray(robot.limits.qdd_max_rad_s2, dtype=float)
     return (a / a.max()) ** power
+
+
+def follower_task_weights(rotation_weight_m_per_rad: float) -> np.ndarray | None:
+    """The pose follower's IK weights on the pose error (6,): 1 on the position (m), ``rotation_weight_m_per_rad`` on
+    the rotation (rad), so that 1 rad of orientation error costs as much as that many metres of head position where
+    the joints cannot reach both (A5's stop against the nose-down pitch of a braking, ``docs/platform.md``); a
+    driver feels the tilt (gravity), not where the head is. None for 1: the error unweighted."""
+    if rotation_weight_m_per_rad == 1.0:
+        return None
+    return np.array([1.0, 1.0, 1.0] + [float(rotation_weight_m_per_rad)] * 3)
 
 
 def closing_velocity(qd_max_rad_s, qdd_max_rad_s2, dt_s, qd_one_step, qd_target, xp=np):

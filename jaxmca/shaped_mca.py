@@ -64,6 +64,11 @@ class Shaping(NumberRecord):
     """The pose follower's IK weighting (``platform.follower_joint_weights``: joint j weighted by its acceleration
     limit over the largest, to this power), so that the joint slowest to change speed moves least; 0: unweighted,
     as the classical washout MCA's follower."""
+    follower_rotation_weight_m_per_rad: float = 1.0
+    """The pose follower's IK weight on the orientation error against the head position's
+    (``platform.follower_task_weights``): where the joints cannot reach the washout's pose (A5's stop against a
+    braking's nose-down pitch), 1 rad of tilt error costs as much as this many metres of head position; 1: the pose
+    error unweighted, as the classical washout MCA's follower."""
     gate_lookahead_s: float = 0.0
     """With a gate: it also takes the margin of the pose the platform would reach in this many seconds at its
     head's present velocity and angular velocity (W), so that the network fades out before a fast swing reaches
@@ -83,6 +88,8 @@ class Shaping(NumberRecord):
             raise ValueError(f"shaping 'observe_perceived': expected 0 or 1, got {self.observe_perceived!r}")
         if self.observe_accelerations not in (0, 1):
             raise ValueError(f"shaping 'observe_accelerations': expected 0 or 1, got {self.observe_accelerations!r}")
+        if not self.follower_rotation_weight_m_per_rad > 0.0:
+            raise ValueError(f"shaping 'follower_rotation_weight_m_per_rad': expected a number > 0, got {self.follower_rotation_weight_m_per_rad!r}")
         if not self.follower_weight_power >= 0.0:
             raise ValueError(f"shaping 'follower_weight_power': expected a number >= 0, got {self.follower_weight_power!r}")
         if not 0.0 <= self.action_smoothing < 1.0:
@@ -188,6 +195,7 @@ class ShapedWashoutMCA:
         """The classical washout and the shaping (``WashoutParams``, ``Shaping``) of the policy file's entries."""
         self.coeffs = washout.coefficients(self.params, self.config.dt_s)
         self.joint_weights = platform.follower_joint_weights(self.robot, self.shaping.follower_weight_power)
+        self.task_weights = platform.follower_task_weights(self.shaping.follower_rotation_weight_m_per_rad)
         self.mask = observation_mask(self.shaping)
         self.supervisor = None
         self.reset()
@@ -219,7 +227,7 @@ class ShapedWashoutMCA:
         active = supervisor is not None and supervisor.active
         self.filters, self.state, self.felt, supervised = washout.online_step(
             self.params, self.coeffs, self.robot, self.config, supervisor, self.head_origin_m, self.head_rot0, self.filters, self.state,
-            active, f, omega, joint_weights=self.joint_weights)
+            active, f, omega, joint_weights=self.joint_weights, task_weights=self.task_weights)
         supervised = bool(supervised)
         if supervisor is not None:
             supervisor.active = supervised

@@ -59,6 +59,7 @@ class ShapedWashoutEnv(MotionCueingEnv):
         self.params, self.shaping, self.washout_rate = params, shaping, washout_rate
         self.coeffs = washout.coefficients(params, self.platform_config.dt_s, jnp)
         self.joint_weights = platform.follower_joint_weights(self.robot, shaping.follower_weight_power)
+        self.task_weights = platform.follower_task_weights(shaping.follower_rotation_weight_m_per_rad)
 
     def for_policy(self, policy_params) -> "ShapedWashoutEnv":
         """This env with the washout that ``policy_params`` learn (``learned_washout``; this one if they learn none)."""
@@ -87,7 +88,8 @@ class ShapedWashoutEnv(MotionCueingEnv):
         f, omega = shaped_cues(self.shaping, ref[:3], ref[3:], applied, share.astype(ref.dtype), jnp)
         filters, (offset, vel, attitude, omega_w) = washout.washout_step(self.params, self.coeffs, self.platform_config.dt_s, filters, f, omega, jnp)
         platform_state, felt = jb.step_pose(self.robot, self.platform_config, platform_state, self.head_origin_m + offset,
-                                            attitude @ self.head_rot0, vel, omega_w, joint_weights=self.joint_weights)
+                                            attitude @ self.head_rot0, vel, omega_w, joint_weights=self.joint_weights,
+                                            task_weights=self.task_weights)
         return (filters, applied), platform_state, felt
 
     def _fresh(self, rng) -> ShapedState:
@@ -168,6 +170,7 @@ def run_parts(run_dir: str, config=None) -> tuple[washout.WashoutParams, Shaping
                                        gate_head_full_margin=config.shaping_gate_head_full_margin or 0.0,
                                        gate_head_zero_margin=config.shaping_gate_head_zero_margin or 0.0,
                                        follower_weight_power=config.shaping_follower_weight_power,
+                                       follower_rotation_weight_m_per_rad=config.shaping_follower_rotation_weight_m_per_rad,
                                        gate_lookahead_s=config.shaping_gate_lookahead_s,
                                        action_smoothing=config.shaping_action_smoothing,
                                        observe_accelerations=int(config.shaping_observe_accelerations)).to_dict()}

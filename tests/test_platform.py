@@ -120,6 +120,53 @@ def test_step_pose_reaches_a_reachable_target(robot, config, rng):
     np.testing.assert_allclose(state.head_rot, target[1], atol=1e-7)
 
 
+def test_the_follower_weighted_on_orientation_gives_up_head_position_for_the_tilt(robot, config, rng):
+    """A nose-down pitch of 24 deg about the neutral head point is out of reach (A5's stop at +50 deg, 25 deg from
+    neutral, ``docs/platform.md``): the unweighted follower (``follower_task_weights(1)`` is None) ends short of it,
+    the one weighting the orientation error 10 m/rad ends nearer the pitch and farther from the head point, both
+    inside the joint limits. A reachable pose both reach alike, however the error is weighted."""
+    from jaxmca import kinematics as K
+
+    assert P.follower_task_weights(1.0) is None
+    np.testing.assert_array_equal(P.follower_task_weights(10.0), [1.0, 1.0, 1.0, 10.0, 10.0, 10.0])
+    start = P.initial_state(robot, config)
+    goal_rot = start.head_rot @ so3.exp_map(np.array([0.0, np.radians(24.0), 0.0]), np)
+    ends = {}
+    for weight in (1.0, 10.0):
+        state, qs = start, [start.q_rad]
+        for pose in smooth_pose_path(start.head_pos_m, start.head_rot, start.head_pos_m, goal_rot, 300, 200):
+            state, _ = P.step_pose(robot, config, state, *pose, task_weights=P.follower_task_weights(weight))
+            qs.append(state.q_rad)
+        assert limit_violations(robot, config.dt_s, np.array(qs)) == 0
+        err = K.pose_error(start.head_pos_m, goal_rot, state.head_pos_m, state.head_rot)
+        ends[weight] = np.linalg.norm(err[:3]), np.degrees(np.linalg.norm(err[3:]))
+    assert ends[1.0][1] > 5.0  # the unweighted follower stays more than 5 deg short of the pitch
+    assert ends[10.0][1] < 0.5 * ends[1.0][1] and ends[10.0][0] > ends[1.0][0]
+
+    q_goal = robot.q_neutral_rad + rng.uniform(-0.1, 0.1, 6)
+    target = K.head_pose(robot, q_goal)
+    for weight in (1.0, 10.0):
+        state = start
+        for pose in smooth_pose_path(start.head_pos_m, start.head_rot, *target, 300, 100):
+            state, _ = P.step_pose(robot, config, state, *pose, task_weights=P.follower_task_weights(weight))
+        np.testing.assert_allclose(state.head_pos_m, target[0], atol=1e-7)
+        np.testing.assert_allclose(state.head_rot, target[1], atol=1e-7)
+
+
+def test_the_weighted_follower_steps_alike_in_jax_and_numpy(robot, config):
+    """``step_pose`` with ``task_weights`` (and the joints' weights), under jax.numpy as under NumPy, float64."""
+    state_np = P.initial_state(robot, config)
+    state_jax = jb.initial_state(robot, config)
+    goal_rot = state_np.head_rot @ so3.exp_map(np.array([0.05, np.radians(24.0), 0.0]), np)
+    weights = dict(task_weights=P.follower_task_weights(4.0), joint_weights=P.follower_joint_weights(robot, 2.0))
+    step = jax.jit(lambda s, pos, rot: jb.step_pose(robot, config, s, pos, rot, **weights))
+    for pose in smooth_pose_path(state_np.head_pos_m + np.array([0.1, 0.0, -0.05]), state_np.head_rot, state_np.head_pos_m, goal_rot, 150, 50):
+        state_np, out_np = P.step_pose(robot, config, state_np, *pose, **weights)
+        state_jax, out_jax = step(state_jax, jnp.asarray(pose[0]), jnp.asarray(pose[1]))
+    np.testing.assert_allclose(np.asarray(state_jax.q_rad), state_np.q_rad, atol=1e-9)
+    np.testing.assert_allclose(np.asarray(out_jax.specific_force_m_s2), out_np.specific_force_m_s2, atol=1e-6)
+
+
 finite_or_not = st.one_of(
     st.floats(-2.0, 2.0),
     st.floats(-1e300, 1e300),

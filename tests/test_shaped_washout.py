@@ -124,18 +124,19 @@ def test_a_network_blind_to_accelerations_sees_zeros_there_in_the_env_and_the_de
 
 
 def small_shaped_policy(robot, config, rng, references_only=False, perceived=False, gate=(0.0, 0.0), follower_weight_power=0.0,
-                        action_smoothing=0.0):
+                        action_smoothing=0.0, follower_rotation_weight=1.0):
     """A shaped-washout policy with a small random network whose actions are of order 0.3; ``references_only``:
     blind to the platform's entries of the observation (no feedback through it, so no rounding grows);
     ``perceived``: it also observes the perceived error (``Shaping.observe_perceived``); ``gate``: the
     authority gate's (full, zero) margins and optionally its look-ahead (s) and the tilt's own (full, zero) margins; ``follower_weight_power``: the
-    follower's IK weighting; ``action_smoothing``: the low-pass on its action."""
+    follower's IK weighting; ``action_smoothing``: the low-pass on its action; ``follower_rotation_weight``: the
+    follower's IK weight on the orientation error (m/rad)."""
     from jaxmca.deploy.policy_file import Policy
 
     shaping = sw.Shaping(observe_perceived=int(perceived), gate_full_margin=gate[0], gate_zero_margin=gate[1],
                          follower_weight_power=follower_weight_power, gate_lookahead_s=gate[2] if len(gate) > 2 else 0.0,
                          gate_tilt_full_margin=gate[3] if len(gate) > 3 else 0.0, gate_tilt_zero_margin=gate[4] if len(gate) > 4 else 0.0,
-                         action_smoothing=action_smoothing)
+                         action_smoothing=action_smoothing, follower_rotation_weight_m_per_rad=follower_rotation_weight)
     n_in = shaping.observation_size
     sizes = [n_in, 16, 6]
     layers = [(rng.normal(0.0, 0.6 / np.sqrt(n), (n, m)), rng.normal(0.0, 0.05, m)) for n, m in zip(sizes[:-1], sizes[1:])]
@@ -145,11 +146,12 @@ def small_shaped_policy(robot, config, rng, references_only=False, perceived=Fal
                   washout=tune_washout.load_tuned(tune_washout.TUNED_FELT).to_dict(), shaping=shaping.to_dict())
 
 
-@pytest.mark.parametrize("perceived, gate, power, smoothing", [(False, (0.0, 0.0), 0.0, 0.0), (True, (0.0, 0.0), 0.0, 0.0), (False, (0.95, 0.7), 0.0, 0.0),
-                                                              (False, (0.95, 0.7, 0.5), 0.0, 0.0), (False, (0.0, 0.0), 2.0, 0.0),
-                                                              (False, (0.95, 0.7), 0.0, 0.7), (False, (0.95, 0.7, 0.5, 0.99, 0.9), 0.0, 0.0)],
-                         ids=["platform", "perceived", "gated", "gated_lookahead", "weighted_follower", "gated_smoothed", "gated_tilt_band"])
-def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, config, drives, rng, tmp_path, perceived, gate, power, smoothing):
+@pytest.mark.parametrize("perceived, gate, power, smoothing, rotation", [
+    (False, (0.0, 0.0), 0.0, 0.0, 1.0), (True, (0.0, 0.0), 0.0, 0.0, 1.0), (False, (0.95, 0.7), 0.0, 0.0, 1.0),
+    (False, (0.95, 0.7, 0.5), 0.0, 0.0, 1.0), (False, (0.0, 0.0), 2.0, 0.0, 1.0), (False, (0.95, 0.7), 0.0, 0.7, 1.0),
+    (False, (0.95, 0.7, 0.5, 0.99, 0.9), 0.0, 0.0, 1.0), (False, (0.0, 0.0), 2.0, 0.0, 10.0)],
+    ids=["platform", "perceived", "gated", "gated_lookahead", "weighted_follower", "gated_smoothed", "gated_tilt_band", "rotation_weighted_follower"])
+def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, config, drives, rng, tmp_path, perceived, gate, power, smoothing, rotation):
     """The deployed NumPy MCA (no JAX) and the JAX env's whole-drive rollout, one policy: the same felt cues (a
     policy blind to the platform's entries, whose action the platform's rounding cannot change; ``perceived``: it
     sees the perceived error's memory besides, which the MCA and the env each track; ``gated``: an authority gate
@@ -157,12 +159,13 @@ def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, confi
     ``gated_lookahead``: the gate also on the platform's pose 0.5 s ahead, which fades the network otherwise;
     ``weighted_follower``: the follower's IK weighted, which moves the platform otherwise than the unweighted one;
     ``gated_smoothed``: the gate and the low-pass on the action, which each carries from step to step;
-    ``gated_tilt_band``: the tilt with a band of its own, which fades the network otherwise)."""
+    ``gated_tilt_band``: the tilt with a band of its own, which fades the network otherwise; ``rotation_weighted_follower``:
+    the follower's IK paying for the orientation error 10 times the position's)."""
     from jaxmca.deploy.policy_file import write
     from jaxmca.shaped_mca import load_mca
 
     policy = small_shaped_policy(robot, config, rng, references_only=True, perceived=perceived, gate=gate, follower_weight_power=power,
-                                 action_smoothing=smoothing)
+                                 action_smoothing=smoothing, follower_rotation_weight=rotation)
     env = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400),
                               washout.WashoutParams.from_dict(policy.washout), sw.Shaping.from_dict(policy.shaping))
     felt_jax = np.asarray(rollout_drives(env, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
@@ -203,6 +206,11 @@ def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, confi
                                          dataclasses.replace(env.shaping, follower_weight_power=0.0))
         felt_unweighted = np.asarray(rollout_drives(unweighted, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
         assert np.abs(felt_unweighted - felt_jax).max() > 1e-3
+    if rotation != 1.0:  # the orientation's weight acts: the follower weighting the pose error evenly moves the platform otherwise
+        even = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400), env.params,
+                                   dataclasses.replace(env.shaping, follower_rotation_weight_m_per_rad=1.0))
+        felt_even = np.asarray(rollout_drives(even, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
+        assert np.abs(felt_even - felt_jax).max() > 1e-3
     if perceived:  # the memory matters: the same network blind to it moves the driver otherwise
         blind = dataclasses.replace(policy, layers=[(policy.layers[0][0] * (np.arange(54) < 42)[:, None], policy.layers[0][1])] + policy.layers[1:])
         felt_blind = np.asarray(rollout_drives(env, lambda obs: blind.action(obs, jnp), jnp.asarray(drives))[0])
