@@ -366,10 +366,11 @@ def plot_drive(log, runs: dict, robot, out_dir: str) -> None:
             ax.plot(t, report.felt[:, i] * scale, lw=0.9, label=MCA_NAMES[name])
         ax.set_ylabel(f"{CUE_COLUMNS[i]} ({'m/s^2' if i < 3 else 'deg/s'})")
         ax.grid(alpha=0.3)
-    axes[0].legend(loc="upper right", fontsize=8, ncol=len(runs) + 1)
+    columns = 3  # below the panels: a row of every MCA's name would be wider than the figure and squeeze the panels
+    fig.legend(*axes[0].get_legend_handles_labels(), loc="lower center", fontsize=8, ncol=columns)
     axes[0].set_title(f"{log.name}: felt against reference cues")
     axes[-1].set_xlabel("t (s)")
-    fig.tight_layout()
+    fig.tight_layout(rect=(0.0, 0.018 * -(-(len(runs) + 1) // columns) + 0.005, 1.0, 1.0))
     fig.savefig(stem + "_cues.png", dpi=90)
     plt.close(fig)
 
