@@ -10,6 +10,8 @@ validation, comma2k19, bank and foreign drive). Columns: the selected step, the 
 perception score with its worst drive in brackets and the drives that leave the envelope, what learning pays (the
 start's mean minus the run's on validation and on the bank, with ``--start``: the ``heldout.json`` of the start's
 export), validation J, and the learnt washout's ``tilt_max_rad`` over the start's (``--start``'s policy file).
+``--by-kind SET``: a second table, each run's mean perception score per kind of drive of that set (the drive's name
+without its number: ``braking_acceleration_0`` is a ``braking_acceleration``), the start first.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ from __future__ import annotations
 import argparse
 import json
 import os
+import re
 
 import numpy as np
 
@@ -88,16 +91,37 @@ def markdown(rows: list[dict]) -> str:
     return "\n".join(lines)
 
 
+def drive_kind(name: str) -> str:
+    """A generated drive's kind: its name without the number and the extension (``slalom_2.csv``: ``slalom``)."""
+    return re.sub(r"(_\d+)?\.csv$", "", name)
+
+
+def by_kind(runs: dict[str, dict], set_name: str) -> str:
+    """Markdown: one line per run (name -> ``heldout.json``), its mean perception score per kind of drive of a set."""
+    drives = next(iter(runs.values()))[set_name]["drives"]
+    kinds = list(dict.fromkeys(drive_kind(d) for d in drives))
+    lines = ["| run | " + " | ".join(f"{k} ({sum(drive_kind(d) == k for d in drives)})" for k in kinds) + " |", "|" + "---|" * (len(kinds) + 1)]
+    for name, heldout in runs.items():
+        scores = np.array(heldout[set_name]["shaped"]["perception"])
+        kind_of = np.array([drive_kind(d) for d in heldout[set_name]["drives"]])
+        lines.append(f"| {name} | " + " | ".join(f"{scores[kind_of == k].mean():.3f}" for k in kinds) + " |")
+    return "\n".join(lines)
+
+
 def main(argv=None) -> int:
     parser = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     parser.add_argument("runs", nargs="+", help="run folders of jaxmca.train, each with policy.npz and heldout.json")
     parser.add_argument("--start", default=None, help="the start's heldout.json (its policy file beside it): learning pays and tilt")
     parser.add_argument("--json", default=None, help="also write the rows as JSON")
+    parser.add_argument("--by-kind", default=None, choices=SETS, help="also the mean per kind of drive of this set")
     args = parser.parse_args(argv)
     start = read_heldout(args.start) if args.start else None
     start_tilt = policy_file.read(start["policy"]).washout["tilt_max_rad"] if start else None
     rows = [run_row(run, start, start_tilt) for run in args.runs]
     print(markdown(rows))
+    if args.by_kind:
+        runs = ({"the start": start} if start else {}) | {r["run"]: read_heldout(os.path.join(run, "heldout.json")) for r, run in zip(rows, args.runs)}
+        print("\n" + by_kind(runs, args.by_kind))
     if args.json:
         from jaxmca.files import write_json
 
