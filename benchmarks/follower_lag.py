@@ -13,7 +13,11 @@ largest, with the drive's smallest pose margin (``envelope.pose_margin``; below 
 ``--trace START END`` prints, for the one drive named, every 10th step between: the platform's pose margin, the suggested and the platform's
 roll (deg) and lateral head offset (m), the joint velocities the follower emitted (rad/s) and those that would
 reach the suggestion in one step (``platform._pose_ik_velocity``, before the follower's braking and acceleration
-limits): where the platform swings past the suggestion, and which joint holds the others back.
+limits): where the platform swings past the suggestion, and which joint holds the others back. ``--trace-axis pitch``:
+the pitch (deg) and the longitudinal head offset (m) instead, and the joints' angles (deg) instead of their velocities:
+where a joint's stop holds the tilt back (A5's on a braking's nose-down pitch, ``docs/platform.md``).
+
+    python benchmarks/follower_lag.py policies/kr500_shaped.npz --washout-alone --drives braking_acceleration_0 --trace 1000 1300 --trace-axis pitch
 """
 
 from __future__ import annotations
@@ -41,15 +45,17 @@ def drive_lags(mca, log) -> tuple[np.ndarray, np.ndarray]:
     return lags, margins
 
 
-def trace(mca, log, start: int, end: int) -> None:
-    """Print the pose margin, the suggestion, the platform and the follower's joint velocities every 10th step in [start, end)."""
+def trace(mca, log, start: int, end: int, axis: str = "roll") -> None:
+    """Print the pose margin, the suggestion, the platform and the follower's joint velocities every 10th step in [start, end);
+    ``axis`` "pitch": the pitch and the longitudinal offset, and the joints' angles instead of the velocities."""
     from jaxmca import envelope, platform
     from jaxmca.baselines import washout
     from jaxmca.so3 import euler_zyx
 
     np.set_printoptions(precision=2, suppress=True, floatmode="fixed")
-    print("step: pose margin; roll suggested / platform (deg); lateral offset suggested / platform (m); joint velocities emitted | "
-          "to reach the suggestion in one step (rad/s)")
+    angle, along = (1, 0) if axis == "pitch" else (0, 1)
+    print(f"step: pose margin; {axis} suggested / platform (deg); {('lateral', 'longitudinal')[axis == 'pitch']} offset suggested / platform (m); "
+          + ("joint angles (deg)" if axis == "pitch" else "joint velocities emitted | to reach the suggestion in one step (rad/s)"))
     cockpit = envelope.CockpitEnvelope()
     mca.reset()
     for t in range(min(end, len(log))):
@@ -58,10 +64,15 @@ def trace(mca, log, start: int, end: int) -> None:
             continue
         s = mca.state
         offset, attitude = washout.suggested_pose(mca.filters)
-        roll = np.degrees([euler_zyx(attitude, np)[0], euler_zyx(mca.head_rot0.T @ s.head_rot, np)[0]])
-        one_step, _ = platform._pose_ik_velocity(mca.robot, mca.config, s, mca.head_origin_m + offset, attitude @ mca.head_rot0, np)
+        tilt = np.degrees([euler_zyx(attitude, np)[angle], euler_zyx(mca.head_rot0.T @ s.head_rot, np)[angle]])
         margin = envelope.pose_margin(cockpit, mca.head_origin_m, mca.head_rot0, s.head_pos_m, s.head_rot)
-        print(f"{t}: {margin:6.3f}; {roll[0]:6.1f} / {roll[1]:6.1f}; {offset[1]:5.2f} / {s.head_pos_m[1] - mca.head_origin_m[1]:5.2f}; {s.qd_rad_s} | {one_step}")
+        line = f"{t}: {margin:6.3f}; {tilt[0]:6.1f} / {tilt[1]:6.1f}; {offset[along]:5.2f} / {s.head_pos_m[along] - mca.head_origin_m[along]:5.2f}; "
+        if axis == "pitch":
+            print(line + f"{np.degrees(s.q_rad)}")
+            continue
+        one_step, _ = platform._pose_ik_velocity(mca.robot, mca.config, s, mca.head_origin_m + offset, attitude @ mca.head_rot0, np,
+                                                 mca.joint_weights, mca.task_weights)
+        print(line + f"{s.qd_rad_s} | {one_step}")
 
 
 def main(argv=None) -> int:
@@ -71,6 +82,7 @@ def main(argv=None) -> int:
     parser.add_argument("--drives", nargs="*", default=None, help="drive names of that set (default: all)")
     parser.add_argument("--washout-alone", action="store_true", help="the file's washout with the network's output zero (its start)")
     parser.add_argument("--trace", nargs=2, type=int, metavar=("START", "END"), help="step by step between these steps of one drive")
+    parser.add_argument("--trace-axis", choices=("roll", "pitch"), default="roll", help="the tilt --trace prints (default roll)")
     args = parser.parse_args(argv)
     if args.trace and (not args.drives or len(args.drives) != 1):
         parser.error("--trace: name one drive with --drives")
@@ -96,7 +108,7 @@ def main(argv=None) -> int:
         logs = [log for log in logs if log.name.removesuffix(".csv") in names]
     mca = ShapedWashoutMCA(policy)
     if args.trace:
-        trace(mca, logs[0], *args.trace)
+        trace(mca, logs[0], *args.trace, axis=args.trace_axis)
         return 0
     print("drive: platform's distance from the suggested pose, median / p90 / p99 / max; smallest pose margin")
     for log in tqdm(logs, desc="drives", leave=False):
