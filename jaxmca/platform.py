@@ -282,9 +282,9 @@ def _pose_ik_velocity(robot: Robot, config: PlatformConfig, state: PlatformState
     Each step knows the joint ranges (one active-set pass): joints the step would carry past a limit
     go to that limit, and the others are solved again for the error that remains. So an unreachable
     target pulls the head to the nearest pose the iteration converges to, not into a joint stop
-    while the other joints wander. ``task_weights`` (6,): the least squares of the weighted pose error ``S e`` (rows
-    of J and entries of e times S), so that where the free joints cannot reach the pose, a heavier entry keeps closer
-    to its target; the returned pseudo-inverse is ``pinv(S J) S``, which still maps an unweighted twist.
+    while the other joints wander. ``task_weights`` (6,): the least squares of the weighted pose error ``S e``
+    (``weighted_task``), so that where the free joints cannot reach the pose, a heavier entry keeps closer to its
+    target; the returned pseudo-inverse is ``pinv(S J) S``, which still maps an unweighted twist.
     """
     lim = robot.limits
     q = state.q_rad
@@ -292,7 +292,8 @@ def _pose_ik_velocity(robot: Robot, config: PlatformConfig, state: PlatformState
         pos, rot, jac = head_pose_and_jacobian(robot, q, xp)
         err = pose_error(target_pos, target_rot, pos, rot, xp)
         if task_weights is not None:
-            err, jac = err * task_weights, jac * task_weights[:, None]
+            task = weighted_task(task_weights, rot, xp)
+            err, jac = matvec(task, err, xp), matmul(task, jac, xp)
         damping = xp.sqrt(config.ik_damping * config.ik_damping + sum_squares(err, xp))[..., None]  # (..., 1, 1)
         step = matvec(dls_pseudo_inverse(jac, damping, xp, joint_weights), err, xp)
         reached = q + step
@@ -301,7 +302,18 @@ def _pose_ik_velocity(robot: Robot, config: PlatformConfig, state: PlatformState
         free_jac = xp.where(blocked[..., None, :], 0.0, jac)  # the blocked joints' columns removed
         free_pinv = dls_pseudo_inverse(free_jac, damping, xp, joint_weights)
         q = q + to_limit + matvec(free_pinv, err - matvec(jac, to_limit, xp), xp)
-    return (q - state.q_rad) / config.dt_s, free_pinv if task_weights is None else free_pinv * task_weights
+    return (q - state.q_rad) / config.dt_s, free_pinv if task_weights is None else matmul(free_pinv, task, xp)
+
+
+def weighted_task(task_weights, head_rot, xp=np):
+    """The IK's task weighting S (..., 6, 6) of ``task_weights`` (6,): the position error (m, W) times the first three,
+    the rotation error (rad, W) times the last three about the cockpit's own axes (roll, pitch, yaw: ``T diag(w)
+    T^T``, T the head's rotation ``head_rot``), so that a weight on the pitch stays on the pitch however the cockpit is
+    turned. Three equal rotation weights are that weight times the identity."""
+    rotation = matmul(head_rot * task_weights[3:], head_rot.mT, xp)  # T diag(w) T^T
+    zeros = xp.zeros_like(rotation)
+    position = xp.broadcast_to(xp.asarray(np.diag(task_weights[:3])), rotation.shape)
+    return xp.concatenate([xp.concatenate([position, zeros], axis=-1), xp.concatenate([zeros, rotation], axis=-1)], axis=-2)
 
 
 def follower_joint_weights(robot: Robot, power: float) -> np.ndarray | None:
@@ -314,14 +326,16 @@ def follower_joint_weights(robot: Robot, power: float) -> np.ndarray | None:
     return (a / a.max()) ** power
 
 
-def follower_task_weights(rotation_weight_m_per_rad: float) -> np.ndarray | None:
+def follower_task_weights(rotation_weight_m_per_rad: float, pitch_weight_m_per_rad: float = 0.0) -> np.ndarray | None:
     """The pose follower's IK weights on the pose error (6,): 1 on the position (m), ``rotation_weight_m_per_rad`` on
-    the rotation (rad), so that 1 rad of orientation error costs as much as that many metres of head position where
-    the joints cannot reach both (A5's stop against the nose-down pitch of a braking, ``docs/platform.md``); a
-    driver feels the tilt (gravity), not where the head is. None for 1: the error unweighted."""
-    if rotation_weight_m_per_rad == 1.0:
+    the cockpit's roll and yaw and ``pitch_weight_m_per_rad`` on its pitch (0: the rotation weight), so that 1 rad of
+    orientation error costs as much as that many metres of head position where the joints cannot reach both (A5's
+    stop against the nose-down pitch of a braking, ``docs/platform.md``); a driver feels the tilt (gravity), not
+    where the head is. None for 1 on all three: the error unweighted."""
+    pitch = pitch_weight_m_per_rad or rotation_weight_m_per_rad
+    if rotation_weight_m_per_rad == 1.0 and pitch == 1.0:
         return None
-    return np.array([1.0, 1.0, 1.0] + [float(rotation_weight_m_per_rad)] * 3)
+    return np.array([1.0, 1.0, 1.0, float(rotation_weight_m_per_rad), float(pitch), float(rotation_weight_m_per_rad)])
 
 
 def closing_velocity(qd_max_rad_s, qdd_max_rad_s2, dt_s, qd_one_step, qd_target, xp=np):

@@ -233,6 +233,9 @@ class PPOConfig:
     shaping_follower_rotation_weight_m_per_rad: float = 1.0
     """With ``shaped_washout``: the pose follower's IK weight on the orientation error, metres of head position per
     radian (``Shaping.follower_rotation_weight_m_per_rad``; 1: the pose error unweighted)."""
+    shaping_follower_pitch_weight_m_per_rad: float = 0.0
+    """With ``shaped_washout``: the follower's weight on the cockpit's pitch error alone
+    (``Shaping.follower_pitch_weight_m_per_rad``; 0: ``shaping_follower_rotation_weight_m_per_rad``)."""
     shaping_gate_lookahead_s: float = 0.0
     """With ``shaped_washout`` and a gate: the gate also takes the margin of the platform's pose this many seconds
     ahead at its present head velocity (``Shaping.gate_lookahead_s``; 0: the present poses alone)."""
@@ -391,6 +394,7 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "shaping_gate_head_zero_margin": ("in [0, 1) or null", lambda v: 0 <= v < 1),
     "shaping_follower_weight_power": (">= 0", lambda v: v >= 0),
     "shaping_follower_rotation_weight_m_per_rad": ("> 0", lambda v: v > 0),
+    "shaping_follower_pitch_weight_m_per_rad": (">= 0", lambda v: v >= 0),
     "shaping_gate_lookahead_s": (">= 0", lambda v: v >= 0),
     "shaping_action_smoothing": ("in [0, 1)", lambda v: 0 <= v < 1),
     "shaping_washout_rate": (">= 0", lambda v: v >= 0),

@@ -69,6 +69,10 @@ class Shaping(NumberRecord):
     (``platform.follower_task_weights``): where the joints cannot reach the washout's pose (A5's stop against a
     braking's nose-down pitch), 1 rad of tilt error costs as much as this many metres of head position; 1: the pose
     error unweighted, as the classical washout MCA's follower."""
+    follower_pitch_weight_m_per_rad: float = 0.0
+    """The follower's weight on the cockpit's pitch error alone (about its own y axis), in place of
+    ``follower_rotation_weight_m_per_rad`` there (``platform.follower_task_weights``), so that a braking's pitch can be
+    kept without giving up the head's lateral offset for the roll; 0: the rotation weight."""
     gate_lookahead_s: float = 0.0
     """With a gate: it also takes the margin of the pose the platform would reach in this many seconds at its
     head's present velocity and angular velocity (W), so that the network fades out before a fast swing reaches
@@ -90,6 +94,8 @@ class Shaping(NumberRecord):
             raise ValueError(f"shaping 'observe_accelerations': expected 0 or 1, got {self.observe_accelerations!r}")
         if not self.follower_rotation_weight_m_per_rad > 0.0:
             raise ValueError(f"shaping 'follower_rotation_weight_m_per_rad': expected a number > 0, got {self.follower_rotation_weight_m_per_rad!r}")
+        if not self.follower_pitch_weight_m_per_rad >= 0.0:
+            raise ValueError(f"shaping 'follower_pitch_weight_m_per_rad': expected a number >= 0, got {self.follower_pitch_weight_m_per_rad!r}")
         if not self.follower_weight_power >= 0.0:
             raise ValueError(f"shaping 'follower_weight_power': expected a number >= 0, got {self.follower_weight_power!r}")
         if not 0.0 <= self.action_smoothing < 1.0:
@@ -195,7 +201,7 @@ class ShapedWashoutMCA:
         """The classical washout and the shaping (``WashoutParams``, ``Shaping``) of the policy file's entries."""
         self.coeffs = washout.coefficients(self.params, self.config.dt_s)
         self.joint_weights = platform.follower_joint_weights(self.robot, self.shaping.follower_weight_power)
-        self.task_weights = platform.follower_task_weights(self.shaping.follower_rotation_weight_m_per_rad)
+        self.task_weights = platform.follower_task_weights(self.shaping.follower_rotation_weight_m_per_rad, self.shaping.follower_pitch_weight_m_per_rad)
         self.mask = observation_mask(self.shaping)
         self.supervisor = None
         self.reset()

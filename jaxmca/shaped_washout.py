@@ -59,7 +59,7 @@ class ShapedWashoutEnv(MotionCueingEnv):
         self.params, self.shaping, self.washout_rate = params, shaping, washout_rate
         self.coeffs = washout.coefficients(params, self.platform_config.dt_s, jnp)
         self.joint_weights = platform.follower_joint_weights(self.robot, shaping.follower_weight_power)
-        self.task_weights = platform.follower_task_weights(shaping.follower_rotation_weight_m_per_rad)
+        self.task_weights = platform.follower_task_weights(shaping.follower_rotation_weight_m_per_rad, shaping.follower_pitch_weight_m_per_rad)
 
     def for_policy(self, policy_params) -> "ShapedWashoutEnv":
         """This env with the washout that ``policy_params`` learn (``learned_washout``; this one if they learn none)."""
@@ -171,6 +171,7 @@ def run_parts(run_dir: str, config=None) -> tuple[washout.WashoutParams, Shaping
                                        gate_head_zero_margin=config.shaping_gate_head_zero_margin or 0.0,
                                        follower_weight_power=config.shaping_follower_weight_power,
                                        follower_rotation_weight_m_per_rad=config.shaping_follower_rotation_weight_m_per_rad,
+                                       follower_pitch_weight_m_per_rad=config.shaping_follower_pitch_weight_m_per_rad,
                                        gate_lookahead_s=config.shaping_gate_lookahead_s,
                                        action_smoothing=config.shaping_action_smoothing,
                                        observe_accelerations=int(config.shaping_observe_accelerations)).to_dict()}

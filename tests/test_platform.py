@@ -127,21 +127,24 @@ def test_the_follower_weighted_on_orientation_gives_up_head_position_for_the_til
     inside the joint limits. A reachable pose both reach alike, however the error is weighted."""
     from jaxmca import kinematics as K
 
-    assert P.follower_task_weights(1.0) is None
+    assert P.follower_task_weights(1.0) is None and P.follower_task_weights(1.0, 1.0) is None
     np.testing.assert_array_equal(P.follower_task_weights(10.0), [1.0, 1.0, 1.0, 10.0, 10.0, 10.0])
+    np.testing.assert_array_equal(P.follower_task_weights(1.0, 10.0), [1.0, 1.0, 1.0, 1.0, 10.0, 1.0])
     start = P.initial_state(robot, config)
     goal_rot = start.head_rot @ so3.exp_map(np.array([0.0, np.radians(24.0), 0.0]), np)
     ends = {}
-    for weight in (1.0, 10.0):
+    for weights in ((1.0, 0.0), (10.0, 0.0), (1.0, 10.0)):
         state, qs = start, [start.q_rad]
         for pose in smooth_pose_path(start.head_pos_m, start.head_rot, start.head_pos_m, goal_rot, 300, 200):
-            state, _ = P.step_pose(robot, config, state, *pose, task_weights=P.follower_task_weights(weight))
+            state, _ = P.step_pose(robot, config, state, *pose, task_weights=P.follower_task_weights(*weights))
             qs.append(state.q_rad)
         assert limit_violations(robot, config.dt_s, np.array(qs)) == 0
         err = K.pose_error(start.head_pos_m, goal_rot, state.head_pos_m, state.head_rot)
-        ends[weight] = np.linalg.norm(err[:3]), np.degrees(np.linalg.norm(err[3:]))
-    assert ends[1.0][1] > 5.0  # the unweighted follower stays more than 5 deg short of the pitch
-    assert ends[10.0][1] < 0.5 * ends[1.0][1] and ends[10.0][0] > ends[1.0][0]
+        ends[weights] = np.linalg.norm(err[:3]), np.degrees(np.linalg.norm(err[3:]))
+    unweighted = ends[1.0, 0.0]
+    assert unweighted[1] > 5.0  # the unweighted follower stays more than 5 deg short of the pitch
+    for weights in ((10.0, 0.0), (1.0, 10.0)):  # on every rotation, or on the pitch alone: the error here is a pitch
+        assert ends[weights][1] < 0.5 * unweighted[1] and ends[weights][0] > unweighted[0]
 
     q_goal = robot.q_neutral_rad + rng.uniform(-0.1, 0.1, 6)
     target = K.head_pose(robot, q_goal)
@@ -153,12 +156,29 @@ def test_the_follower_weighted_on_orientation_gives_up_head_position_for_the_til
         np.testing.assert_allclose(state.head_rot, target[1], atol=1e-7)
 
 
+def test_the_task_weighting_is_about_the_cockpit_axes(rng):
+    """``weighted_task``: the position rows times their weights; a rotation error about the turned cockpit's y axis
+    (its pitch) times the pitch weight, one about its x or z axis times theirs; three equal weights are that weight
+    times the identity."""
+    head_rot = so3.exp_map(rng.normal(0.0, 1.0, 3), np)
+    task = P.weighted_task(np.array([2.0, 3.0, 4.0, 1.0, 10.0, 5.0]), head_rot)
+    np.testing.assert_allclose(task[:3, :3], np.diag([2.0, 3.0, 4.0]))
+    np.testing.assert_allclose(task[:3, 3:], 0.0)
+    np.testing.assert_allclose(task[3:, :3], 0.0)
+    for axis, weight in zip(range(3), (1.0, 10.0, 5.0)):
+        np.testing.assert_allclose(task[3:, 3:] @ head_rot[:, axis], weight * head_rot[:, axis], atol=1e-12)
+    np.testing.assert_allclose(P.weighted_task(np.array([1.0, 1.0, 1.0, 3.0, 3.0, 3.0]), head_rot)[3:, 3:], 3.0 * np.eye(3), atol=1e-12)
+    batch = np.stack([head_rot, np.eye(3)])
+    np.testing.assert_allclose(np.asarray(P.weighted_task(np.array([1.0, 1.0, 1.0, 1.0, 10.0, 5.0]), jnp.asarray(batch), jnp))[0, 3:, 3:],
+                               task[3:, 3:], atol=1e-12)
+
+
 def test_the_weighted_follower_steps_alike_in_jax_and_numpy(robot, config):
     """``step_pose`` with ``task_weights`` (and the joints' weights), under jax.numpy as under NumPy, float64."""
     state_np = P.initial_state(robot, config)
     state_jax = jb.initial_state(robot, config)
     goal_rot = state_np.head_rot @ so3.exp_map(np.array([0.05, np.radians(24.0), 0.0]), np)
-    weights = dict(task_weights=P.follower_task_weights(4.0), joint_weights=P.follower_joint_weights(robot, 2.0))
+    weights = dict(task_weights=P.follower_task_weights(2.0, 6.0), joint_weights=P.follower_joint_weights(robot, 2.0))
     step = jax.jit(lambda s, pos, rot: jb.step_pose(robot, config, s, pos, rot, **weights))
     for pose in smooth_pose_path(state_np.head_pos_m + np.array([0.1, 0.0, -0.05]), state_np.head_rot, state_np.head_pos_m, goal_rot, 150, 50):
         state_np, out_np = P.step_pose(robot, config, state_np, *pose, **weights)
