@@ -1,5 +1,5 @@
 """The command line shared by the benchmarks that run a shaped-washout policy file on drives named by hand
-(``action_chatter.py``, ``jax_numpy_parting.py``): the file, the set, the drives, the washout alone."""
+(``action_chatter.py``, ``jax_numpy_parting.py``, ``gate_share.py``): the file, the set, the drives, the washout alone."""
 
 from __future__ import annotations
 

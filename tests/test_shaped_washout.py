@@ -343,6 +343,24 @@ def test_the_gate_gives_the_tilt_and_the_head_box_bands_of_their_own(robot, conf
     assert sw.run_parts(str(tmp_path), run)[1] == dataclasses.replace(head_band, f_scale_m_s2=3.0)
 
 
+def test_the_run_carries_the_followers_orientation_weights_to_its_shaping_and_refuses_bad_ones(tmp_path):
+    """``shaping_follower_rotation_weight_m_per_rad`` and ``shaping_follower_pitch_weight_m_per_rad`` reach the shaping a
+    run writes (what its export and the deployed MCA follow); a weight of 0 or less on every rotation, or a negative one
+    on the pitch, is refused by name."""
+    run = ppo.PPOConfig(algo="apg", shaped_washout="washout_felt", shaping_follower_rotation_weight_m_per_rad=2.0,
+                        shaping_follower_pitch_weight_m_per_rad=3.0)
+    shaping = sw.run_parts(str(tmp_path), run)[1]
+    assert (shaping.follower_rotation_weight_m_per_rad, shaping.follower_pitch_weight_m_per_rad) == (2.0, 3.0)
+    with pytest.raises(ValueError, match="follower_rotation_weight_m_per_rad"):
+        sw.Shaping(follower_rotation_weight_m_per_rad=0.0)
+    with pytest.raises(ValueError, match="follower_pitch_weight_m_per_rad"):
+        sw.Shaping(follower_pitch_weight_m_per_rad=-1.0)
+    with pytest.raises(ValueError, match="shaping_follower_rotation_weight_m_per_rad"):
+        ppo.PPOConfig(shaping_follower_rotation_weight_m_per_rad=0.0)
+    with pytest.raises(ValueError, match="shaping_follower_pitch_weight_m_per_rad"):
+        ppo.PPOConfig(shaping_follower_pitch_weight_m_per_rad=-1.0)
+
+
 def test_the_gate_keeps_a_network_that_tilts_the_cockpit_out_of_its_envelope_inside(env, drives):
     """A network at full authority (6 m/s^2, 0.6 rad/s) that always adds lateral force and roll rate takes the
     cockpit out of its envelope on the harsh braking and the slalom; with the gate (0.4, 0.2) the same network
