@@ -241,7 +241,7 @@ def step_jerk(robot: Robot, config: PlatformConfig, state: PlatformState, action
 
 
 def step_pose(robot: Robot, config: PlatformConfig, state: PlatformState, head_pos_m, head_rot, head_vel_m_s=None,
-              head_omega_rad_s=None, xp=np, joint_weights=None, task_weights=None):
+              head_omega_rad_s=None, xp=np, joint_weights=None, task_weights=None, stop_deceleration_rad_s2=None):
     """One step towards a suggested head pose in W: position (..., 3) m, rotation (..., 3, 3), and
     optionally the pose's own velocity (..., 3) m/s and angular velocity (..., 3) rad/s in W (default:
     a target at rest).
@@ -255,6 +255,8 @@ def step_pose(robot: Robot, config: PlatformConfig, state: PlatformState, head_p
     ``joint_weights`` (6,), optional: the IK's joint weighting (``dls_pseudo_inverse``; ``follower_joint_weights``).
     ``task_weights`` (6,), optional: the IK's weights on the pose error's position (m) and rotation (rad) entries
     (``follower_task_weights``), which decide what the follower gives up where the joints cannot reach the pose.
+    ``stop_deceleration_rad_s2`` (6,), optional: the follower's own braking towards the joints' position limits
+    (``soft_stop_velocity``; ``follower_stop_deceleration``), gentler than the limiter's at ``qdd_max``.
     """
     input_ok = xp.logical_and(_all_finite(head_pos_m, xp, -1), _all_finite(head_rot, xp, (-2, -1)))
     target_pos = xp.where(input_ok[..., None], head_pos_m, state.head_pos_m)
@@ -268,6 +270,8 @@ def step_pose(robot: Robot, config: PlatformConfig, state: PlatformState, head_p
         input_ok = xp.logical_and(input_ok, twist_ok)
         qd_target = matvec(free_pinv, xp.where(twist_ok[..., None], twist, 0.0), xp)
     qd_wanted = approach_velocity(robot, config.dt_s, state.qd_rad_s, qd_one_step, qd_target, xp)
+    if stop_deceleration_rad_s2 is not None:
+        qd_wanted = soft_stop_velocity(robot, config.dt_s, state.q_rad, qd_wanted, stop_deceleration_rad_s2, xp)
     return _advance(robot, config, state, qd_wanted, input_ok, None, xp)
 
 
@@ -324,6 +328,29 @@ def follower_joint_weights(robot: Robot, power: float) -> np.ndarray | None:
         return None
     a = np.asarray(robot.limits.qdd_max_rad_s2, dtype=float)
     return (a / a.max()) ** power
+
+
+def soft_stop_velocity(robot: Robot, dt_s, q_prev, qd_wanted, deceleration_rad_s2, xp=np):
+    """``qd_wanted`` (..., 6) rad/s capped so that each joint, from ``q_prev``, could still stop before its position
+    limits at ``deceleration_rad_s2`` (6,) after this step: the limiter's braking-distance rule at that deceleration
+    (``qd <= -a h + sqrt((a h)^2 + 2 a room)``, h = ``dt_s``, ``limit_joint_velocity``). The limiter
+    (``limit_joint_velocity``) then keeps its own rules, so a joint already faster than the cap brakes at its
+    ``qdd_max``, and one slower brakes at ``deceleration_rad_s2`` from there on: where the washout's pose runs a joint
+    into its stop (A5 at +50 deg), the joint slows over a longer way instead of stopping at ``qdd_max`` at the last
+    moment, a jolt the driver feels (3 m/s^2 of f_x and f_z in one bank lane change, ``docs/platform.md``)."""
+    lim = robot.limits
+    acc_step = deceleration_rad_s2 * dt_s
+    up = xp.sqrt(acc_step * acc_step + 2.0 * deceleration_rad_s2 * xp.maximum(lim.q_max_rad - q_prev, 0.0)) - acc_step
+    down = xp.sqrt(acc_step * acc_step + 2.0 * deceleration_rad_s2 * xp.maximum(q_prev - lim.q_min_rad, 0.0)) - acc_step
+    return xp.fmin(xp.fmax(qd_wanted, -down), up)
+
+
+def follower_stop_deceleration(robot: Robot, fraction: float) -> np.ndarray | None:
+    """The follower's braking towards the position limits (6,) rad/s^2, ``fraction`` of each joint's ``qdd_max``
+    (``soft_stop_velocity``); None for ``fraction`` 0 or 1: the limiter's braking at ``qdd_max`` alone."""
+    if fraction in (0.0, 1.0):
+        return None
+    return fraction * np.asarray(robot.limits.qdd_max_rad_s2, dtype=float)
 
 
 def follower_task_weights(rotation_weight_m_per_rad: float, pitch_weight_m_per_rad: float = 0.0) -> np.ndarray | None:

@@ -236,6 +236,9 @@ class PPOConfig:
     shaping_follower_pitch_weight_m_per_rad: float = 0.0
     """With ``shaped_washout``: the follower's weight on the cockpit's pitch error alone
     (``Shaping.follower_pitch_weight_m_per_rad``; 0: ``shaping_follower_rotation_weight_m_per_rad``)."""
+    shaping_follower_stop_deceleration_fraction: float = 0.0
+    """With ``shaped_washout``: the follower brakes towards the joints' position limits at this fraction of each
+    joint's ``qdd_max`` (``Shaping.follower_stop_deceleration_fraction``; 0: the limiter's braking alone)."""
     shaping_gate_lookahead_s: float = 0.0
     """With ``shaped_washout`` and a gate: the gate also takes the margin of the platform's pose this many seconds
     ahead at its present head velocity (``Shaping.gate_lookahead_s``; 0: the present poses alone)."""
@@ -395,6 +398,7 @@ _NUMBER_RULES = {  # field: (the rule in words, the check)
     "shaping_follower_weight_power": (">= 0", lambda v: v >= 0),
     "shaping_follower_rotation_weight_m_per_rad": ("> 0", lambda v: v > 0),
     "shaping_follower_pitch_weight_m_per_rad": (">= 0", lambda v: v >= 0),
+    "shaping_follower_stop_deceleration_fraction": ("in [0, 1]", lambda v: 0 <= v <= 1),
     "shaping_gate_lookahead_s": (">= 0", lambda v: v >= 0),
     "shaping_action_smoothing": ("in [0, 1)", lambda v: 0 <= v < 1),
     "shaping_washout_rate": (">= 0", lambda v: v >= 0),

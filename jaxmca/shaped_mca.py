@@ -73,6 +73,11 @@ class Shaping(NumberRecord):
     """The follower's weight on the cockpit's pitch error alone (about its own y axis), in place of
     ``follower_rotation_weight_m_per_rad`` there (``platform.follower_task_weights``), so that a braking's pitch can be
     kept without giving up the head's lateral offset for the roll; 0: the rotation weight."""
+    follower_stop_deceleration_fraction: float = 0.0
+    """The pose follower brakes towards the joints' position limits at this fraction of each joint's ``qdd_max``
+    (``platform.soft_stop_velocity``), so that a joint the washout's pose runs into its stop slows over a longer way
+    instead of jolting the driver; 0 (or 1): the limiter's braking at ``qdd_max`` alone, as the classical washout
+    MCA's follower."""
     gate_lookahead_s: float = 0.0
     """With a gate: it also takes the margin of the pose the platform would reach in this many seconds at its
     head's present velocity and angular velocity (W), so that the network fades out before a fast swing reaches
@@ -96,6 +101,8 @@ class Shaping(NumberRecord):
             raise ValueError(f"shaping 'follower_rotation_weight_m_per_rad': expected a number > 0, got {self.follower_rotation_weight_m_per_rad!r}")
         if not self.follower_pitch_weight_m_per_rad >= 0.0:
             raise ValueError(f"shaping 'follower_pitch_weight_m_per_rad': expected a number >= 0, got {self.follower_pitch_weight_m_per_rad!r}")
+        if not 0.0 <= self.follower_stop_deceleration_fraction <= 1.0:
+            raise ValueError(f"shaping 'follower_stop_deceleration_fraction': expected a number in [0, 1], got {self.follower_stop_deceleration_fraction!r}")
         if not self.follower_weight_power >= 0.0:
             raise ValueError(f"shaping 'follower_weight_power': expected a number >= 0, got {self.follower_weight_power!r}")
         if not 0.0 <= self.action_smoothing < 1.0:
@@ -202,6 +209,7 @@ class ShapedWashoutMCA:
         self.coeffs = washout.coefficients(self.params, self.config.dt_s)
         self.joint_weights = platform.follower_joint_weights(self.robot, self.shaping.follower_weight_power)
         self.task_weights = platform.follower_task_weights(self.shaping.follower_rotation_weight_m_per_rad, self.shaping.follower_pitch_weight_m_per_rad)
+        self.stop_deceleration = platform.follower_stop_deceleration(self.robot, self.shaping.follower_stop_deceleration_fraction)
         self.mask = observation_mask(self.shaping)
         self.supervisor = None
         self.reset()
@@ -233,7 +241,7 @@ class ShapedWashoutMCA:
         active = supervisor is not None and supervisor.active
         self.filters, self.state, self.felt, supervised = washout.online_step(
             self.params, self.coeffs, self.robot, self.config, supervisor, self.head_origin_m, self.head_rot0, self.filters, self.state,
-            active, f, omega, joint_weights=self.joint_weights, task_weights=self.task_weights)
+            active, f, omega, joint_weights=self.joint_weights, task_weights=self.task_weights, stop_deceleration_rad_s2=self.stop_deceleration)
         supervised = bool(supervised)
         if supervisor is not None:
             supervisor.active = supervised

@@ -60,6 +60,7 @@ class ShapedWashoutEnv(MotionCueingEnv):
         self.coeffs = washout.coefficients(params, self.platform_config.dt_s, jnp)
         self.joint_weights = platform.follower_joint_weights(self.robot, shaping.follower_weight_power)
         self.task_weights = platform.follower_task_weights(shaping.follower_rotation_weight_m_per_rad, shaping.follower_pitch_weight_m_per_rad)
+        self.stop_deceleration = platform.follower_stop_deceleration(self.robot, shaping.follower_stop_deceleration_fraction)
 
     def for_policy(self, policy_params) -> "ShapedWashoutEnv":
         """This env with the washout that ``policy_params`` learn (``learned_washout``; this one if they learn none)."""
@@ -89,7 +90,7 @@ class ShapedWashoutEnv(MotionCueingEnv):
         filters, (offset, vel, attitude, omega_w) = washout.washout_step(self.params, self.coeffs, self.platform_config.dt_s, filters, f, omega, jnp)
         platform_state, felt = jb.step_pose(self.robot, self.platform_config, platform_state, self.head_origin_m + offset,
                                             attitude @ self.head_rot0, vel, omega_w, joint_weights=self.joint_weights,
-                                            task_weights=self.task_weights)
+                                            task_weights=self.task_weights, stop_deceleration_rad_s2=self.stop_deceleration)
         return (filters, applied), platform_state, felt
 
     def _fresh(self, rng) -> ShapedState:
@@ -172,6 +173,7 @@ def run_parts(run_dir: str, config=None) -> tuple[washout.WashoutParams, Shaping
                                        follower_weight_power=config.shaping_follower_weight_power,
                                        follower_rotation_weight_m_per_rad=config.shaping_follower_rotation_weight_m_per_rad,
                                        follower_pitch_weight_m_per_rad=config.shaping_follower_pitch_weight_m_per_rad,
+                                       follower_stop_deceleration_fraction=config.shaping_follower_stop_deceleration_fraction,
                                        gate_lookahead_s=config.shaping_gate_lookahead_s,
                                        action_smoothing=config.shaping_action_smoothing,
                                        observe_accelerations=int(config.shaping_observe_accelerations)).to_dict()}

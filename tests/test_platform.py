@@ -156,6 +156,47 @@ def test_the_follower_weighted_on_orientation_gives_up_head_position_for_the_til
         np.testing.assert_allclose(state.head_rot, target[1], atol=1e-7)
 
 
+def test_the_soft_stop_caps_the_speed_towards_each_limit_at_its_braking_distance(robot, config):
+    """``soft_stop_velocity``: towards each limit, the speed from which the joint stops within its room at the given
+    deceleration after one step, ``-a h + sqrt((a h)^2 + 2 a room)`` (the limiter's rule at ``a``); slower wanted speeds,
+    and speeds away from the nearer limit, pass as they are. ``follower_stop_deceleration`` is that fraction of
+    ``qdd_max``, None for 0 and 1."""
+    lim, h = robot.limits, config.dt_s
+    assert P.follower_stop_deceleration(robot, 0.0) is None and P.follower_stop_deceleration(robot, 1.0) is None
+    a = P.follower_stop_deceleration(robot, 0.3)
+    np.testing.assert_allclose(a, 0.3 * lim.qdd_max_rad_s2)
+    room = np.radians([1.0, 2.0, 0.5, 3.0, 0.2, 4.0])
+    near_upper = lim.q_max_rad - room
+    expected = -a * h + np.sqrt((a * h) ** 2 + 2.0 * a * room)
+    np.testing.assert_allclose(P.soft_stop_velocity(robot, h, near_upper, np.full(6, 10.0), a), expected, rtol=1e-12)
+    np.testing.assert_allclose(P.soft_stop_velocity(robot, h, lim.q_min_rad + room, np.full(6, -10.0), a), -expected, rtol=1e-12)
+    slow = 0.5 * expected
+    np.testing.assert_array_equal(P.soft_stop_velocity(robot, h, near_upper, slow, a), slow)
+    away = np.full(6, -0.5)  # away from the upper limit, far from the lower
+    np.testing.assert_array_equal(P.soft_stop_velocity(robot, h, near_upper, away, a), away)
+
+
+def test_the_follower_brakes_into_a_stop_at_its_own_deceleration(robot, config):
+    """The unreachable 24 deg pitch runs A5 into its +50 deg stop: the follower alone brakes it at its ``qdd_max``
+    (1.6 rad/s^2); with ``stop_deceleration_rad_s2`` at 0.3 of it, A5 brakes at that (within a step's rounding of the
+    discrete rule), reaches the same stop, and every joint keeps its limits."""
+    start = P.initial_state(robot, config)
+    goal_rot = start.head_rot @ so3.exp_map(np.array([0.0, np.radians(24.0), 0.0]), np)
+    braking = {}
+    for fraction in (0.0, 0.3):
+        state, qs = start, [start.q_rad]
+        for pose in smooth_pose_path(start.head_pos_m, start.head_rot, start.head_pos_m, goal_rot, 300, 200):
+            state, _ = P.step_pose(robot, config, state, *pose, stop_deceleration_rad_s2=P.follower_stop_deceleration(robot, fraction))
+            qs.append(state.q_rad)
+        qs = np.array(qs)
+        assert limit_violations(robot, config.dt_s, qs) == 0
+        np.testing.assert_allclose(qs[-1, 4], robot.limits.q_max_rad[4], atol=1e-9)  # A5 ends on its stop either way
+        braking[fraction] = -np.diff(qs[:, 4], 2).min() / config.dt_s ** 2  # A5's hardest deceleration, rad/s^2
+    a5 = robot.limits.qdd_max_rad_s2[4]
+    assert braking[0.0] > 0.9 * a5
+    assert braking[0.3] < 0.33 * a5
+
+
 def test_the_task_weighting_is_about_the_cockpit_axes(rng):
     """``weighted_task``: the position rows times their weights; a rotation error about the turned cockpit's y axis
     (its pitch) times the pitch weight, one about its x or z axis times theirs; three equal weights are that weight
@@ -174,11 +215,13 @@ def test_the_task_weighting_is_about_the_cockpit_axes(rng):
 
 
 def test_the_weighted_follower_steps_alike_in_jax_and_numpy(robot, config):
-    """``step_pose`` with ``task_weights`` (and the joints' weights), under jax.numpy as under NumPy, float64."""
+    """``step_pose`` with ``task_weights`` (and the joints' weights and the soft stop, which brakes A5 on this path),
+    under jax.numpy as under NumPy, float64."""
     state_np = P.initial_state(robot, config)
     state_jax = jb.initial_state(robot, config)
     goal_rot = state_np.head_rot @ so3.exp_map(np.array([0.05, np.radians(24.0), 0.0]), np)
-    weights = dict(task_weights=P.follower_task_weights(2.0, 6.0), joint_weights=P.follower_joint_weights(robot, 2.0))
+    weights = dict(task_weights=P.follower_task_weights(2.0, 6.0), joint_weights=P.follower_joint_weights(robot, 2.0),
+                   stop_deceleration_rad_s2=P.follower_stop_deceleration(robot, 0.3))
     step = jax.jit(lambda s, pos, rot: jb.step_pose(robot, config, s, pos, rot, **weights))
     for pose in smooth_pose_path(state_np.head_pos_m + np.array([0.1, 0.0, -0.05]), state_np.head_rot, state_np.head_pos_m, goal_rot, 150, 50):
         state_np, out_np = P.step_pose(robot, config, state_np, *pose, **weights)

@@ -124,19 +124,21 @@ def test_a_network_blind_to_accelerations_sees_zeros_there_in_the_env_and_the_de
 
 
 def small_shaped_policy(robot, config, rng, references_only=False, perceived=False, gate=(0.0, 0.0), follower_weight_power=0.0,
-                        action_smoothing=0.0, follower_rotation_weight=1.0):
+                        action_smoothing=0.0, follower_rotation_weight=1.0, follower_stop_fraction=0.0):
     """A shaped-washout policy with a small random network whose actions are of order 0.3; ``references_only``:
     blind to the platform's entries of the observation (no feedback through it, so no rounding grows);
     ``perceived``: it also observes the perceived error (``Shaping.observe_perceived``); ``gate``: the
     authority gate's (full, zero) margins and optionally its look-ahead (s) and the tilt's own (full, zero) margins; ``follower_weight_power``: the
     follower's IK weighting; ``action_smoothing``: the low-pass on its action; ``follower_rotation_weight``: the
-    follower's IK weight on the orientation error (m/rad)."""
+    follower's IK weight on the orientation error (m/rad); ``follower_stop_fraction``: its braking towards the joint
+    limits, a fraction of ``qdd_max``."""
     from jaxmca.deploy.policy_file import Policy
 
     shaping = sw.Shaping(observe_perceived=int(perceived), gate_full_margin=gate[0], gate_zero_margin=gate[1],
                          follower_weight_power=follower_weight_power, gate_lookahead_s=gate[2] if len(gate) > 2 else 0.0,
                          gate_tilt_full_margin=gate[3] if len(gate) > 3 else 0.0, gate_tilt_zero_margin=gate[4] if len(gate) > 4 else 0.0,
-                         action_smoothing=action_smoothing, follower_rotation_weight_m_per_rad=follower_rotation_weight)
+                         action_smoothing=action_smoothing, follower_rotation_weight_m_per_rad=follower_rotation_weight,
+                         follower_stop_deceleration_fraction=follower_stop_fraction)
     n_in = shaping.observation_size
     sizes = [n_in, 16, 6]
     layers = [(rng.normal(0.0, 0.6 / np.sqrt(n), (n, m)), rng.normal(0.0, 0.05, m)) for n, m in zip(sizes[:-1], sizes[1:])]
@@ -146,12 +148,14 @@ def small_shaped_policy(robot, config, rng, references_only=False, perceived=Fal
                   washout=tune_washout.load_tuned(tune_washout.TUNED_FELT).to_dict(), shaping=shaping.to_dict())
 
 
-@pytest.mark.parametrize("perceived, gate, power, smoothing, rotation", [
-    (False, (0.0, 0.0), 0.0, 0.0, 1.0), (True, (0.0, 0.0), 0.0, 0.0, 1.0), (False, (0.95, 0.7), 0.0, 0.0, 1.0),
-    (False, (0.95, 0.7, 0.5), 0.0, 0.0, 1.0), (False, (0.0, 0.0), 2.0, 0.0, 1.0), (False, (0.95, 0.7), 0.0, 0.7, 1.0),
-    (False, (0.95, 0.7, 0.5, 0.99, 0.9), 0.0, 0.0, 1.0), (False, (0.0, 0.0), 2.0, 0.0, 10.0)],
-    ids=["platform", "perceived", "gated", "gated_lookahead", "weighted_follower", "gated_smoothed", "gated_tilt_band", "rotation_weighted_follower"])
-def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, config, drives, rng, tmp_path, perceived, gate, power, smoothing, rotation):
+@pytest.mark.parametrize("perceived, gate, power, smoothing, rotation, stop", [
+    (False, (0.0, 0.0), 0.0, 0.0, 1.0, 0.0), (True, (0.0, 0.0), 0.0, 0.0, 1.0, 0.0), (False, (0.95, 0.7), 0.0, 0.0, 1.0, 0.0),
+    (False, (0.95, 0.7, 0.5), 0.0, 0.0, 1.0, 0.0), (False, (0.0, 0.0), 2.0, 0.0, 1.0, 0.0), (False, (0.95, 0.7), 0.0, 0.7, 1.0, 0.0),
+    (False, (0.95, 0.7, 0.5, 0.99, 0.9), 0.0, 0.0, 1.0, 0.0), (False, (0.0, 0.0), 2.0, 0.0, 10.0, 0.0), (False, (0.0, 0.0), 2.0, 0.0, 10.0, 0.02)],
+    ids=["platform", "perceived", "gated", "gated_lookahead", "weighted_follower", "gated_smoothed", "gated_tilt_band", "rotation_weighted_follower",
+         "stop_braking_follower"])
+def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, config, drives, rng, tmp_path, perceived, gate, power, smoothing, rotation,
+                                                                     stop):
     """The deployed NumPy MCA (no JAX) and the JAX env's whole-drive rollout, one policy: the same felt cues (a
     policy blind to the platform's entries, whose action the platform's rounding cannot change; ``perceived``: it
     sees the perceived error's memory besides, which the MCA and the env each track; ``gated``: an authority gate
@@ -160,12 +164,14 @@ def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, confi
     ``weighted_follower``: the follower's IK weighted, which moves the platform otherwise than the unweighted one;
     ``gated_smoothed``: the gate and the low-pass on the action, which each carries from step to step;
     ``gated_tilt_band``: the tilt with a band of its own, which fades the network otherwise; ``rotation_weighted_follower``:
-    the follower's IK paying for the orientation error 10 times the position's)."""
+    the follower's IK paying for the orientation error 10 times the position's; ``stop_braking_follower``: besides, the
+    follower braking towards the joint limits at 0.02 of ``qdd_max`` (so gently that it acts on these short drives), which
+    slows the harsh braking's pitch otherwise)."""
     from jaxmca.deploy.policy_file import write
     from jaxmca.shaped_mca import load_mca
 
     policy = small_shaped_policy(robot, config, rng, references_only=True, perceived=perceived, gate=gate, follower_weight_power=power,
-                                 action_smoothing=smoothing, follower_rotation_weight=rotation)
+                                 action_smoothing=smoothing, follower_rotation_weight=rotation, follower_stop_fraction=stop)
     env = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400),
                               washout.WashoutParams.from_dict(policy.washout), sw.Shaping.from_dict(policy.shaping))
     felt_jax = np.asarray(rollout_drives(env, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
@@ -211,6 +217,11 @@ def test_the_numpy_mca_of_a_shaped_policy_steps_as_the_training_env(robot, confi
                                    dataclasses.replace(env.shaping, follower_rotation_weight_m_per_rad=1.0))
         felt_even = np.asarray(rollout_drives(even, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
         assert np.abs(felt_even - felt_jax).max() > 1e-3
+    if stop:  # the follower's own braking acts: the same follower braking at qdd_max alone moves the platform otherwise
+        hard = sw.ShapedWashoutEnv(MotionCueingEnv(drives, robot=robot, platform_config=config, window_steps=400), env.params,
+                                   dataclasses.replace(env.shaping, follower_stop_deceleration_fraction=0.0))
+        felt_hard = np.asarray(rollout_drives(hard, lambda obs: policy.action(obs, jnp), jnp.asarray(drives))[0])
+        assert np.abs(felt_hard - felt_jax).max() > 1e-3
     if perceived:  # the memory matters: the same network blind to it moves the driver otherwise
         blind = dataclasses.replace(policy, layers=[(policy.layers[0][0] * (np.arange(54) < 42)[:, None], policy.layers[0][1])] + policy.layers[1:])
         felt_blind = np.asarray(rollout_drives(env, lambda obs: blind.action(obs, jnp), jnp.asarray(drives))[0])
@@ -344,13 +355,20 @@ def test_the_gate_gives_the_tilt_and_the_head_box_bands_of_their_own(robot, conf
 
 
 def test_the_run_carries_the_followers_orientation_weights_to_its_shaping_and_refuses_bad_ones(tmp_path):
-    """``shaping_follower_rotation_weight_m_per_rad`` and ``shaping_follower_pitch_weight_m_per_rad`` reach the shaping a
-    run writes (what its export and the deployed MCA follow); a weight of 0 or less on every rotation, or a negative one
-    on the pitch, is refused by name."""
+    """``shaping_follower_rotation_weight_m_per_rad``, ``shaping_follower_pitch_weight_m_per_rad`` and
+    ``shaping_follower_stop_deceleration_fraction`` reach the shaping a run writes (what its export and the deployed MCA
+    follow); a weight of 0 or less on every rotation, a negative one on the pitch, or a braking fraction outside [0, 1]
+    is refused by name."""
     run = ppo.PPOConfig(algo="apg", shaped_washout="washout_felt", shaping_follower_rotation_weight_m_per_rad=2.0,
-                        shaping_follower_pitch_weight_m_per_rad=3.0)
+                        shaping_follower_pitch_weight_m_per_rad=3.0, shaping_follower_stop_deceleration_fraction=0.3)
     shaping = sw.run_parts(str(tmp_path), run)[1]
     assert (shaping.follower_rotation_weight_m_per_rad, shaping.follower_pitch_weight_m_per_rad) == (2.0, 3.0)
+    assert shaping.follower_stop_deceleration_fraction == 0.3
+    for bad in (-0.1, 1.5):
+        with pytest.raises(ValueError, match="follower_stop_deceleration_fraction"):
+            sw.Shaping(follower_stop_deceleration_fraction=bad)
+        with pytest.raises(ValueError, match="shaping_follower_stop_deceleration_fraction"):
+            ppo.PPOConfig(shaping_follower_stop_deceleration_fraction=bad)
     with pytest.raises(ValueError, match="follower_rotation_weight_m_per_rad"):
         sw.Shaping(follower_rotation_weight_m_per_rad=0.0)
     with pytest.raises(ValueError, match="follower_pitch_weight_m_per_rad"):
