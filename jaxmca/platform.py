@@ -337,12 +337,13 @@ def soft_stop_velocity(robot: Robot, dt_s, q_prev, qd_wanted, deceleration_rad_s
     (``limit_joint_velocity``) then keeps its own rules, so a joint already faster than the cap brakes at its
     ``qdd_max``, and one slower brakes at ``deceleration_rad_s2`` from there on: where the washout's pose runs a joint
     into its stop (A5 at +50 deg), the joint slows over a longer way instead of stopping at ``qdd_max`` at the last
-    moment, a jolt the driver feels (3 m/s^2 of f_x and f_z in one bank lane change, ``docs/platform.md``)."""
+    moment, a jolt the driver feels (3 m/s^2 of f_x and f_z in one bank lane change, ``docs/platform.md``). A NaN in
+    ``qd_wanted`` stays NaN, so that ``_advance`` still brakes on it."""
     lim = robot.limits
     acc_step = deceleration_rad_s2 * dt_s
     up = xp.sqrt(acc_step * acc_step + 2.0 * deceleration_rad_s2 * xp.maximum(lim.q_max_rad - q_prev, 0.0)) - acc_step
     down = xp.sqrt(acc_step * acc_step + 2.0 * deceleration_rad_s2 * xp.maximum(q_prev - lim.q_min_rad, 0.0)) - acc_step
-    return xp.fmin(xp.fmax(qd_wanted, -down), up)
+    return xp.minimum(xp.maximum(qd_wanted, -down), up)  # NaN-propagating, unlike the limiter's fmin / fmax
 
 
 def follower_stop_deceleration(robot: Robot, fraction: float) -> np.ndarray | None:

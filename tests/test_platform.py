@@ -174,6 +174,7 @@ def test_the_soft_stop_caps_the_speed_towards_each_limit_at_its_braking_distance
     np.testing.assert_array_equal(P.soft_stop_velocity(robot, h, near_upper, slow, a), slow)
     away = np.full(6, -0.5)  # away from the upper limit, far from the lower
     np.testing.assert_array_equal(P.soft_stop_velocity(robot, h, near_upper, away, a), away)
+    assert np.isnan(P.soft_stop_velocity(robot, h, near_upper, np.full(6, np.nan), a)).all()  # left for _advance to brake on
 
 
 def test_the_follower_brakes_into_a_stop_at_its_own_deceleration(robot, config):
@@ -278,6 +279,9 @@ def test_any_pose_or_joint_acceleration_keeps_limits(robot, config, seed, scale,
     poses = [(np.where(rng.random(3) < nan_rate, np.nan, p), r) for p, r in zip(pos, rots)]
     qs, _, _ = run_numpy(robot, config, state, poses, lambda r, c, s, x: P.step_pose(r, c, s, *x))
     assert limit_violations(robot, config.dt_s, qs) == 0
+    soft = P.follower_stop_deceleration(robot, 0.3)  # the shaped MCA's follower with its own braking into the stops
+    qs, _, _ = run_numpy(robot, config, state, poses, lambda r, c, s, x: P.step_pose(r, c, s, *x, stop_deceleration_rad_s2=soft))
+    assert limit_violations(robot, config.dt_s, qs) == 0 and np.isfinite(qs).all()
     qdd = scale * rng.normal(size=(n, 6))
     qdd[rng.random((n, 6)) < nan_rate] = np.nan
     qs, _, _ = run_numpy(robot, config, P.initial_state(robot, config), qdd, P.step_joint_acc)
