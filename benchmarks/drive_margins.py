@@ -7,12 +7,15 @@ rollout's verdict (``benchmarks/shaped_washout_eval.py``).
 
     python benchmarks/drive_margins.py runs/tb30_s2/policy.npz --data bank --drives harsh_braking_0 mixed_1
     python benchmarks/drive_margins.py runs/gtp3om2_s1/policy.npz --data bank --drives lane_change_2 --follower-stop-fraction 0.3
+    python benchmarks/drive_margins.py runs/gtp3om2_s1/policy.npz --data bank --drives lane_change_2 --trace 3140 3170
+
+``--trace FIRST LAST``: besides, each drive's steps FIRST..LAST (every third): reference and felt specific force
+(m/s^2, cockpit frame) and the joints (deg): what the driver feels where a margin gives way.
 """
 
 from __future__ import annotations
 
 import argparse
-import os
 
 import numpy as np
 
@@ -25,7 +28,11 @@ def main(argv=None) -> int:
     parser.add_argument("--follower-stop-fraction", type=float, default=None,
                         help="a shaped-washout file's follower braking towards the joint limits set to this fraction of qdd_max "
                              "(Shaping.follower_stop_deceleration_fraction; default: the file's)")
+    parser.add_argument("--trace", nargs=2, type=int, metavar=("FIRST", "LAST"), default=None,
+                        help="also print steps FIRST..LAST of each drive (every third): reference and felt f, the joints")
     args = parser.parse_args(argv)
+    if args.trace is not None and not 0 <= args.trace[0] <= args.trace[1]:
+        parser.error(f"--trace: expected 0 <= FIRST <= LAST, got {args.trace[0]} {args.trace[1]}")
 
     from jaxmca import envelope, kinematics, metrics
     from jaxmca.shaped_mca import load_mca
@@ -42,15 +49,23 @@ def main(argv=None) -> int:
         parser.error(f"--drives: not in {args.data}: {', '.join(missing)}")
     cockpit = envelope.CockpitEnvelope()
     pos0, rot0 = kinematics.head_pose(mca.robot, mca.robot.q_neutral_rad)
-    print("| drive | " + " | ".join(envelope.MARGIN_NAMES) + " | smallest at step | perception score |")
-    print("|---" * (len(envelope.MARGIN_NAMES) + 3) + "|")
+    rows, traces = [], []
     for name in args.drives:
         log = logs[name]
         q, felt = mca.run_drive(log.cues[:, :3], log.cues[:, 3:])
         pos, rot = kinematics.head_pose(mca.robot, q)
         m = envelope.relative_margins(cockpit, pos0, rot0, pos, rot, felt[:, :3])
-        print(f"| {name} | " + " | ".join(f"{v:.3f}" for v in m.min(axis=0)) + f" | {int(np.argmin(m.min(axis=1)))} | "
-              f"{metrics.perceived_error(log.cues, felt):.3f} |")
+        rows.append(f"| {name} | " + " | ".join(f"{v:.3f}" for v in m.min(axis=0)) + f" | {int(np.argmin(m.min(axis=1)))} | "
+                    f"{metrics.perceived_error(log.cues, felt):.3f} |")
+        if args.trace is not None:
+            traces += [f"| {name} | {t} | " + " ".join(f"{v:.2f}" for v in log.cues[t, :3]) + " | " + " ".join(f"{v:.2f}" for v in felt[t, :3])
+                       + " | " + " ".join(f"{v:.1f}" for v in np.degrees(q[t])) + " |" for t in range(args.trace[0], min(args.trace[1] + 1, len(log)), 3)]
+    print("| drive | " + " | ".join(envelope.MARGIN_NAMES) + " | smallest at step | perception score |")
+    print("|---" * (len(envelope.MARGIN_NAMES) + 3) + "|")
+    print("\n".join(rows))
+    if traces:
+        print("\n| drive | step | reference f (m/s^2) | felt f (m/s^2) | A1-A6 (deg) |\n|---|---|---|---|---|")
+        print("\n".join(traces))
     return 0
 
 
@@ -58,16 +73,12 @@ def with_stop_fraction(path: str, fraction: float):
     """The NumPy MCA of the shaped-washout file at ``path`` with its follower's braking towards the joint limits at
     ``fraction`` of ``qdd_max`` (the file itself unchanged)."""
     import dataclasses
-    import tempfile
 
     from jaxmca.deploy import policy_file
-    from jaxmca.shaped_mca import load_mca
+    from jaxmca.shaped_mca import ShapedWashoutMCA
 
     policy = policy_file.read(path)
-    with tempfile.TemporaryDirectory() as folder:
-        changed = os.path.join(folder, "policy.npz")
-        policy_file.write(changed, dataclasses.replace(policy, shaping=policy.shaping | {"follower_stop_deceleration_fraction": fraction}))
-        return load_mca(changed)
+    return ShapedWashoutMCA(dataclasses.replace(policy, shaping=policy.shaping | {"follower_stop_deceleration_fraction": fraction}))
 
 
 if __name__ == "__main__":

@@ -16,7 +16,6 @@ from __future__ import annotations
 import argparse
 import copy
 import dataclasses
-import json
 import os
 
 import numpy as np
@@ -118,8 +117,9 @@ def main(argv=None) -> int:
             print(f"| {m:g} | {kept['step']:,}{'' if inside else ' (none inside)'} | {kept['selection_score']:.3f} | "
                   + " | ".join(f"{kept[k]['perception']:.3f}, {kept[k]['exits']}" for k in held) + " |", flush=True)
     if args.out:
-        with open(args.out, "w") as f:
-            json.dump(results, f, indent=1)
+        from jaxmca.files import write_json
+
+        write_json(args.out, results, indent=1)
     return 0
 
 

@@ -217,7 +217,8 @@ def test_the_task_weighting_is_about_the_cockpit_axes(rng):
 
 def test_the_weighted_follower_steps_alike_in_jax_and_numpy(robot, config):
     """``step_pose`` with ``task_weights`` (and the joints' weights and the soft stop, which brakes A5 on this path),
-    under jax.numpy as under NumPy, float64."""
+    under jax.numpy as under NumPy, float64, at every step (the soft stop acts on the way; the path ends on A5's stop
+    with or without it)."""
     state_np = P.initial_state(robot, config)
     state_jax = jb.initial_state(robot, config)
     goal_rot = state_np.head_rot @ so3.exp_map(np.array([0.05, np.radians(24.0), 0.0]), np)
@@ -227,8 +228,8 @@ def test_the_weighted_follower_steps_alike_in_jax_and_numpy(robot, config):
     for pose in smooth_pose_path(state_np.head_pos_m + np.array([0.1, 0.0, -0.05]), state_np.head_rot, state_np.head_pos_m, goal_rot, 150, 50):
         state_np, out_np = P.step_pose(robot, config, state_np, *pose, **weights)
         state_jax, out_jax = step(state_jax, jnp.asarray(pose[0]), jnp.asarray(pose[1]))
-    np.testing.assert_allclose(np.asarray(state_jax.q_rad), state_np.q_rad, atol=1e-9)
-    np.testing.assert_allclose(np.asarray(out_jax.specific_force_m_s2), out_np.specific_force_m_s2, atol=1e-6)
+        np.testing.assert_allclose(np.asarray(state_jax.q_rad), state_np.q_rad, atol=1e-9)
+        np.testing.assert_allclose(np.asarray(out_jax.specific_force_m_s2), out_np.specific_force_m_s2, atol=1e-6)
 
 
 finite_or_not = st.one_of(
